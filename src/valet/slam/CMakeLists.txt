@@ -1,0 +1,16 @@
+# OpenGV (Debian's libopengv-dev): relative and absolute pose on bearing vectors.
+find_path(OPENGV_INCLUDE_DIR opengv/types.hpp)
+find_library(OPENGV_LIBRARY NAMES opengv)
+if(NOT OPENGV_INCLUDE_DIR OR NOT OPENGV_LIBRARY)
+  message(FATAL_ERROR "slam: OpenGV not found (apt-get install libopengv-dev)")
+endif()
+
+valet_library(slam
+  SOURCES image_geometry.cc features.cc place_recognition.cc map.cc solvers.cc optimizer.cc
+  DEPS valet_geometry valet_camera valet_common opencv_core opencv_imgproc opencv_features2d
+       Ceres::ceres Eigen3::Eigen ${OPENGV_LIBRARY})
+target_include_directories(valet_slam SYSTEM PRIVATE ${OPENGV_INCLUDE_DIR})
+
+valet_test(slam_test
+  SOURCES slam_test.cc
+  DEPS valet_slam)

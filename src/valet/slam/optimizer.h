@@ -1,0 +1,69 @@
+#pragma once
+// Non-linear least squares on the unit sphere with Ceres. A residual is the observed bearing's
+// tangent-plane coordinates of the predicted direction, divided by the keypoint's angular sigma
+// (pixel angle times its pyramid scale), under a Huber loss: no pinhole anywhere, so it works for
+// any field of view.
+#include <cstdint>
+#include <map>
+#include <set>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "valet/geometry/se3.h"
+#include "valet/geometry/sim3.h"
+#include "valet/slam/map.h"
+
+namespace valet::slam {
+
+// Chi-square at 95 % for two degrees of freedom: the outlier gate on squared whitened residuals.
+inline constexpr double kChi2Two = 5.991;
+
+struct PoseObservation {
+  Eigen::Vector3d point;    // map frame
+  Eigen::Vector3d bearing;  // camera frame, unit
+  double sigma = 0.005;     // rad
+};
+
+// Squared whitened angular error of a point under T_cw (large when behind the bearing).
+double whitened_error2(const geometry::SE3& T_cw, const Eigen::Vector3d& X,
+                       const Eigen::Vector3d& bearing, double sigma);
+
+// Pose-only optimization (points fixed): `rounds` passes that re-classify outliers between
+// passes, ORB-SLAM style. Returns the inlier count; `inlier` gets the per-observation verdict.
+int optimize_pose(const std::vector<PoseObservation>& obs, geometry::SE3* T_cw,
+                  std::vector<bool>* inlier, int rounds = 4, int iterations = 10);
+
+struct BaOptions {
+  int iterations = 10;
+  double sigma_pixel_angle = 0.004;  // angle of one level-0 pixel, rad
+  std::vector<double> level_scale{1.0};  // pyramid scale per level
+  int max_fixed_keyframes = 30;
+};
+
+// Local bundle adjustment around keyframe `kf`: it and its covisible keyframes move, the other
+// keyframes that see the same points stay fixed (as does the map's first keyframe). Outlier
+// observations are removed. Returns the number of observations removed.
+int local_bundle_adjustment(Map& map, int64_t kf, const BaOptions& opt);
+
+// Every keyframe and point (the first keyframe fixed). Returns observations removed.
+int global_bundle_adjustment(Map& map, const BaOptions& opt);
+
+// Sum of squared whitened residuals of all observations of the map (to compare before/after).
+double map_cost(const Map& map, const BaOptions& opt);
+
+// Pose-graph (essential graph) optimization in Sim(3) after a loop: spanning tree, strong
+// covisibility (≥ min_weight shared points) and loop edges, with relative measurements from the
+// poses before correction except for the new loop connections, whose measurements come from
+// `corrected` (Sim3 S_cw per keyframe). Keyframe `fixed_kf` stays put. Afterwards poses and
+// points (through their reference keyframe) are updated.
+struct LoopConnection {
+  int64_t a, b;  // keyframe ids linked by the new loop
+};
+void optimize_essential_graph(Map& map, int64_t fixed_kf,
+                              const std::map<int64_t, geometry::Sim3>& non_corrected,
+                              const std::map<int64_t, geometry::Sim3>& corrected,
+                              const std::vector<LoopConnection>& new_links, int min_weight = 100,
+                              int iterations = 20);
+
+}  // namespace valet::slam
