@@ -42,6 +42,11 @@ if(VALET_SANITIZE)
   add_link_options(-fsanitize=address,undefined)
 endif()
 
+if(VALET_FUZZ)
+  # Coverage instrumentation for every library the fuzz targets link.
+  add_compile_options(-fsanitize=fuzzer-no-link,address,undefined -fno-omit-frame-pointer)
+endif()
+
 # Where tests find the project's data and the read-only shared data beside the checkout.
 set(VALET_SOURCE_DIR ${CMAKE_CURRENT_SOURCE_DIR})
 get_filename_component(VALET_SHARED_DIR ${CMAKE_CURRENT_SOURCE_DIR}/../shared ABSOLUTE)
@@ -53,7 +58,7 @@ include(cmake/valet.cmake)
 include_directories(${CMAKE_CURRENT_SOURCE_DIR}/src)
 
 # Modules, dependencies pointing one way (see docs/architecture.md).
-foreach(module common geometry camera surround perception slam vehicle motion sim io mission)
+foreach(module common geometry camera calib surround perception slam vehicle motion sim io mission)
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/src/valet/${module}/CMakeLists.txt)
     add_subdirectory(src/valet/${module})
   endif()

@@ -1,0 +1,114 @@
+// Runs `valet` as a user would and checks exit codes and what it prints.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <array>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+#include <string>
+#include <sys/wait.h>
+
+namespace {
+
+struct RunResult {
+  int code;
+  std::string out;  // stdout
+  std::string err;  // stderr
+};
+
+RunResult run(const std::string& args) {
+  const auto dir = std::filesystem::temp_directory_path();
+  const std::string err_path = (dir / ("valet_cli_err_" + std::to_string(::getpid()))).string();
+  const std::string cmd = std::string(VALET_BINARY) + " " + args + " 2>" + err_path;
+  RunResult r{0, "", ""};
+  FILE* p = ::popen(cmd.c_str(), "r");
+  std::array<char, 4096> buf{};
+  std::size_t n;
+  while ((n = std::fread(buf.data(), 1, buf.size(), p)) > 0) r.out.append(buf.data(), n);
+  const int status = ::pclose(p);
+  r.code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  std::ifstream e(err_path);
+  std::stringstream ss;
+  ss << e.rdbuf();
+  r.err = ss.str();
+  std::filesystem::remove(err_path);
+  return r;
+}
+
+std::string rig(const std::string& name) { return std::string(VALET_SOURCE_DIR) + "/data/rigs/" + name; }
+
+std::string write_temp(const std::string& name, const std::string& text) {
+  const auto path = std::filesystem::temp_directory_path() / name;
+  std::ofstream(path) << text;
+  return path.string();
+}
+
+std::string slurp(const std::string& path) {
+  std::ifstream f(path);
+  std::stringstream ss;
+  ss << f.rdbuf();
+  return ss.str();
+}
+
+TEST(Cli, HelpListsSubcommands) {
+  const RunResult r = run("--help");
+  EXPECT_EQ(r.code, 0);
+  EXPECT_NE(r.out.find("rig"), std::string::npos);
+  const RunResult sub = run("rig check --help");
+  EXPECT_EQ(sub.code, 0);
+  EXPECT_NE(sub.out.find("--rig"), std::string::npos);
+}
+
+TEST(Cli, RigCheckPassesOnShippedRigs) {
+  for (const auto& name : {"rideon.yaml", "passenger.yaml"}) {
+    const RunResult r = run("rig check --step 8 --rig " + rig(name));
+    EXPECT_EQ(r.code, 0) << r.err;
+    EXPECT_NE(r.out.find("minimum turning radius"), std::string::npos);
+    EXPECT_NE(r.out.find("camera front"), std::string::npos);
+    EXPECT_NE(r.out.find("kannala_brandt"), std::string::npos);
+  }
+}
+
+TEST(Cli, BadRigFilesGetOneLineAndExitTwo) {
+  const std::string good = slurp(rig("rideon.yaml"));
+  ASSERT_FALSE(good.empty());
+  struct Case {
+    std::string name, text, field;
+  };
+  auto edit = [&](const std::string& from, const std::string& to) {
+    std::string s = good;
+    s.replace(s.find(from), from.size(), to);
+    return s;
+  };
+  const std::vector<Case> cases = {
+      {"missing", edit("  wheelbase: 0.80\n", ""), "vehicle.wheelbase"},
+      {"mistyped", edit("track: 0.62", "track: wide"), "vehicle.track"},
+      {"nan", edit("fx: 155.0, fy: 155.0", "fx: .nan, fy: 155.0"), "intrinsics.fx"},
+      {"negative_focal", edit("fx: 154.0", "fx: -154.0"), "cameras.rear.intrinsics.fx"},
+      {"truncated", good.substr(0, good.find("k2: 0.002, k3")), "YAML"},
+      {"unknown_model", edit("model: kannala_brandt", "model: fisheye9000"), "cameras.front.model"},
+      {"missing_camera", good.substr(0, good.find("  - name: right")), "cameras.right"},
+  };
+  for (const auto& c : cases) {
+    const std::string path = write_temp("valet_bad_" + c.name + ".yaml", c.text);
+    const RunResult r = run("rig check --rig " + path);
+    EXPECT_EQ(r.code, 2) << c.name << ": " << r.err;
+    EXPECT_NE(r.err.find(path), std::string::npos) << c.name << ": " << r.err;
+    EXPECT_NE(r.err.find(c.field), std::string::npos) << c.name << ": " << r.err;
+    EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << c.name << ": " << r.err;
+    std::filesystem::remove(path);
+  }
+  const RunResult missing = run("rig check --rig /nonexistent.yaml");
+  EXPECT_EQ(missing.code, 2);
+  EXPECT_NE(missing.err.find("/nonexistent.yaml"), std::string::npos);
+}
+
+TEST(Cli, UnknownLogLevelAndUsageErrorsExitTwo) {
+  EXPECT_EQ(run("--log-level loud rig check --rig " + rig("rideon.yaml")).code, 2);
+  EXPECT_EQ(run("rig check").code, 2);  // --rig is required
+  EXPECT_EQ(run("no-such-command").code, 2);
+}
+
+}  // namespace
