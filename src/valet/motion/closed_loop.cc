@@ -1,0 +1,334 @@
+#include "valet/motion/closed_loop.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <random>
+
+#include "valet/motion/kinematic_vehicle.h"
+#include "valet/motion/parking_routine.h"
+#include "valet/motion/route_follower.h"
+
+namespace valet::motion {
+namespace {
+
+constexpr double kPaperMarginFraction = 0.18 / 0.25;
+
+Path polyline_path(const std::vector<Eigen::Vector2d>& pts, Direction dir, double step) {
+  Path p;
+  PathSegment seg;
+  seg.direction = dir;
+  double s = 0;
+  for (size_t i = 0; i + 1 < pts.size(); ++i) {
+    const Eigen::Vector2d d = pts[i + 1] - pts[i];
+    const double len = d.norm();
+    if (len < 1e-9) continue;
+    const double th = std::atan2(d.y(), d.x()) + (dir == Direction::kReverse ? M_PI : 0.0);
+    const int n = std::max(1, static_cast<int>(std::ceil(len / step)));
+    for (int j = (seg.points.empty() ? 0 : 1); j <= n; ++j) {
+      const Eigen::Vector2d q = pts[i] + d * (static_cast<double>(j) / n);
+      seg.points.push_back({SE2(q.x(), q.y(), th), 0.0, s + len * j / n});
+    }
+    s += len;
+  }
+  p.segments.push_back(std::move(seg));
+  return p;
+}
+
+// Runs a controller until it reports done, the time limit passes, or forever is avoided.
+struct Runner {
+  const camera::VehicleGeometry& g;
+  const Backend& b;
+  double dt;
+  double t = 0;
+  int gear_changes = 0;
+  int last_dir = 0;
+
+  vehicle::VehicleState state() const { return b.vehicle->state(); }
+  void drive(const DriveCommand& c) {
+    b.vehicle->send(to_vehicle_command(c, t));
+    b.advance(dt);
+    t += dt;
+    const double v = b.vehicle->state().speed;
+    if (std::abs(v) > 1e-3) {
+      const int d = v > 0 ? 1 : -1;
+      if (last_dir != 0 && d != last_dir) ++gear_changes;
+      last_dir = d;
+    }
+  }
+  void settle() {
+    DriveCommand stop;
+    stop.brake = 1.0;
+    for (int i = 0; i < 500 && std::abs(state().speed) > 1e-4; ++i) drive(stop);
+  }
+};
+
+}  // namespace
+
+double required_margin(const camera::VehicleGeometry& g, const Bay& bay) {
+  return kPaperMarginFraction * bay_margin(g, bay_goal(g, bay, true), bay);
+}
+
+ParkResult park(const camera::VehicleGeometry& g, const Backend& backend, const Bay& bay,
+                const Obstacles& obstacles, const ParkOptions& opt) {
+  ParkResult res;
+  res.method = method_name(opt.method);
+  res.required_margin = required_margin(g, bay);
+  Runner run{g, backend, opt.dt};
+  const CollisionChecker exact(g, obstacles, 0.0);
+  res.min_clearance = exact.clearance(run.state().pose);
+  int tick = 0;
+  auto watch = [&]() {
+    const SE2 p = run.state().pose;
+    if (exact.collides(p)) res.collision = true;
+    if (++tick % 10 == 0) res.min_clearance = std::min(res.min_clearance, exact.clearance(p));
+  };
+  auto track = [&](const Path& path) {
+    PathTracker tr(g, path, opt.tracker);
+    while (!tr.done() && run.t < opt.time_limit) {
+      const auto s = run.state();
+      run.drive(tr.update(s.pose, s.speed, s.steering, opt.dt));
+      watch();
+    }
+    return tr.done();
+  };
+
+  bool ok = false;
+  if (opt.method == Method::kPlanner) {
+    const PlanResult plan = plan_parking(g, run.state().pose, bay, obstacles, opt.planner);
+    res.planned = plan.ok;
+    res.plan_method = plan.method;
+    if (!plan.ok) {
+      res.failure = "planning: " + plan.failure;
+    } else {
+      res.path_length = plan.path.length();
+      ok = track(plan.path);
+      if (!ok) res.failure = "tracking timed out";
+    }
+  } else {
+    // Drive along the row to where the routine starts, then hand over to the routine.
+    int side = 0;
+    const SE2 s0 = routine_start_pose(g, run.state().pose, bay, &side);
+    const double ahead = (s0.translation() - run.state().pose.translation()).norm();
+    res.planned = true;
+    ok = true;
+    if (ahead > 1e-3) {
+      Path approach;
+      PathSegment seg;
+      const int n = std::max(1, static_cast<int>(std::ceil(ahead / 0.02)));
+      for (int i = 0; i <= n; ++i) {
+        const double s = ahead * i / n;
+        seg.points.push_back({arc_step(run.state().pose, s, 0.0), 0.0, s});
+      }
+      approach.segments.push_back(seg);
+      ok = track(approach);
+    }
+    ParkingRoutine routine(g, side > 0 ? Side::kLeft : Side::kRight, 0.0, 0.0, [&] {
+      RoutineConfig rc;
+      rc.gap_threshold = 0.5 * (bay.depth() - g.length);
+      return rc;
+    }());
+    while (ok && !routine.done() && !routine.failed() && run.t < opt.time_limit) {
+      const auto s = run.state();
+      RoutineInputs in;
+      in.pose = s.pose;
+      in.speed = s.speed;
+      in.steering = s.steering;
+      // The side camera facing the bay sees its split lines; reference slope 0 (parallel).
+      const double slope = bay_line_slope(s.pose, bay);
+      if (side > 0) in.left_slope = slope; else in.right_slope = slope;
+      in.rear_gap = rear_gap(g, s.pose, bay);
+      run.drive(routine.update(in));
+      watch();
+    }
+    if (routine.failed()) res.failure = std::string("routine: ") + routine.failure();
+    ok = ok && routine.done();
+    if (!ok && res.failure.empty()) res.failure = "routine timed out";
+  }
+  run.settle();
+  watch();
+  const SE2 fin = run.state().pose;
+  const BayError e = bay_error(g, fin, bay);
+  res.lateral_error = e.lateral;
+  res.longitudinal_error = e.longitudinal;
+  res.heading_error = e.heading;
+  res.margin = bay_margin(g, fin, bay);
+  res.time = run.t;
+  res.gear_changes = run.gear_changes;
+  res.success = ok && !res.collision && res.margin >= res.required_margin &&
+                std::abs(res.heading_error) <= opt.max_heading_error;
+  if (ok && !res.success) {
+    res.failure = res.collision ? "collision"
+                  : res.margin < res.required_margin ? "not far enough inside the bay"
+                                                     : "heading error too large";
+  }
+  return res;
+}
+
+FollowResult follow_and_return(const camera::VehicleGeometry& g, const Backend& backend,
+                               const std::vector<Eigen::Vector2d>& lap,
+                               const FollowOptions& opt) {
+  FollowResult res;
+  Runner run{g, backend, opt.dt};
+  const SE2 start = run.state().pose;
+  const double spacing = opt.keyframe_spacing > 0 ? opt.keyframe_spacing : 0.4 * g.wheelbase;
+
+  // Lap: start → waypoints → start, tracked by pure pursuit; keyframes from the ground truth.
+  std::vector<Eigen::Vector2d> pts{start.translation()};
+  for (const auto& w : lap) pts.push_back(w);
+  pts.push_back(start.translation());
+  TrackerConfig tc;
+  tc.max_speed = opt.speed;
+  tc.lookahead_min = 1.0 * g.wheelbase;
+  PathTracker lap_tracker(g, polyline_path(pts, Direction::kForward, 0.02), tc);
+  std::vector<Keyframe> kfs{{0, Eigen::Vector3d(start.x(), start.y(), 0.0)}};
+  SE2 last_kf = start;
+  while (!lap_tracker.done() && run.t < opt.time_limit) {
+    const auto s = run.state();
+    run.drive(lap_tracker.update(s.pose, s.speed, s.steering, opt.dt));
+    const SE2 p = run.state().pose;
+    if ((p.translation() - last_kf.translation()).norm() >= spacing ||
+        std::abs(geometry::wrap_angle(p.theta() - last_kf.theta())) >= opt.keyframe_turn) {
+      kfs.push_back({static_cast<long>(kfs.size()), Eigen::Vector3d(p.x(), p.y(), 0.1)});
+      last_kf = p;
+    }
+  }
+  run.settle();
+  res.keyframes = static_cast<int>(kfs.size());
+
+  // After loop closure: follow keyframes 1..n, then back to keyframe 0, the start.
+  auto ground = project_keyframes(kfs, MapConvention::kZUp);
+  std::vector<Eigen::Vector2d> route(ground.begin() + 1, ground.end());
+  // Drop the lap's last keyframes that crowd the start, then end on the start itself.
+  while (!route.empty() && (route.back() - ground.front()).norm() < 0.5 * spacing) route.pop_back();
+  route.push_back(ground.front());
+  RouteFollowerConfig rc;
+  rc.speed = opt.speed;
+  // The loop goes on past the start: its first keyframes guide the final approach.
+  rc.stop_index = static_cast<int>(route.size()) - 1;
+  for (size_t i = 1; i < ground.size() && i < 6; ++i) route.push_back(ground[i]);
+  RouteFollower follower(route, g, rc);
+  res.route_radius = follower.unreachable_radius();
+  bool correcting = false;
+  const double t0 = run.t;
+  while (!follower.finished() && run.t - t0 < opt.time_limit) {
+    const auto s = run.state();
+    const FollowCommand fc = follower.update(s.pose);
+    const bool now = fc.mode == FollowCommand::Mode::kCorrecting;
+    if (now && !correcting) ++res.corrections;
+    correcting = now;
+    DriveCommand d;
+    d.steering = fc.steering;
+    d.speed = fc.speed;
+    d.direction = fc.direction;
+    d.brake = fc.mode == FollowCommand::Mode::kFinished ? 1.0 : 0.0;
+    run.drive(d);
+  }
+  run.settle();
+  res.finished = follower.finished();
+  const SE2 fin = run.state().pose;
+  res.distance_error = (fin.translation() - start.translation()).norm();
+  res.heading_error = geometry::wrap_angle(fin.theta() - start.theta());
+  res.time = run.t - t0;
+  return res;
+}
+
+ParkCase generate_case(const camera::VehicleGeometry& g, BayType type, std::uint64_t seed,
+                       double aisle_factor) {
+  std::mt19937_64 rng(seed);
+  std::uniform_real_distribution<double> u01(0.0, 1.0);
+  auto uni = [&](double a, double b) { return a + (b - a) * u01(rng); };
+  // Bays sized from the car: at the ride-on's scale a centred car has 25 cm each side (the
+  // paper's 18 cm rule then leaves 7 cm of play); a full-size car keeps the same proportions of
+  // its width.
+  const double s = g.width / 0.75;
+  const double slack = 0.25 * s;
+  ParkCase c;
+  c.bay.type = type;
+  c.bay.id = static_cast<int>(seed % 100000);
+  const double side = u01(rng) < 0.5 ? 1.0 : -1.0;  // bays on the left or the right of the aisle
+  double along = 0, depth = 0, aisle = 0, slant = 0;
+  switch (type) {
+    case BayType::kPerpendicular:
+      along = g.width + 2 * slack;
+      depth = g.length + 2 * slack;
+      aisle = 1.25 * g.length + uni(0.0, 0.5) * g.length;
+      break;
+    case BayType::kParallel:
+      along = g.length + uni(0.6, 1.0) * g.length;
+      depth = g.width + 2 * slack;
+      aisle = 1.2 * g.length;
+      break;
+    case BayType::kAngled:
+      slant = uni(45.0, 60.0) * M_PI / 180;      // split lines against the row
+      along = (g.width + 2 * slack) / std::sin(slant);
+      depth = g.length + 2 * slack + (g.width + 2 * slack) / std::tan(slant);
+      aisle = 1.0 * g.length + uni(0.0, 0.4) * g.length;
+      break;
+  }
+  const double base_aisle = aisle;  // the start's offset does not grow with a wider aisle
+  aisle *= aisle_factor;
+  // The row runs along +x on the line y = 0; bays extend to `side`.
+  const Eigen::Vector2d ex(1, 0);
+  const Eigen::Vector2d in = type == BayType::kAngled
+                                 ? Eigen::Vector2d(std::cos(slant), side * std::sin(slant))
+                                 : Eigen::Vector2d(0, side);
+  auto bay_at = [&](int k) {
+    Bay b;
+    b.type = type;
+    const Eigen::Vector2d e0 = ex * (k * along), e1 = ex * ((k + 1) * along);
+    const Eigen::Vector2d back = in * depth;
+    // Entrance corners, then the back corners going round.
+    b.corners = {e0, e1, e1 + back, e0 + back};
+    if (side < 0) b.corners = {e1, e0, e0 + back, e1 + back};
+    return b;
+  };
+  const Bay target = bay_at(0);
+  c.bay.corners = target.corners;
+  // Neighbours: a car in each with probability 0.6, a little off centre.
+  for (int k = -3; k <= 3; ++k) {
+    if (k == 0 || u01(rng) > 0.6) continue;
+    const Bay nb = bay_at(k);
+    const SE2 pose = bay_goal(g, nb, u01(rng) < 0.5);
+    const double cx = 0.5 * (g.wheelbase + g.front_overhang - g.rear_overhang);
+    const Eigen::Vector2d ctr = pose * Eigen::Vector2d(cx, 0) +
+                                Eigen::Vector2d(uni(-0.3, 0.3), uni(-0.3, 0.3)) * slack;
+    c.obstacles.add_box(ctr, pose.theta() + uni(-0.03, 0.03), g.length, g.width);
+  }
+  // The far side of the aisle: a wall (or a row of parked cars' fronts).
+  const double far = -side * aisle;
+  c.obstacles.segments.push_back({Eigen::Vector2d(-12 * along, far), Eigen::Vector2d(12 * along, far)});
+  // Start in the aisle, heading along the row toward the bay, short of it.
+  const double y0 = -side * uni(0.35, 0.6) * base_aisle;
+  const double x0 = -uni(1.5, 3.0) * g.length - (type == BayType::kParallel ? along : 0.0);
+  c.start = SE2(x0, y0, uni(-4.0, 4.0) * M_PI / 180);
+  return c;
+}
+
+EvalSummary evaluate_parking(const camera::VehicleGeometry& g, BayType type, int count,
+                             std::uint64_t seed, const ParkOptions& opt, double aisle_factor) {
+  EvalSummary sum;
+  sum.min_margin = std::numeric_limits<double>::infinity();
+  for (int i = 0; i < count; ++i) {
+    const std::uint64_t case_seed = seed * 1000003ULL + static_cast<std::uint64_t>(i);
+    const ParkCase pc = generate_case(g, type, case_seed, aisle_factor);
+    KinematicVehicle car(g, pc.start);
+    Backend b{&car, [&car](double dt) { car.step(dt); }};
+    const ParkResult r = park(g, b, pc.bay, pc.obstacles, opt);
+    ++sum.runs;
+    if (r.success) ++sum.successes;
+    if (r.collision) ++sum.collisions;
+    if (r.planned) ++sum.planned;
+    if (r.plan_method == "hybrid_astar") ++sum.hybrid;
+    sum.max_heading_error = std::max(sum.max_heading_error, std::abs(r.heading_error));
+    sum.mean_heading_error += std::abs(r.heading_error) / count;
+    sum.mean_margin += r.margin / count;
+    sum.min_margin = std::min(sum.min_margin, r.margin);
+    sum.mean_time += r.time / count;
+    sum.mean_gear_changes += static_cast<double>(r.gear_changes) / count;
+    if (!r.success) sum.failures.push_back(std::to_string(case_seed) + ": " + r.failure);
+  }
+  return sum;
+}
+
+}  // namespace valet::motion

@@ -1,0 +1,329 @@
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+#include "valet/camera/rig.h"
+#include "valet/motion/arrow_driver.h"
+#include "valet/motion/closed_loop.h"
+#include "valet/motion/collision.h"
+#include "valet/motion/kinematic_vehicle.h"
+#include "valet/motion/parking_routine.h"
+#include "valet/motion/planner.h"
+#include "valet/motion/route_follower.h"
+#include "valet/motion/tracker.h"
+
+namespace valet::motion {
+namespace {
+
+camera::VehicleGeometry rideon() {
+  camera::VehicleGeometry g;
+  g.length = 1.2;
+  g.width = 0.75;
+  g.wheelbase = 0.8;
+  g.track = 0.62;
+  g.front_overhang = 0.22;
+  g.rear_overhang = 0.18;
+  g.max_steer = 25 * M_PI / 180;
+  return g;
+}
+
+// ---- route following -------------------------------------------------------------------------
+
+TEST(RouteFollowing, ProjectionSortsByIdAndDropsHeight) {
+  std::vector<Keyframe> k{{2, {1, -5, 3}}, {0, {0, 7, 0}}, {1, {2, 0, 1}}};
+  const auto cam = project_keyframes(k, MapConvention::kCameraYDown);
+  ASSERT_EQ(cam.size(), 3u);
+  EXPECT_EQ(cam[0], Eigen::Vector2d(0, 0));    // id 0, its height 7 ignored
+  EXPECT_EQ(cam[1], Eigen::Vector2d(1, -2));   // z forward, -x left
+  EXPECT_EQ(cam[2], Eigen::Vector2d(3, -1));
+  const auto up = project_keyframes(k, MapConvention::kZUp);
+  EXPECT_EQ(up[2], Eigen::Vector2d(1, -5));
+}
+
+TEST(RouteFollowing, TurningRadiusIsTheSmallestCircle) {
+  std::vector<Eigen::Vector2d> pts;
+  for (int i = 0; i < 6; ++i) pts.emplace_back(i * 0.5, 0.0);  // straight: no circle
+  for (int i = 1; i <= 6; ++i) {
+    const double a = i * 0.2;
+    pts.emplace_back(2.5 + 2.0 * std::sin(a), 2.0 - 2.0 * std::cos(a));  // radius 2
+  }
+  EXPECT_NEAR(route_turning_radius(pts), 2.0, 1e-9);
+  EXPECT_GT(mean_spacing(pts), 0.39);
+  EXPECT_TRUE(std::isinf(route_turning_radius({{0, 0}, {1, 0}, {2, 0}})));
+}
+
+TEST(RouteFollowing, UnreachableAreaIsTheTwoTouchingCircles) {
+  EXPECT_TRUE(in_unreachable_area({0.1, 0.5}, 1.0));
+  // Within the arrival tolerance of a reachable point it does not count.
+  EXPECT_TRUE(in_unreachable_area({0.3, 0.06}, 1.7));
+  EXPECT_FALSE(in_unreachable_area({0.3, 0.06}, 1.7, 0.3));
+  EXPECT_TRUE(in_unreachable_area({0.3, 0.9}, 1.7, 0.3));
+  EXPECT_TRUE(in_unreachable_area({0.1, -0.5}, 1.0));
+  EXPECT_FALSE(in_unreachable_area({2.0, 0.0}, 1.0));   // straight ahead
+  EXPECT_FALSE(in_unreachable_area({0.5, 2.5}, 1.0));   // beyond the circle
+}
+
+TEST(RouteFollowing, PassedAndReachedKeyframesAreSkipped) {
+  const auto g = rideon();
+  std::vector<Eigen::Vector2d> pts;
+  for (int i = 0; i < 10; ++i) pts.emplace_back(i * 0.4, 0.0);
+  RouteFollower f(pts, g);
+  EXPECT_NEAR(f.arrival_radius(), 0.4, 1e-12);
+  // Standing at x = 1.3: keyframes 0..3 are behind (passed), 4 is at 0.3 m < 0.4 (reached).
+  const FollowCommand c = f.update(SE2(1.3, 0, 0));
+  EXPECT_EQ(c.target, 5);
+  EXPECT_EQ(c.mode, FollowCommand::Mode::kDriving);
+  EXPECT_EQ(c.direction, Direction::kForward);
+  EXPECT_NEAR(c.steering, 0.0, 1e-9);
+}
+
+TEST(RouteFollowing, KeyframeInUnreachableAreaOnTheLeftReversesToTheRight) {
+  const auto g = rideon();
+  // Keyframes 1 m apart, the second sharply to the left of the vehicle.
+  std::vector<Eigen::Vector2d> pts{{0, 0}, {0.5, 1.3}};
+  for (int i = 1; i <= 8; ++i) pts.emplace_back(0.5, 1.3 + 0.3 * i);
+  RouteFollower f(pts, g);
+  const double r = f.unreachable_radius();
+  EXPECT_GE(r, g.min_turning_radius());
+  FollowCommand c = f.update(SE2(0.0, 0.0, 0.0));  // keyframe 0 reached at once
+  EXPECT_EQ(c.target, 1);
+  EXPECT_EQ(c.mode, FollowCommand::Mode::kCorrecting);
+  EXPECT_EQ(c.direction, Direction::kReverse);
+  EXPECT_LT(c.steering, 0.0);  // wheels to the right
+  // Mirrored: to the right → wheels left.
+  std::vector<Eigen::Vector2d> mirrored;
+  for (const auto& p : pts) mirrored.emplace_back(p.x(), -p.y());
+  RouteFollower m(mirrored, g);
+  c = m.update(SE2(0.0, 0.0, 0.0));
+  EXPECT_EQ(c.mode, FollowCommand::Mode::kCorrecting);
+  EXPECT_GT(c.steering, 0.0);
+  // Reversing like this swings the nose toward the keyframe until it leaves the area.
+  KinematicVehicle car(g, SE2(0, 0, 0));
+  RouteFollower f2(pts, g);
+  int reversing = 0;
+  for (int i = 0; i < 3000 && !f2.finished(); ++i) {
+    c = f2.update(car.pose());
+    if (c.mode == FollowCommand::Mode::kCorrecting) ++reversing;
+    DriveCommand d{c.steering, c.speed, c.direction,
+                   c.mode == FollowCommand::Mode::kFinished ? 1.0 : 0.0};
+    car.send(to_vehicle_command(d, 0));
+    car.step(0.02);
+  }
+  EXPECT_GT(reversing, 0);
+  EXPECT_TRUE(f2.finished());
+  EXPECT_LT((car.pose().translation() - pts.back()).norm(), 0.1);
+}
+
+TEST(RouteFollowing, FollowAndReturnAtPaperScale) {
+  const auto g = rideon();
+  KinematicVehicle car(g, SE2(0, 0, 0));
+  Backend b{&car, [&car](double dt) { car.step(dt); }};
+  // A lap with a long straight into the start, as a driver would close a loop.
+  const std::vector<Eigen::Vector2d> lap{{4, 0},  {7, 0.5},  {8, 2.5},  {7, 4.5},  {4, 5},
+                                         {-4, 5}, {-7, 4.5}, {-8, 2.5}, {-7, 0.5}, {-5, 0}};
+  const FollowResult r = follow_and_return(g, b, lap, {});
+  EXPECT_TRUE(r.finished);
+  EXPECT_GT(r.keyframes, 20);
+  EXPECT_LT(r.distance_error, 0.03);
+  EXPECT_LT(std::abs(r.heading_error), 2.0 * M_PI / 180);
+}
+
+// ---- before loop closure -----------------------------------------------------------------------
+
+TEST(ArrowDriver, TurnsNinetyDegreesAndIgnoresArrowsWhileTurning) {
+  const auto g = rideon();
+  ArrowDriver d(g);
+  KinematicVehicle car(g, SE2(0, 0, 0.05));
+  auto step = [&](ArrowCommand a) {
+    const auto o = d.update(car.pose().theta(), a);
+    car.send(to_vehicle_command({o.steering, o.speed, Direction::kForward, 0.0}, 0));
+    car.step(0.02);
+    return o;
+  };
+  auto o = step(ArrowCommand::kNone);
+  EXPECT_TRUE(o.arrows_enabled);
+  EXPECT_EQ(o.steering, 0.0);  // holds the first heading
+  ArrowDriver hold(g);
+  hold.update(0.0, ArrowCommand::kNone);
+  EXPECT_LT(hold.update(0.1, ArrowCommand::kNone).steering, 0.0);  // drifted left: steer right
+  o = step(ArrowCommand::kLeft);
+  EXPECT_EQ(d.state(), ArrowDriver::State::kTurningLeft);
+  EXPECT_FALSE(o.arrows_enabled);
+  EXPECT_GT(o.steering, 0.0);
+  for (int i = 0; i < 5; ++i) step(ArrowCommand::kRight);  // ignored mid-turn
+  EXPECT_EQ(d.state(), ArrowDriver::State::kTurningLeft);
+  for (int i = 0; i < 2000 && d.state() != ArrowDriver::State::kStraight; ++i) {
+    step(ArrowCommand::kNone);
+  }
+  EXPECT_EQ(d.turns(), 1);
+  for (int i = 0; i < 300; ++i) o = step(ArrowCommand::kNone);
+  EXPECT_TRUE(o.arrows_enabled);
+  EXPECT_NEAR(geometry::wrap_angle(car.pose().theta() - (0.05 + M_PI / 2)), 0.0, 0.02);
+}
+
+// ---- the paper's routine ------------------------------------------------------------------------
+
+TEST(ParkingRoutine, ForwardDistanceComesFromTheGeometry) {
+  const auto g = rideon();
+  const RoutineGeometry r = routine_geometry(g);
+  EXPECT_NEAR(r.turn_radius, 0.8 / std::tan(25 * M_PI / 180), 1e-12);
+  EXPECT_NEAR(r.forward_distance, 1.80, 0.01);  // the paper's "approximately 1.8 m"
+  camera::VehicleGeometry big = g;
+  big.wheelbase = 2.8;
+  big.max_steer = 35 * M_PI / 180;
+  EXPECT_NEAR(routine_geometry(big).forward_distance, M_PI / 3 * 2.8 / std::tan(big.max_steer),
+              1e-12);
+}
+
+TEST(ParkingRoutine, StepsInOrderIntoBaysOnEitherSide) {
+  const auto g = rideon();
+  for (std::uint64_t seed : {1000003ULL, 1000005ULL}) {  // one left, one right bay
+    ParkCase pc = generate_case(g, BayType::kPerpendicular, seed, 2.5);
+    KinematicVehicle car(g, pc.start);
+    Backend b{&car, [&car](double dt) { car.step(dt); }};
+    ParkOptions o;
+    o.method = Method::kPaper;
+    o.max_heading_error = 3 * M_PI / 180;
+    const ParkResult r = park(g, b, pc.bay, pc.obstacles, o);
+    EXPECT_FALSE(r.collision) << seed;
+    EXPECT_GT(r.margin, 0.0) << seed;
+    EXPECT_LT(std::abs(r.heading_error), 3 * M_PI / 180) << seed;
+    EXPECT_EQ(r.gear_changes, 1) << seed;  // forward arc, then reverse
+  }
+}
+
+TEST(ParkingRoutine, StraightensOnSlopeMatchAndStopsOnGap) {
+  const auto g = rideon();
+  ParkingRoutine r(g, Side::kLeft, 0.0, 0.0);
+  RoutineInputs in;
+  in.steering = -r.geometry().turn_radius;  // nonsense until the wheels are there
+  DriveCommand c = r.update(in);
+  EXPECT_EQ(r.step(), ParkingRoutine::Step::kSteerAway);
+  EXPECT_LT(c.steering, 0.0);  // away from a bay on the left
+  in.steering = -g.max_steer;
+  c = r.update(in);
+  EXPECT_EQ(r.step(), ParkingRoutine::Step::kForward);
+  in.pose = SE2(5, -5, -1.2);  // far past the destination
+  r.update(in);
+  EXPECT_EQ(r.step(), ParkingRoutine::Step::kReverseTurn);
+  in.steering = g.max_steer;
+  in.left_slope = 0.2;
+  c = r.update(in);  // settles: wheels at the bay side
+  c = r.update(in);
+  EXPECT_EQ(c.direction, Direction::kReverse);
+  EXPECT_GT(c.steering, 0.0);
+  in.left_slope = -0.01;  // crossed the recorded slope between frames
+  c = r.update(in);
+  EXPECT_EQ(r.step(), ParkingRoutine::Step::kReverseStraight);
+  EXPECT_EQ(c.steering, 0.0);
+  in.rear_gap = 0.5;
+  r.update(in);
+  EXPECT_EQ(r.step(), ParkingRoutine::Step::kReverseStraight);
+  in.rear_gap = 0.05;
+  c = r.update(in);
+  EXPECT_TRUE(r.done());
+  EXPECT_EQ(c.brake, 1.0);
+}
+
+// ---- collision, planner, tracker -----------------------------------------------------------------
+
+TEST(Collision, FootprintAgainstBoxesAndSegments) {
+  const auto g = rideon();
+  Obstacles o;
+  o.add_box({3, 0}, 0.3, 1, 1);
+  o.segments.push_back({Eigen::Vector2d(-1, 1), Eigen::Vector2d(1, 1)});
+  CollisionChecker c(g, o, 0.0);
+  EXPECT_FALSE(c.collides(SE2(0, 0, 0)));
+  EXPECT_TRUE(c.collides(SE2(1.8, 0, 0)));      // nose in the box
+  EXPECT_TRUE(c.collides(SE2(0, 0.7, 0)));      // left side over the segment
+  EXPECT_NEAR(c.clearance(SE2(0, 0, 0)), 1.0 - 0.375, 1e-9);
+  Bay bay;
+  bay.corners = {Eigen::Vector2d(0, 0), Eigen::Vector2d(1.25, 0), Eigen::Vector2d(1.25, 1.7),
+                 Eigen::Vector2d(0, 1.7)};
+  const SE2 goal = bay_goal(g, bay, true);
+  EXPECT_NEAR(goal.theta(), -M_PI / 2, 1e-12);
+  EXPECT_NEAR(bay_margin(g, goal, bay), 0.25, 1e-9);
+  EXPECT_NEAR(required_margin(g, bay), 0.18, 1e-9);  // the paper's rule at paper scale
+}
+
+TEST(Planner, HybridAStarTurnsAroundInANarrowCorridor) {
+  const auto g = rideon();
+  Obstacles o;  // 2 m wide: no single Reeds-Shepp curve turns the car round
+  o.segments.push_back({Eigen::Vector2d(-10, 1.0), Eigen::Vector2d(10, 1.0)});
+  o.segments.push_back({Eigen::Vector2d(-10, -1.0), Eigen::Vector2d(10, -1.0)});
+  CollisionChecker ck(g, o, 0.02);
+  const PlanResult r = plan_to_pose(g, SE2(0, 0, 0), SE2(0.3, 0, M_PI), ck, {});
+  ASSERT_TRUE(r.ok) << r.failure;
+  EXPECT_EQ(r.method, "hybrid_astar");
+  EXPECT_GE(r.path.gear_changes(), 2);
+  EXPECT_FALSE(ck.collides(r.path, 0.02));
+  EXPECT_NEAR((r.path.end().translation() - Eigen::Vector2d(0.3, 0)).norm(), 0.0, 1e-6);
+  EXPECT_NEAR(geometry::wrap_angle(r.path.end().theta() - M_PI), 0.0, 1e-6);
+}
+
+TEST(Planner, FreeCurveWhenOneExistsElseHybridAStar) {
+  const auto g = rideon();
+  Bay bay;
+  bay.corners = {Eigen::Vector2d(0, 0), Eigen::Vector2d(1.25, 0), Eigen::Vector2d(1.25, 1.7),
+                 Eigen::Vector2d(0, 1.7)};
+  Obstacles open;
+  PlannerConfig reverse_only;
+  reverse_only.allow_forward_in = false;
+  PlanResult r = plan_parking(g, SE2(-3, -1, 0), bay, open, reverse_only);
+  ASSERT_TRUE(r.ok) << r.failure;
+  EXPECT_EQ(r.method, "reeds_shepp");
+  EXPECT_TRUE(r.reversed_in);
+  EXPECT_NEAR((r.path.end().translation() - bay_goal(g, bay, true).translation()).norm(), 0.0,
+              1e-6);
+  // The last stretch is the straight into the bay, reversing.
+  EXPECT_EQ(r.path.segments.back().direction, Direction::kReverse);
+  EXPECT_NEAR(r.path.segments.back().points.back().kappa, 0.0, 1e-12);
+}
+
+TEST(Tracker, StopsOnTheEndOfAReversePath) {
+  const auto g = rideon();
+  Bay bay;
+  bay.corners = {Eigen::Vector2d(0, 0), Eigen::Vector2d(1.25, 0), Eigen::Vector2d(1.25, 1.7),
+                 Eigen::Vector2d(0, 1.7)};
+  const PlanResult r = plan_parking(g, SE2(-2.5, -1.2, 0.05), bay, {});
+  ASSERT_TRUE(r.ok);
+  for (TrackingLaw law : {TrackingLaw::kRearWheelFeedback, TrackingLaw::kPurePursuit}) {
+    KinematicVehicle car(g, SE2(-2.5, -1.2, 0.05));
+    TrackerConfig tc;
+    tc.law = law;
+    tc.max_steer_rate = 1.5;
+    PathTracker t(g, r.path, tc);
+    for (int i = 0; i < 5000 && !t.done(); ++i) {
+      car.send(to_vehicle_command(t.update(car.pose(), car.speed(), car.steering(), 0.02), 0));
+      car.step(0.02);
+    }
+    ASSERT_TRUE(t.done());
+    EXPECT_LT((car.pose().translation() - r.goal.translation()).norm(), 0.05);
+    EXPECT_LT(std::abs(geometry::wrap_angle(car.pose().theta() - r.goal.theta())),
+              2.0 * M_PI / 180);
+  }
+}
+
+TEST(Evaluation, PlannerParksEveryBayTypeOnASmallSample) {
+  const auto g = rideon();
+  for (BayType t : {BayType::kPerpendicular, BayType::kParallel, BayType::kAngled}) {
+    const EvalSummary s = evaluate_parking(g, t, 8, 42, {});
+    EXPECT_EQ(s.successes, s.runs) << bay_type_name(t) << ": "
+                                   << (s.failures.empty() ? "" : s.failures[0]);
+    EXPECT_EQ(s.collisions, 0);
+    EXPECT_LE(s.max_heading_error, 1.5 * M_PI / 180);
+  }
+}
+
+TEST(Chooser, PaperRoutineOnlyWhereItFits) {
+  const auto g = rideon();
+  const ParkCase wide = generate_case(g, BayType::kPerpendicular, 1000003ULL, 2.5);
+  EXPECT_EQ(choose_method(g, wide.start, wide.bay, wide.obstacles), Method::kPaper);
+  const ParkCase narrow = generate_case(g, BayType::kPerpendicular, 1000003ULL, 1.0);
+  EXPECT_EQ(choose_method(g, narrow.start, narrow.bay, narrow.obstacles), Method::kPlanner);
+  const ParkCase par = generate_case(g, BayType::kParallel, 1000003ULL, 2.5);
+  EXPECT_EQ(choose_method(g, par.start, par.bay, par.obstacles), Method::kPlanner);
+}
+
+}  // namespace
+}  // namespace valet::motion

@@ -1,0 +1,55 @@
+#include "valet/motion/path.h"
+
+#include <cmath>
+
+namespace valet::motion {
+
+SE2 arc_step(const SE2& pose, double ds, double kappa) {
+  const double th = pose.theta();
+  const double dth = ds * kappa;
+  double dx, dy;
+  if (std::abs(dth) < 1e-9) {
+    // Second-order expansion avoids the 0/0 of the exact form for straight steps.
+    dx = ds * (std::cos(th) - 0.5 * dth * std::sin(th));
+    dy = ds * (std::sin(th) + 0.5 * dth * std::cos(th));
+  } else {
+    dx = (std::sin(th + dth) - std::sin(th)) / kappa;
+    dy = (std::cos(th) - std::cos(th + dth)) / kappa;
+  }
+  return {pose.x() + dx, pose.y() + dy, th + dth};
+}
+
+double Path::length() const {
+  double l = 0.0;
+  for (const auto& s : segments) l += s.length();
+  return l;
+}
+
+int Path::gear_changes() const {
+  int n = 0;
+  for (size_t i = 1; i < segments.size(); ++i) {
+    if (segments[i].direction != segments[i - 1].direction) ++n;
+  }
+  return n;
+}
+
+Path normalize(const Path& path) {
+  Path out;
+  for (const auto& seg : path.segments) {
+    if (seg.points.size() < 2 || seg.length() < 1e-9) continue;
+    if (!out.segments.empty() && out.segments.back().direction == seg.direction) {
+      auto& pts = out.segments.back().points;
+      const double s0 = pts.back().s;
+      for (size_t i = 1; i < seg.points.size(); ++i) {
+        PathPoint p = seg.points[i];
+        p.s += s0;
+        pts.push_back(p);
+      }
+    } else {
+      out.segments.push_back(seg);
+    }
+  }
+  return out;
+}
+
+}  // namespace valet::motion

@@ -1,0 +1,174 @@
+#include "valet/motion/planner.h"
+
+#include <cmath>
+#include <limits>
+
+#include "valet/motion/parking_routine.h"
+#include "valet/motion/reeds_shepp.h"
+
+namespace valet::motion {
+namespace {
+
+double plan_cost(const Path& p, double gear_change_cost) {
+  return p.length() + gear_change_cost * p.gear_changes();
+}
+
+Path straight(const SE2& from, double length, Direction dir, double step) {
+  Path p;
+  PathSegment seg;
+  seg.direction = dir;
+  const int n = std::max(1, static_cast<int>(std::ceil(length / step)));
+  for (int i = 0; i <= n; ++i) {
+    const double s = length * i / n;
+    seg.points.push_back({arc_step(from, sign(dir) * s, 0.0), 0.0, s});
+  }
+  p.segments.push_back(std::move(seg));
+  return p;
+}
+
+}  // namespace
+
+std::string method_name(Method m) { return m == Method::kPaper ? "paper" : "planner"; }
+
+PlanResult plan_to_pose(const camera::VehicleGeometry& g, const SE2& start, const SE2& goal,
+                        const CollisionChecker& checker, const PlannerConfig& cfg,
+                        double approach, Direction final_direction) {
+  PlanResult res;
+  res.goal = goal;
+  const double step = cfg.sample_step > 0 ? cfg.sample_step : 0.04 * g.wheelbase;
+  const double gcc = cfg.gear_change_cost > 0 ? cfg.gear_change_cost : g.length;
+  const double radius = cfg.radius_factor * g.min_turning_radius();
+  // The straight ends at the goal; plan to where it begins.
+  const SE2 pre = approach > 0 ? arc_step(goal, -sign(final_direction) * approach, 0.0) : goal;
+  Path tail;
+  if (approach > 0) {
+    tail = straight(pre, approach, final_direction, step);
+    if (checker.collides(tail, step)) {
+      res.failure = "the final straight into the bay is blocked";
+      return res;
+    }
+  }
+  auto join = [&](Path head) {
+    for (const auto& s : tail.segments) head.segments.push_back(s);
+    return normalize(head);
+  };
+  if (checker.collides(start)) {
+    res.failure = "the start pose collides";
+    return res;
+  }
+  // Every word, cheapest first: the first free one is the best single curve.
+  for (const auto& w : reeds_shepp_candidates(start, pre, radius, gcc)) {
+    Path head = sample_word(start, w, radius, step);
+    if (checker.collides(head, step)) continue;
+    res.path = join(head);
+    res.ok = true;
+    res.method = "reeds_shepp";
+    return res;
+  }
+  if (!cfg.use_search) {
+    res.failure = "no Reeds-Shepp curve is free";
+    return res;
+  }
+  HybridAStarConfig sc = cfg.search;
+  if (sc.gear_change_cost <= 0) sc.gear_change_cost = gcc;
+  const SearchResult sr = hybrid_astar(start, pre, g, checker, radius, step, sc);
+  res.expansions = sr.expansions;
+  if (!sr.ok) {
+    res.failure = "Hybrid A* found no path";
+    return res;
+  }
+  res.path = join(sr.path);
+  res.ok = true;
+  res.method = "hybrid_astar";
+  return res;
+}
+
+PlanResult plan_parking(const camera::VehicleGeometry& g, const SE2& start, const Bay& bay,
+                        const Obstacles& obstacles, const PlannerConfig& cfg) {
+  const double margin = cfg.safety_margin < 0 ? 0.0
+                        : cfg.safety_margin > 0 ? cfg.safety_margin
+                                                : 0.02 * g.length;
+  const CollisionChecker checker(g, obstacles, margin);
+  const double gcc = cfg.gear_change_cost > 0 ? cfg.gear_change_cost : g.length;
+  double approach = cfg.approach < 0 ? 0.4 * g.length : cfg.approach;
+  if (bay.type == BayType::kParallel) approach = 0.0;  // no room to straighten in a parallel bay
+  PlanResult best;
+  best.failure = "no orientation allowed";
+  double best_cost = std::numeric_limits<double>::infinity();
+  // Reversing in first: on equal cost it wins (the paper's way, and the usual one).
+  for (bool reversed : {true, false}) {
+    if (reversed ? !cfg.allow_reverse_in : !cfg.allow_forward_in) continue;
+    const SE2 goal = bay_goal(g, bay, reversed);
+    const Direction fin = (bay.type == BayType::kParallel || reversed) ? Direction::kReverse
+                                                                        : Direction::kForward;
+    PlanResult r = plan_to_pose(g, start, goal, checker, cfg, approach, fin);
+    if (!r.ok) {
+      if (!best.ok) best.failure = r.failure;
+      continue;
+    }
+    r.reversed_in = reversed;
+    const double c = plan_cost(r.path, gcc);
+    if (c < best_cost) {
+      best_cost = c;
+      best = r;
+    }
+  }
+  return best;
+}
+
+SE2 routine_start_pose(const camera::VehicleGeometry& g, const SE2& now, const Bay& bay,
+                       int* side) {
+  const RoutineGeometry rg = routine_geometry(g);
+  const Eigen::Vector2d h(std::cos(now.theta()), std::sin(now.theta()));
+  const Eigen::Vector2d rel = bay.center() - now.translation();
+  *side = (h.x() * rel.y() - h.y() * rel.x()) > 0 ? 1 : -1;
+  const double ahead = rel.dot(h) - rg.start_offset;
+  return arc_step(now, ahead, 0.0);
+}
+
+Path routine_nominal_path(const camera::VehicleGeometry& g, const SE2& s0, int side,
+                          double rear_travel) {
+  const RoutineGeometry rg = routine_geometry(g);
+  const double step = 0.04 * g.wheelbase;
+  Path p;
+  auto arc = [&](const SE2& from, double len, Direction dir, double kappa) {
+    PathSegment seg;
+    seg.direction = dir;
+    const int n = std::max(1, static_cast<int>(std::ceil(len / step)));
+    for (int i = 0; i <= n; ++i) {
+      const double s = len * i / n;
+      seg.points.push_back({arc_step(from, sign(dir) * s, kappa), kappa, s});
+    }
+    p.segments.push_back(seg);
+    return seg.points.back().pose;
+  };
+  const SE2 a = arc(s0, rg.forward_distance, Direction::kForward, -side / rg.turn_radius);
+  const SE2 b = arc(a, M_PI / 6 * rg.turn_radius, Direction::kReverse, side / rg.turn_radius);
+  arc(b, rear_travel, Direction::kReverse, 0.0);
+  return normalize(p);
+}
+
+Method choose_method(const camera::VehicleGeometry& g, const SE2& start, const Bay& bay,
+                     const Obstacles& obstacles, const ChooserConfig& cfg) {
+  if (bay.type != BayType::kPerpendicular) return Method::kPlanner;
+  // Driving along the row: the heading is square to the bay's axis.
+  const Eigen::Vector2d h(std::cos(start.theta()), std::sin(start.theta()));
+  if (std::abs(h.dot(bay.axis())) > std::sin(cfg.max_heading_error)) return Method::kPlanner;
+  int side = 0;
+  const SE2 s0 = routine_start_pose(g, start, bay, &side);
+  if ((s0.translation() - start.translation()).dot(h) < 0) return Method::kPlanner;  // too late
+  // The routine ends square to the aisle on its starting line; it then reverses straight in.
+  const SE2 goal = bay_goal(g, bay, true);
+  const Path nominal = routine_nominal_path(g, s0, side, 0.0);
+  const SE2 end = nominal.end();
+  const double rear = (end.translation() - goal.translation()).norm();
+  const Path full = routine_nominal_path(g, s0, side, rear);
+  const CollisionChecker checker(g, obstacles, 0.0);
+  if (checker.collides(full, 0.04 * g.wheelbase)) return Method::kPlanner;
+  // And it must actually end in this bay, centred to within a quarter of the slack.
+  const double slack = bay_margin(g, goal, bay);
+  if (bay_margin(g, full.end(), bay) < 0.5 * slack) return Method::kPlanner;
+  return Method::kPaper;
+}
+
+}  // namespace valet::motion
