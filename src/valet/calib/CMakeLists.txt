@@ -6,3 +6,7 @@ valet_library(calib
 valet_test(calib_import_test
   SOURCES import_test.cc
   DEPS valet_calib)
+
+valet_test(calib_intrinsics_test
+  SOURCES intrinsics_test.cc
+  DEPS valet_calib)

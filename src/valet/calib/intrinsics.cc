@@ -239,11 +239,13 @@ struct KbResidual {
 };
 
 // ---- OCam ---------------------------------------------------------------------------------
-// Parameters: β0, β2, β3, β4 of w(ρ) = -f(ρ) in powers of ρ/ρs, then cx, cy, c, d, e. Bearing in
+// Parameters: β0, β2, β3, β4 of w(ρ) = -f(ρ) in powers of ρ/ρs, then cx, cy, c, s. Bearing in
 // Valet's frame ∝ (xs, ys, w(ρ)) with (xs, ys) = OCamCalib's sensor (y, x), so that
 // u - cx = xs + e ys,  v - cy = d xs + c ys   (models.h's A applied in (row, column) order).
+// To first order, d - e only rotates the sensor about the optical axis, which the board poses
+// absorb: it is not observable, so we fix that gauge with a symmetric shear d = e = s.
 
-constexpr int kOcamParams = 9;
+constexpr int kOcamParams = 8;
 
 template <typename T>
 T ocam_w(const T* q, const T& rho, double rho_scale) {
@@ -293,7 +295,7 @@ bool ocam_project(const T* q, const T* p, double rho_scale, T* uv) {
   const T dF = n * dw - p[2];
   const T rho = r0 - F / dF;
   const T xs = rho * p[0] / n, ys = rho * p[1] / n;
-  uv[0] = q[4] + xs + q[8] * ys;
+  uv[0] = q[4] + xs + q[7] * ys;
   uv[1] = q[5] + q[7] * xs + q[6] * ys;
   return true;
 }
@@ -381,6 +383,20 @@ std::optional<std::vector<Eigen::Vector2d>> detect_board(const cv::Mat& image, c
   if (!found || corners.size() != static_cast<std::size_t>(board.cols * board.rows)) {
     return std::nullopt;
   }
+  // The SB refinement is pulled towards the centre where fisheye distortion curves the squares
+  // (~0.1 px at the periphery, which biases the principal point); a gradient refinement in a
+  // window well inside the smallest square removes most of it.
+  double spacing = std::numeric_limits<double>::infinity();
+  for (int r = 0; r < board.rows; ++r) {
+    for (int c = 0; c < board.cols; ++c) {
+      const cv::Point2f& p = corners[r * board.cols + c];
+      if (c + 1 < board.cols) spacing = std::min(spacing, cv::norm(p - corners[r * board.cols + c + 1]));
+      if (r + 1 < board.rows) spacing = std::min(spacing, cv::norm(p - corners[(r + 1) * board.cols + c]));
+    }
+  }
+  const int half = std::clamp(static_cast<int>(0.35 * spacing), 2, 10);
+  cv::cornerSubPix(gray, corners, cv::Size(half, half), cv::Size(-1, -1),
+                   cv::TermCriteria(cv::TermCriteria::EPS + cv::TermCriteria::COUNT, 50, 1e-4));
   std::vector<Eigen::Vector2d> out;
   for (const auto& c : corners) out.emplace_back(c.x, c.y);
   return out;
@@ -443,7 +459,6 @@ CalibrationResult calibrate_intrinsics(const std::vector<BoardView>& views, cons
                              init.cx,
                              init.cy,
                              1.0,
-                             0.0,
                              0.0};
     ceres::Problem problem;
     for (std::size_t j = 0; j < views.size(); ++j) {
@@ -462,7 +477,7 @@ CalibrationResult calibrate_intrinsics(const std::vector<BoardView>& views, cons
     p.cy = q[5];
     p.c = q[6];
     p.d = q[7];
-    p.e = q[8];
+    p.e = q[7];
     if (!(p.poly[0] < 0) || std::abs(p.c - p.d * p.e) < 1e-6) {
       throw InputError("ocam calibration: degenerate result (check the views)");
     }
