@@ -1,0 +1,10 @@
+# Google Benchmark targets, one executable per module: add_executable(bench_<m> bench_<m>.cc),
+# link it with the module and benchmark::benchmark, and give it VALET_SOURCE_DIR for data.
+add_executable(bench_sim bench_sim.cc)
+target_link_libraries(bench_sim PRIVATE valet_sim benchmark::benchmark)
+target_compile_definitions(bench_sim PRIVATE VALET_SOURCE_DIR="${VALET_SOURCE_DIR}")
+
+add_executable(bench_surround bench_surround.cc)
+target_link_libraries(bench_surround PRIVATE valet_surround opencv_calib3d benchmark::benchmark)
+target_compile_options(bench_surround PRIVATE ${VALET_WARNINGS})
+target_compile_definitions(bench_surround PRIVATE VALET_SOURCE_DIR="${VALET_SOURCE_DIR}")

@@ -1,0 +1,192 @@
+#include "valet/sim/simulation.h"
+
+#include <fmt/format.h>
+
+#include <chrono>
+#include <cmath>
+#include <opencv2/imgproc.hpp>
+
+#include "valet/common/error.h"
+#include "valet/common/progress.h"
+#include "valet/io/recording.h"
+#include "valet/sim/floor.h"
+#include "valet/sim/renderer.h"
+#include "valet/sim/sim_vehicle.h"
+
+namespace valet::sim {
+namespace {
+
+geometry::SE3 to_se3(const geometry::SE2& p) {
+  return geometry::SE3(Eigen::Quaterniond(Eigen::AngleAxisd(p.theta(), Eigen::Vector3d::UnitZ())),
+                       Eigen::Vector3d(p.x(), p.y(), 0));
+}
+
+geometry::SE2 lerp(const geometry::SE2& a, const geometry::SE2& b, double k) {
+  const double dth = geometry::wrap_angle(b.theta() - a.theta());
+  return {a.x() + (b.x() - a.x()) * k, a.y() + (b.y() - a.y()) * k, a.theta() + dth * k};
+}
+
+}  // namespace
+
+DriveResult render_recording(const World& world, const camera::Rig& rig,
+                             const std::filesystem::path& out, const DriveOptions& options) {
+  const Scenario& s = world.scenario;
+  for (const auto& name : camera::required_cameras()) rig.camera(name);
+  RenderOptions ro;
+  ro.seed = options.seed;
+  ro.sensor_effects = options.sensor_effects;
+  Renderer renderer(world, rig, ro);
+  const geometry::SE2 start(s.start.x(), s.start.y(), s.start.z());
+  SimVehicle car(rig.vehicle, limits_for(rig.vehicle), start, world.obstacles());
+  if (car.collides(start)) {
+    throw InputError(s.name + ": start: the vehicle's footprint overlaps an object");
+  }
+  const double wb = rig.vehicle.wheelbase;
+  const double lookahead = s.route.lookahead > 0 ? s.route.lookahead : 1.5 * wb + 0.5 * s.car_size.y();
+  RouteFollower follower(s.route.waypoints, lookahead, s.route.speed);
+  const double dt = 1.0 / s.frame_rate;
+  const double goal = options.laps * follower.loop_length();
+  int total = options.frames;
+  if (total <= 0) {
+    total = static_cast<int>(std::ceil(goal / (0.8 * s.route.speed) / dt)) + 1;
+  }
+  io::RecordingWriter writer(out, rig);
+  writer.set_world(world.gt);
+  Progress progress("sim render", static_cast<size_t>(total));
+  DriveResult result;
+  std::vector<cv::Mat> images;
+  const int blur = s.effects.motion_blur;
+  geometry::SE2 prev = car.pose();
+  for (int i = 0; i < total; ++i) {
+    if (i > 0) {
+      prev = car.pose();
+      const auto cmd = follower.command(car.pose(), wb, car.limits().max_steer, car.time());
+      car.send(cmd);
+      car.step(dt);
+    } else {
+      car.send(follower.command(car.pose(), wb, car.limits().max_steer, 0.0));
+    }
+    if (car.state().fault) {
+      result.collided = true;
+      break;
+    }
+    const auto t0 = std::chrono::steady_clock::now();
+    if (blur > 1 && i > 0) {
+      const double span = std::min(1.0, s.effects.exposure_time / dt);
+      std::vector<geometry::SE2> poses;
+      for (int k = 0; k < blur; ++k) poses.push_back(lerp(prev, car.pose(), 1.0 - span * k / (blur - 1)));
+      renderer.render(poses, i, &images);
+    } else {
+      renderer.render(car.pose(), i, &images);
+    }
+    result.render_seconds +=
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    writer.add_frame(car.time(), images, to_se3(car.pose()));
+    progress.tick();
+    result.frames = i + 1;
+    if (options.frames <= 0 && follower.progress() >= goal) break;
+  }
+  progress.done();
+  writer.close();
+  result.distance = car.state().odometer;
+  return result;
+}
+
+cv::Mat draw_map(const World& world, double ppm) {
+  const Scenario& s = world.scenario;
+  const double m = 0.05 * std::max(s.extent[2] - s.extent[0], s.extent[3] - s.extent[1]);
+  const double x0 = s.extent[0] - m, y1 = s.extent[3] + m;
+  const double wm = s.extent[2] - s.extent[0] + 2 * m, hm = s.extent[3] - s.extent[1] + 2 * m;
+  if (ppm <= 0) ppm = 1400.0 / std::max(wm, hm);
+  const int W = static_cast<int>(wm * ppm), H = static_cast<int>(hm * ppm);
+  auto px = [&](const Eigen::Vector2d& p) {
+    return cv::Point(static_cast<int>(std::lround((p.x() - x0) * ppm * 8)),
+                     static_cast<int>(std::lround((y1 - p.y()) * ppm * 8)));
+  };
+  constexpr int kShift = 3;
+  // Floor from the baked texture (lit), at about the map's resolution.
+  FloorTexture floor(world);
+  cv::Mat img(H, W, CV_8UC3);
+  for (int v = 0; v < H; ++v) {
+    for (int u = 0; u < W; ++u) {
+      Eigen::Vector3f a;
+      float irr;
+      floor.sample(static_cast<float>(x0 + (u + 0.5) / ppm), static_cast<float>(y1 - (v + 0.5) / ppm),
+                   static_cast<float>(1.0 / ppm), &a, &irr);
+      const Eigen::Vector3f c = a * (irr * 0.8f);
+      auto g = [](float x) { return cv::saturate_cast<uchar>(255 * std::pow(std::min(1.0f, x), 1 / 2.2f)); };
+      img.at<cv::Vec3b>(v, u) = cv::Vec3b(g(c.z()), g(c.y()), g(c.x()));
+    }
+  }
+  auto bgr = [](const Eigen::Vector3f& lin) {
+    auto g = [](float x) { return 255 * std::pow(std::min(1.0f, x), 1 / 2.2f); };
+    return cv::Scalar(g(lin.z()), g(lin.y()), g(lin.x()));
+  };
+  for (const PaintPiece& p : world.pieces) {
+    std::vector<cv::Point> poly;
+    for (const auto& c : p.outline) poly.push_back(px(c));
+    cv::fillConvexPoly(img, poly, bgr(p.color * (1 - 0.5f * p.wear)), cv::LINE_AA, kShift);
+  }
+  for (const io::GtBay& b : world.gt.bays) {
+    std::vector<cv::Point> poly;
+    for (const auto& c : b.corners) poly.push_back(px(c));
+    if (b.occupied) {
+      cv::Mat overlay = img.clone();
+      cv::fillConvexPoly(overlay, poly, cv::Scalar(60, 60, 220), cv::LINE_AA, kShift);
+      cv::addWeighted(overlay, 0.25, img, 0.75, 0, img);
+    }
+    cv::polylines(img, poly, true, cv::Scalar(0, 200, 255), 1, cv::LINE_AA, kShift);
+    const Eigen::Vector2d c = (b.corners[0] + b.corners[1] + b.corners[2] + b.corners[3]) / 4;
+    cv::putText(img, std::to_string(b.id), px(c) / 8 - cv::Point(6, -4), cv::FONT_HERSHEY_SIMPLEX,
+                0.35, cv::Scalar(0, 200, 255), 1, cv::LINE_AA);
+  }
+  for (const Box& b : world.boxes) {
+    const Eigen::Vector2d u(b.c, b.s), n(-b.s, b.c);
+    std::vector<cv::Point> poly;
+    for (int i = 0; i < 4; ++i) {
+      poly.push_back(px(b.center + u * b.half.x() * ((i == 0 || i == 3) ? 1 : -1) +
+                        n * b.half.y() * (i < 2 ? 1 : -1)));
+    }
+    const Eigen::Vector3f col = b.kind == BoxKind::kCarGlass ? Eigen::Vector3f(0.05f, 0.08f, 0.12f)
+                                                             : b.color;
+    cv::fillConvexPoly(img, poly, bgr(col), cv::LINE_AA, kShift);
+    cv::polylines(img, poly, true, cv::Scalar(30, 30, 30), 1, cv::LINE_AA, kShift);
+  }
+  // Route with direction ticks.
+  const auto& wp = s.route.waypoints;
+  for (size_t i = 0; i < wp.size(); ++i) {
+    const Eigen::Vector2d a = wp[i], b = wp[(i + 1) % wp.size()];
+    cv::line(img, px(a), px(b), cv::Scalar(255, 200, 0), 2, cv::LINE_AA, kShift);
+    const Eigen::Vector2d mid = (a + b) / 2, d = (b - a).normalized(), n(-d.y(), d.x());
+    const double k = 0.15 * s.car_size.y() * 2;
+    cv::line(img, px(mid), px(mid - d * k + n * k * 0.6), cv::Scalar(255, 200, 0), 2, cv::LINE_AA, kShift);
+    cv::line(img, px(mid), px(mid - d * k - n * k * 0.6), cv::Scalar(255, 200, 0), 2, cv::LINE_AA, kShift);
+  }
+  for (const io::GtArrow& a : world.gt.arrows) {
+    cv::circle(img, px(a.position), static_cast<int>(0.5 * a.length * ppm * 8),
+               cv::Scalar(0, 255, 0), 1, cv::LINE_AA, kShift);
+    cv::putText(img, a.direction, px(a.position) / 8 + cv::Point(6, -6), cv::FONT_HERSHEY_SIMPLEX,
+                0.4, cv::Scalar(0, 255, 0), 1, cv::LINE_AA);
+  }
+  if (world.gt.scale_line) {
+    cv::line(img, px(world.gt.scale_line->start), px(world.gt.scale_line->end),
+             cv::Scalar(255, 0, 255), 2, cv::LINE_AA, kShift);
+    cv::putText(img, "scale", px(world.gt.scale_line->end) / 8 + cv::Point(4, 0),
+                cv::FONT_HERSHEY_SIMPLEX, 0.4, cv::Scalar(255, 0, 255), 1, cv::LINE_AA);
+  }
+  auto pose_mark = [&](const Eigen::Vector3d& p, const cv::Scalar& col, const char* label) {
+    const Eigen::Vector2d c(p.x(), p.y()), d(std::cos(p.z()), std::sin(p.z()));
+    const double k = s.car_size.y();
+    cv::arrowedLine(img, px(c), px(c + d * k), col, 2, cv::LINE_AA, kShift, 0.3);
+    cv::putText(img, label, px(c) / 8 + cv::Point(5, 12), cv::FONT_HERSHEY_SIMPLEX, 0.45, col, 1,
+                cv::LINE_AA);
+  };
+  pose_mark(s.start, cv::Scalar(0, 0, 255), "start");
+  pose_mark(s.dropoff, cv::Scalar(255, 255, 255), "drop-off");
+  pose_mark(s.summon, cv::Scalar(255, 128, 255), "summon");
+  cv::putText(img, fmt::format("{} ({} x {} m)", s.name, s.extent[2] - s.extent[0], s.extent[3] - s.extent[1]),
+              {8, 20}, cv::FONT_HERSHEY_SIMPLEX, 0.55, cv::Scalar(255, 255, 255), 1, cv::LINE_AA);
+  return img;
+}
+
+}  // namespace valet::sim

@@ -1,0 +1,37 @@
+#pragma once
+// Scripted ground-truth drives that write recordings, and the top-view map of a lot.
+#include <cstdint>
+#include <filesystem>
+
+#include <opencv2/core.hpp>
+
+#include "valet/camera/rig.h"
+#include "valet/sim/scenario.h"
+#include "valet/sim/world.h"
+
+namespace valet::sim {
+
+struct DriveOptions {
+  int frames = 0;       // stop after this many frames (0: when the laps are done)
+  double laps = 1.0;    // loops of the route
+  uint64_t seed = 1;    // sensor noise and per-camera gains
+  bool sensor_effects = true;
+};
+
+struct DriveResult {
+  int frames = 0;
+  double distance = 0;  // m driven
+  bool collided = false;
+  double render_seconds = 0;  // wall time spent rendering
+};
+
+// Drives the route with a pure-pursuit follower feeding the bicycle model through the
+// vehicle-command interface, renders every frame and writes a recording to `out`
+// (docs/recording-format.md). Progress goes through valet::Progress.
+DriveResult render_recording(const World& world, const camera::Rig& rig,
+                             const std::filesystem::path& out, const DriveOptions& options);
+
+// Top view: floor, bays (occupied ones shaded), arrows, scale line, objects, route, start.
+cv::Mat draw_map(const World& world, double pixels_per_metre = 0);
+
+}  // namespace valet::sim

@@ -1,0 +1,3 @@
+valet_library(vehicle
+  SOURCES command.cc
+  DEPS valet_geometry)
