@@ -7,10 +7,15 @@ endif()
 
 valet_library(slam
   SOURCES image_geometry.cc features.cc place_recognition.cc map.cc solvers.cc optimizer.cc
+          matcher.cc system.cc trajectory_eval.cc synthetic.cc
   DEPS valet_geometry valet_camera valet_common opencv_core opencv_imgproc opencv_features2d
        Ceres::ceres Eigen3::Eigen ${OPENGV_LIBRARY})
 target_include_directories(valet_slam SYSTEM PRIVATE ${OPENGV_INCLUDE_DIR})
 
 valet_test(slam_test
   SOURCES slam_test.cc
+  DEPS valet_slam)
+
+valet_test(slam_system_test
+  SOURCES system_test.cc
   DEPS valet_slam)

@@ -42,6 +42,7 @@ struct Features {
 
   // Grid over the image for radius searches; call after filling keypoints.
   void build_grid(int cell = 16);
+  bool grid_empty() const { return grid_.empty(); }
   // Indices of keypoints within `radius` pixels of px whose level is in [min_level, max_level]
   // (max_level < 0: any).
   std::vector<int> in_radius(const Eigen::Vector2d& px, double radius, int min_level = 0,

@@ -45,21 +45,6 @@ struct BearingError {
   double inv_sigma;
 };
 
-struct PoseOnlyError {
-  PoseOnlyError(const Eigen::Vector3d& b, const Eigen::Vector3d& X, double sigma)
-      : B(tangent_basis(b)), X(X), inv_sigma(1 / sigma) {}
-  template <typename T>
-  bool operator()(const T* q, const T* t, T* r) const {
-    const Eigen::Map<const Eigen::Quaternion<T>> Q(q);
-    const Eigen::Map<const Eigen::Matrix<T, 3, 1>> tt(t);
-    tangent_residual<T>(B, inv_sigma, Q * X.cast<T>() + tt, r);
-    return true;
-  }
-  Eigen::Matrix<double, 2, 3> B;
-  Eigen::Vector3d X;
-  double inv_sigma;
-};
-
 struct PoseParams {
   double q[4];
   double t[3];
@@ -165,6 +150,53 @@ double whitened_error2(const SE3& T_cw, const Eigen::Vector3d& X, const Eigen::V
   return (a * a) / (sigma * sigma);
 }
 
+namespace {
+
+// Gauss-Newton on the pose with a left perturbation T <- exp(delta) T, Huber weights (IRLS).
+// Hand-written rather than Ceres: a 6x6 system per iteration, exact Jacobians at every
+// iterate, and no problem construction: a tracking frame costs well under a millisecond.
+void gauss_newton_pose(const std::vector<PoseObservation>& obs, const std::vector<bool>& use,
+                       SE3* T, bool robust, int iterations) {
+  const double huber = std::sqrt(kChi2Two);
+  for (int it = 0; it < iterations; ++it) {
+    Eigen::Matrix<double, 6, 6> H = Eigen::Matrix<double, 6, 6>::Zero();
+    Eigen::Matrix<double, 6, 1> g = Eigen::Matrix<double, 6, 1>::Zero();
+    const Eigen::Matrix3d R = T->rotation();
+    const Eigen::Vector3d t = T->translation();
+    for (std::size_t i = 0; i < obs.size(); ++i) {
+      if (!use[i]) continue;
+      const Eigen::Vector3d p = R * obs[i].point + t;
+      const double n = p.norm();
+      if (n < 1e-9) continue;
+      const Eigen::Vector3d d = p / n;
+      const Eigen::Matrix<double, 2, 3> B = tangent_basis(obs[i].bearing);
+      const double inv = 1.0 / obs[i].sigma;
+      const Eigen::Vector2d r = inv * (B * d);
+      // d(d)/dp = (I - d d^T) / n; dp/d(delta) = [I, -[p]x].
+      const Eigen::Matrix3d Dd = (Eigen::Matrix3d::Identity() - d * d.transpose()) / n;
+      Eigen::Matrix<double, 3, 6> Jp;
+      Jp.leftCols<3>() = Eigen::Matrix3d::Identity();
+      Jp.rightCols<3>() = -geometry::hat(p);
+      const Eigen::Matrix<double, 2, 6> J = inv * (B * Dd * Jp);
+      double w = 1.0;
+      if (robust) {
+        const double e = r.norm();
+        if (e > huber) w = huber / e;
+      }
+      // Points behind the bearing pull the wrong way: leave them to the classification.
+      if (d.dot(obs[i].bearing) < 0) continue;
+      H.noalias() += w * J.transpose() * J;
+      g.noalias() += w * J.transpose() * r;
+    }
+    const Eigen::Matrix<double, 6, 1> delta = H.ldlt().solve(-g);
+    if (!delta.allFinite()) break;
+    *T = SE3::exp(delta) * *T;
+    if (delta.norm() < 1e-9) break;
+  }
+}
+
+}  // namespace
+
 int optimize_pose(const std::vector<PoseObservation>& obs, SE3* T_cw, std::vector<bool>* inlier,
                   int rounds, int iterations) {
   const std::size_t n = obs.size();
@@ -172,26 +204,8 @@ int optimize_pose(const std::vector<PoseObservation>& obs, SE3* T_cw, std::vecto
   if (n < 3) return 0;
   int count = 0;
   for (int round = 0; round < rounds; ++round) {
-    PoseParams P(*T_cw);
-    ceres::Problem::Options po;
-    po.manifold_ownership = ceres::TAKE_OWNERSHIP;
-    ceres::Problem problem(po);
-    const double huber = std::sqrt(kChi2Two);
-    int used = 0;
-    for (std::size_t i = 0; i < n; ++i) {
-      if (!(*inlier)[i]) continue;
-      auto* cost = new ceres::AutoDiffCostFunction<PoseOnlyError, 2, 4, 3>(
-          new PoseOnlyError(obs[i].bearing, obs[i].point, obs[i].sigma));
-      // The last round is plain least squares on the inliers.
-      ceres::LossFunction* loss = round + 1 < rounds ? new ceres::HuberLoss(huber) : nullptr;
-      problem.AddResidualBlock(cost, loss, P.q, P.t);
-      ++used;
-    }
-    if (used < 3) break;
-    problem.SetManifold(P.q, new ceres::EigenQuaternionManifold);
-    ceres::Solver::Summary summary;
-    ceres::Solve(solver_options(iterations, false), &problem, &summary);
-    *T_cw = P.pose();
+    // The last round is plain least squares on the inliers.
+    gauss_newton_pose(obs, *inlier, T_cw, round + 1 < rounds, iterations);
     count = 0;
     for (std::size_t i = 0; i < n; ++i) {
       const bool ok = whitened_error2(*T_cw, obs[i].point, obs[i].bearing, obs[i].sigma) <= kChi2Two;

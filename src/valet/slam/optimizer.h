@@ -29,8 +29,8 @@ struct PoseObservation {
 double whitened_error2(const geometry::SE3& T_cw, const Eigen::Vector3d& X,
                        const Eigen::Vector3d& bearing, double sigma);
 
-// Pose-only optimization (points fixed): `rounds` passes that re-classify outliers between
-// passes, ORB-SLAM style. Returns the inlier count; `inlier` gets the per-observation verdict.
+// Pose-only optimization (points fixed): `rounds` Gauss-Newton passes (Huber-weighted, the last
+// one plain) that re-classify outliers between passes, ORB-SLAM style. Returns the inlier count; `inlier` gets the per-observation verdict.
 int optimize_pose(const std::vector<PoseObservation>& obs, geometry::SE3* T_cw,
                   std::vector<bool>* inlier, int rounds = 4, int iterations = 10);
 

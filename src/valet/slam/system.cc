@@ -1,0 +1,685 @@
+#include "valet/slam/system.h"
+
+#include <algorithm>
+#include <cmath>
+#include <set>
+
+#include "valet/common/log.h"
+#include "valet/slam/matcher.h"
+
+namespace valet::slam {
+
+using geometry::SE3;
+using geometry::Sim3;
+
+const char* track_state_name(TrackState s) {
+  switch (s) {
+    case TrackState::kNotInitialized: return "not_initialized";
+    case TrackState::kTracking: return "tracking";
+    case TrackState::kLost: return "lost";
+  }
+  return "?";
+}
+
+Slam::Slam(std::shared_ptr<const ImageGeometry> geometry, const SlamOptions& opt)
+    : geometry_(std::move(geometry)),
+      opt_(opt),
+      extractor_(geometry_, opt.extractor),
+      places_(opt.place),
+      rng_state_(opt.seed) {}
+
+double Slam::sigma(int octave) const {
+  const auto& s = extractor_.pyramid().scale;
+  return geometry_->pixel_angle() * s[std::clamp<std::size_t>(octave, 0, s.size() - 1)];
+}
+
+BaOptions Slam::ba_options(int iterations) const {
+  BaOptions o;
+  o.iterations = iterations;
+  o.sigma_pixel_angle = geometry_->pixel_angle();
+  o.level_scale = extractor_.pyramid().scale;
+  return o;
+}
+
+FrameResult Slam::track_image(const cv::Mat& image, double timestamp, int index) {
+  return track(extractor_.extract(image), timestamp, index);
+}
+
+FrameResult Slam::track(Features features, double timestamp, int index) {
+  Frame f;
+  f.index = index;
+  f.timestamp = timestamp;
+  f.features = std::move(features);
+  if (f.features.grid_empty()) f.features.build_grid();
+  f.points.assign(f.features.size(), kNone);
+  f.outlier.assign(f.features.size(), false);
+
+  FrameResult r;
+  r.index = index;
+  r.timestamp = timestamp;
+  if (state_ == TrackState::kNotInitialized) {
+    if (!opt_.localize_only) try_initialize(f);
+    r.state = state_;
+    if (state_ == TrackState::kTracking) {
+      r.T_cw = f.T_cw;
+      r.new_keyframe = ref_kf_;
+      r.tracked = map_.tracked_points(ref_kf_, 1);
+      last_ = std::move(f);
+    }
+    return r;
+  }
+
+  bool ok = false;
+  if (state_ == TrackState::kTracking) {
+    ok = velocity_ && track_motion_model(f);
+    if (!ok) ok = track_reference_keyframe(f);
+  } else {
+    ok = relocalize(f);
+    r.relocalized = ok;
+    if (ok) last_reloc_frame_ = index;
+  }
+  int tracked = 0;
+  if (ok) {
+    tracked = track_local_map(f);
+    const bool recent = index - last_reloc_frame_ < 5;
+    ok = tracked >= (recent ? opt_.min_relocalized : opt_.min_tracked);
+  }
+  if (!ok) {
+    state_ = TrackState::kLost;
+    velocity_.reset();
+    r.state = state_;
+    // A map lost right after initialization is not worth relocalizing against: start over.
+    if (!opt_.localize_only && map_.num_keyframes() <= 4 && loops_.empty()) {
+      spdlog::debug("slam: lost at frame {} with {} keyframes, reinitializing", index,
+                    map_.num_keyframes());
+      map_.clear();
+      places_ = PlaceRecognizer(opt_.place);
+      state_ = TrackState::kNotInitialized;
+      r.state = state_;
+      init_ref_.reset();
+      last_.reset();
+    }
+    return r;
+  }
+  state_ = TrackState::kTracking;
+  if (last_) velocity_ = f.T_cw * last_->T_cw.inverse();
+  r.state = state_;
+  r.tracked = tracked;
+  if (!opt_.localize_only && need_keyframe(f)) {
+    const int64_t kf = insert_keyframe(f);
+    r.new_keyframe = kf;
+    local_mapping(kf);
+    if (opt_.loop_closing && map_.keyframe(kf) != nullptr) {
+      const SE3 before = map_.keyframe(kf)->T_cw;
+      if (detect_and_close_loop(kf, index)) {
+        r.loop_closed = true;
+        // The frame moves with its keyframe.
+        f.T_cw = map_.keyframe(kf)->T_cw * before.inverse() * f.T_cw;
+      }
+    }
+  }
+  r.T_cw = f.T_cw;
+  last_ = std::move(f);
+  return r;
+}
+
+void Slam::try_initialize(Frame& f) {
+  if (static_cast<int>(f.features.size()) < opt_.init_min_matches) return;
+  if (!init_ref_) {
+    init_ref_ = f;
+    return;
+  }
+  const auto m = match_in_window(init_ref_->features, f.features, opt_.init_window_px);
+  if (static_cast<int>(m.size()) < opt_.init_min_matches) {
+    init_ref_ = f;  // too little in common: start again from here
+    return;
+  }
+  Bearings b1, b2;
+  for (const Match& x : m) {
+    b1.push_back(init_ref_->features.bearings[x.a]);
+    b2.push_back(f.features.bearings[x.b]);
+  }
+  TwoViewOptions tv = opt_.init;
+  tv.max_angle_error = 3.0 * sigma(1);
+  auto res = two_view(b1, b2, tv);
+  if (!res) return;
+
+  auto k0 = std::make_unique<KeyFrame>();
+  k0->frame_index = init_ref_->index;
+  k0->timestamp = init_ref_->timestamp;
+  k0->T_cw = SE3();
+  k0->features = init_ref_->features;
+  k0->fixed = true;
+  auto k1 = std::make_unique<KeyFrame>();
+  k1->frame_index = f.index;
+  k1->timestamp = f.timestamp;
+  k1->T_cw = res->T_21;
+  k1->features = f.features;
+  KeyFrame* a = map_.add_keyframe(std::move(k0));
+  KeyFrame* b = map_.add_keyframe(std::move(k1));
+  for (std::size_t i = 0; i < m.size(); ++i) {
+    if (!res->inlier[i]) continue;
+    MapPoint* p = map_.add_point(res->points[i], a->features.descriptors.row(m[i].a), a->id);
+    map_.add_observation(a->id, m[i].a, p->id);
+    map_.add_observation(b->id, m[i].b, p->id);
+    map_.update_point_normal(p->id);
+  }
+  map_.update_connections(a->id);
+  map_.update_connections(b->id);
+  global_bundle_adjustment(map_, ba_options(20));
+  // Unit median depth in the first keyframe (the scale is unknown until fixed).
+  std::vector<double> depth;
+  for (int64_t pid : a->points) {
+    if (const MapPoint* p = map_.point(pid)) depth.push_back(p->position.norm());
+  }
+  if (static_cast<int>(depth.size()) < opt_.init.min_triangulated) {
+    map_.clear();
+    return;
+  }
+  std::nth_element(depth.begin(), depth.begin() + depth.size() / 2, depth.end());
+  map_.transform(Sim3(1.0 / depth[depth.size() / 2], Eigen::Quaterniond::Identity(),
+                      Eigen::Vector3d::Zero()));
+  a->bow = places_.bow(a->features.descriptors);
+  b->bow = places_.bow(b->features.descriptors);
+  places_.add(a->id, a->bow);
+  places_.add(b->id, b->bow);
+  f.T_cw = b->T_cw;
+  f.points = b->points;
+  ref_kf_ = b->id;
+  last_kf_frame_ = f.index;
+  state_ = TrackState::kTracking;
+  velocity_.reset();
+  init_ref_.reset();
+  for (int64_t pid : b->points) {
+    if (pid != kNone) recent_points_.push_back(pid);
+  }
+  spdlog::debug("slam: initialized at frame {} with {} points (parallax {:.1f} deg)", f.index,
+                map_.num_points(), res->median_parallax_deg);
+}
+
+int Slam::optimize_frame(Frame& f) {
+  std::vector<PoseObservation> obs;
+  std::vector<int> idx;
+  for (std::size_t i = 0; i < f.points.size(); ++i) {
+    const MapPoint* p = map_.point(f.points[i]);
+    if (p == nullptr) {
+      f.points[i] = kNone;
+      continue;
+    }
+    obs.push_back({p->position, f.features.bearings[i], sigma(f.features.keypoints[i].octave)});
+    idx.push_back(static_cast<int>(i));
+  }
+  if (obs.size() < 6) return 0;
+  std::vector<bool> inlier;
+  const int n = optimize_pose(obs, &f.T_cw, &inlier);
+  for (std::size_t k = 0; k < idx.size(); ++k) {
+    if (!inlier[k]) f.points[idx[k]] = kNone;
+  }
+  return n;
+}
+
+bool Slam::track_motion_model(Frame& f) {
+  f.T_cw = *velocity_ * last_->T_cw;
+  std::vector<int64_t> pts;
+  for (int64_t p : last_->points) {
+    if (p != kNone) pts.push_back(p);
+  }
+  ProjectionOptions po;
+  po.radius = opt_.motion_radius_px;
+  po.min_view_cos = -1.0;
+  int n = match_by_projection(map_, pts, f.T_cw, *geometry_, extractor_.pyramid(), f.features,
+                              &f.points, po);
+  if (n < 20) {
+    std::fill(f.points.begin(), f.points.end(), kNone);
+    po.radius *= 2;
+    n = match_by_projection(map_, pts, f.T_cw, *geometry_, extractor_.pyramid(), f.features,
+                            &f.points, po);
+  }
+  if (n < 20) return false;
+  return optimize_frame(f) >= 10;
+}
+
+int Slam::match_keyframe(const KeyFrame& kf, const Features& f,
+                         std::vector<int64_t>* matched) const {
+  std::vector<int> rows;
+  for (std::size_t i = 0; i < kf.points.size(); ++i) {
+    if (map_.point(kf.points[i]) != nullptr) rows.push_back(static_cast<int>(i));
+  }
+  cv::Mat d(static_cast<int>(rows.size()), 32, CV_8U);
+  for (std::size_t k = 0; k < rows.size(); ++k) {
+    kf.features.descriptors.row(rows[k]).copyTo(d.row(static_cast<int>(k)));
+  }
+  matched->assign(f.size(), kNone);
+  int n = 0;
+  for (const Match& m : match_descriptors(d, f.descriptors, 0.75)) {
+    (*matched)[m.b] = kf.points[rows[m.a]];
+    ++n;
+  }
+  return n;
+}
+
+bool Slam::track_reference_keyframe(Frame& f) {
+  const KeyFrame* kf = map_.keyframe(ref_kf_);
+  if (kf == nullptr || !last_) return false;
+  if (match_keyframe(*kf, f.features, &f.points) < 15) return false;
+  f.T_cw = last_->T_cw;
+  return optimize_frame(f) >= 10;
+}
+
+std::vector<int64_t> Slam::local_points(const Frame& f, std::vector<int64_t>* local_kfs) const {
+  std::map<int64_t, int> count;
+  for (int64_t pid : f.points) {
+    if (const MapPoint* p = map_.point(pid)) {
+      for (const auto& [kf, idx] : p->observations) ++count[kf];
+    }
+  }
+  std::vector<std::pair<int, int64_t>> ranked;
+  for (const auto& [kf, c] : count) ranked.emplace_back(-c, kf);
+  std::sort(ranked.begin(), ranked.end());
+  std::set<int64_t> kfs;
+  for (const auto& [c, kf] : ranked) {
+    if (static_cast<int>(kfs.size()) >= opt_.max_local_keyframes) break;
+    kfs.insert(kf);
+  }
+  for (const auto& [c, kf] : ranked) {
+    if (static_cast<int>(kfs.size()) >= opt_.max_local_keyframes) break;
+    for (int64_t n : map_.covisible(kf, 10)) {
+      kfs.insert(n);
+      if (static_cast<int>(kfs.size()) >= opt_.max_local_keyframes) break;
+    }
+  }
+  local_kfs->assign(kfs.begin(), kfs.end());
+  if (!ranked.empty()) local_kfs->insert(local_kfs->begin(), ranked.front().second);
+  std::set<int64_t> have(f.points.begin(), f.points.end());
+  std::vector<int64_t> pts;
+  std::set<int64_t> seen;
+  for (int64_t kf : kfs) {
+    for (int64_t pid : map_.keyframe(kf)->points) {
+      if (pid != kNone && !have.count(pid) && seen.insert(pid).second) pts.push_back(pid);
+    }
+  }
+  return pts;
+}
+
+int Slam::track_local_map(Frame& f) {
+  std::vector<int64_t> kfs;
+  const auto pts = local_points(f, &kfs);
+  if (!kfs.empty()) ref_kf_ = kfs.front();
+  ProjectionOptions po;
+  po.radius = f.index - last_reloc_frame_ < 3 ? 3 * opt_.local_radius_px : opt_.local_radius_px;
+  std::vector<int64_t> in_view;
+  match_by_projection(map_, pts, f.T_cw, *geometry_, extractor_.pyramid(), f.features, &f.points,
+                      po, &in_view);
+  const int n = optimize_frame(f);
+  if (!opt_.localize_only) {
+    for (int64_t pid : in_view) {
+      if (MapPoint* p = map_.point(pid)) ++p->visible;
+    }
+    // Points matched before the local search were not counted as in view yet.
+    const std::set<int64_t> counted(in_view.begin(), in_view.end());
+    for (int64_t pid : f.points) {
+      if (MapPoint* p = map_.point(pid)) {
+        ++p->found;
+        if (!counted.count(pid)) ++p->visible;
+      }
+    }
+  }
+  return n;
+}
+
+bool Slam::need_keyframe(const Frame& f) const {
+  const int gap = f.index - last_kf_frame_;
+  if (gap < 1 || f.index - last_reloc_frame_ < 3) return false;
+  int tracked = 0;
+  for (int64_t p : f.points) tracked += p != kNone;
+  const int ref = map_.tracked_points(ref_kf_, map_.num_keyframes() > 2 ? 3 : 2);
+  const bool weak = tracked < opt_.keyframe_ratio * ref;
+  return tracked > 15 && (gap >= opt_.max_keyframe_gap || weak);
+}
+
+int64_t Slam::insert_keyframe(const Frame& f) {
+  auto k = std::make_unique<KeyFrame>();
+  k->frame_index = f.index;
+  k->timestamp = f.timestamp;
+  k->T_cw = f.T_cw;
+  k->features = f.features;
+  KeyFrame* kf = map_.add_keyframe(std::move(k));
+  for (std::size_t i = 0; i < f.points.size(); ++i) {
+    if (map_.point(f.points[i]) == nullptr) continue;
+    map_.add_observation(kf->id, static_cast<int>(i), f.points[i]);
+  }
+  for (int64_t pid : kf->points) {
+    if (pid == kNone) continue;
+    map_.update_point_normal(pid);
+    map_.update_point_descriptor(pid);
+  }
+  map_.update_connections(kf->id);
+  kf->bow = places_.bow(kf->features.descriptors);
+  ref_kf_ = kf->id;
+  last_kf_frame_ = f.index;
+  return kf->id;
+}
+
+void Slam::local_mapping(int64_t kf) {
+  cull_points(kf);
+  create_points(kf);
+  fuse_neighbours(kf);
+  map_.update_connections(kf);
+  if (map_.num_keyframes() > 2) local_bundle_adjustment(map_, kf, ba_options(opt_.local_ba_iterations));
+  cull_keyframes(kf);
+  if (const KeyFrame* k = map_.keyframe(kf)) places_.add(kf, k->bow);
+}
+
+void Slam::cull_points(int64_t kf) {
+  std::vector<int64_t> keep;
+  for (int64_t pid : recent_points_) {
+    MapPoint* p = map_.point(pid);
+    if (p == nullptr) continue;
+    const int64_t age = kf - p->first_keyframe;
+    if (p->found_ratio() < 0.25 || (age >= 2 && p->observations.size() <= 2)) {
+      map_.erase_point(pid);
+    } else if (age < 3) {
+      keep.push_back(pid);
+    }
+  }
+  recent_points_ = std::move(keep);
+}
+
+void Slam::create_points(int64_t kf_id) {
+  KeyFrame* kf = map_.keyframe(kf_id);
+  const double max_cos = std::cos(opt_.min_parallax_deg * M_PI / 180.0);
+  const double epi = 3.0 * sigma(2);
+  for (int64_t nb_id : map_.covisible(kf_id, opt_.triangulation_neighbours)) {
+    KeyFrame* nb = map_.keyframe(nb_id);
+    // Skip neighbours too close for any parallax.
+    std::vector<double> depth;
+    for (int64_t pid : nb->points) {
+      if (const MapPoint* p = map_.point(pid)) depth.push_back((nb->T_cw * p->position).norm());
+    }
+    if (depth.empty()) continue;
+    std::nth_element(depth.begin(), depth.begin() + depth.size() / 2, depth.end());
+    if ((kf->center() - nb->center()).norm() < 0.01 * depth[depth.size() / 2]) continue;
+    for (const Match& m : match_for_triangulation(*kf, *nb, epi)) {
+      if (kf->points[m.a] != kNone || nb->points[m.b] != kNone) continue;
+      const Eigen::Vector3d& b1 = kf->features.bearings[m.a];
+      const Eigen::Vector3d& b2 = nb->features.bearings[m.b];
+      auto X = triangulate(kf->T_cw, b1, nb->T_cw, b2, max_cos);
+      if (!X) continue;
+      if (whitened_error2(kf->T_cw, *X, b1, sigma(kf->features.keypoints[m.a].octave)) > kChi2Two ||
+          whitened_error2(nb->T_cw, *X, b2, sigma(nb->features.keypoints[m.b].octave)) > kChi2Two) {
+        continue;
+      }
+      MapPoint* p = map_.add_point(*X, kf->features.descriptors.row(m.a), kf_id);
+      map_.add_observation(kf_id, m.a, p->id);
+      map_.add_observation(nb_id, m.b, p->id);
+      map_.update_point_normal(p->id);
+      recent_points_.push_back(p->id);
+    }
+  }
+}
+
+namespace {
+
+// Projects points into a keyframe and merges them with what it sees there: an unmatched
+// keypoint gets the observation, a keypoint with another point merges the two (the point with
+// more observations survives).
+void fuse_into(Map& map, int64_t kf_id, const std::vector<int64_t>& pts, const SE3& T_cw,
+               const ImageGeometry& geom, double pixel_angle, const ScalePyramid& pyr) {
+  KeyFrame* kf = map.keyframe(kf_id);
+  if (kf == nullptr) return;
+  for (int64_t pid : pts) {
+    MapPoint* p = map.point(pid);
+    if (p == nullptr || p->observations.count(kf_id)) continue;
+    const Eigen::Vector3d pc = T_cw * p->position;
+    Eigen::Vector2d px;
+    if (!geom.bearing_to_pixel(pc.normalized(), &px)) continue;
+    int best = kMatchLow + 1, best_i = -1;
+    for (int i : kf->features.in_radius(px, 3.0 * pyr.scale[std::min<std::size_t>(2, pyr.scale.size() - 1)])) {
+      const int lvl = kf->features.keypoints[i].octave;
+      if (whitened_error2(T_cw, p->position, kf->features.bearings[i], pixel_angle * pyr.scale[lvl]) >
+          kChi2Two) {
+        continue;
+      }
+      const int d = hamming(p->descriptor.ptr<uint8_t>(0), kf->features.descriptor(i));
+      if (d < best) {
+        best = d;
+        best_i = i;
+      }
+    }
+    if (best_i < 0) continue;
+    const int64_t other = kf->points[best_i];
+    if (other == kNone) {
+      map.add_observation(kf_id, best_i, pid);
+    } else if (other != pid) {
+      const MapPoint* o = map.point(other);
+      if (o == nullptr) continue;
+      if (o->observations.size() >= p->observations.size()) {
+        map.replace_point(pid, other);
+      } else {
+        map.replace_point(other, pid);
+      }
+    }
+  }
+}
+
+}  // namespace
+
+void Slam::fuse_neighbours(int64_t kf_id) {
+  const KeyFrame* kf = map_.keyframe(kf_id);
+  const auto nbs = map_.covisible(kf_id, opt_.triangulation_neighbours);
+  std::vector<int64_t> own;
+  for (int64_t p : kf->points) {
+    if (p != kNone) own.push_back(p);
+  }
+  std::vector<int64_t> theirs;
+  for (int64_t nb : nbs) {
+    const KeyFrame* k = map_.keyframe(nb);
+    fuse_into(map_, nb, own, k->T_cw, *geometry_, geometry_->pixel_angle(), extractor_.pyramid());
+    for (int64_t p : k->points) {
+      if (p != kNone) theirs.push_back(p);
+    }
+  }
+  std::sort(theirs.begin(), theirs.end());
+  theirs.erase(std::unique(theirs.begin(), theirs.end()), theirs.end());
+  fuse_into(map_, kf_id, theirs, map_.keyframe(kf_id)->T_cw, *geometry_, geometry_->pixel_angle(),
+            extractor_.pyramid());
+  for (int64_t p : map_.keyframe(kf_id)->points) {
+    if (p != kNone) {
+      map_.update_point_descriptor(p);
+      map_.update_point_normal(p);
+    }
+  }
+  for (int64_t nb : nbs) map_.update_connections(nb);
+}
+
+void Slam::cull_keyframes(int64_t kf_id) {
+  const int64_t first = map_.keyframes().begin()->first;
+  for (int64_t nb : map_.covisible(kf_id)) {
+    if (nb == first || nb == kf_id) continue;
+    const KeyFrame* k = map_.keyframe(nb);
+    if (k == nullptr || !k->loop_edges.empty()) continue;
+    int total = 0, redundant = 0;
+    for (int64_t pid : k->points) {
+      const MapPoint* p = map_.point(pid);
+      if (p == nullptr) continue;
+      ++total;
+      if (p->observations.size() > 3) ++redundant;  // three others see it too
+    }
+    if (total > 0 && redundant > 0.9 * total) {
+      places_.remove(nb);
+      if (ref_kf_ == nb) ref_kf_ = kf_id;
+      map_.erase_keyframe(nb);
+    }
+  }
+}
+
+bool Slam::detect_and_close_loop(int64_t kf_id, int frame_index) {
+  KeyFrame* kf = map_.keyframe(kf_id);
+  if (kf == nullptr || kf_id < opt_.loop_min_gap) return false;
+  if (last_loop_kf_ != kNone && kf_id - last_loop_kf_ < 10) return false;
+  const auto nbs = map_.covisible(kf_id);
+  const std::set<int64_t> nb_set(nbs.begin(), nbs.end());
+  // The weakest covisible neighbour's score sets the bar for a candidate.
+  double min_score = 1.0;
+  for (int64_t n : nbs) min_score = std::min(min_score, places_.score(kf->bow, map_.keyframe(n)->bow));
+  if (nbs.empty()) min_score = 0.0;
+  const auto cands = places_.query(kf->bow, 5, [&](int64_t id) {
+    return id == kf_id || nb_set.count(id) || kf_id - id < opt_.loop_min_gap ||
+           map_.keyframe(id) == nullptr;
+  });
+  for (const auto& [cand_id, score] : cands) {
+    if (score < 0.8 * min_score) continue;
+    KeyFrame* cand = map_.keyframe(cand_id);
+    std::vector<int64_t> matched;
+    if (match_keyframe(*cand, kf->features, &matched) < 20) continue;
+    std::vector<Eigen::Vector3d> p1, p2;
+    Bearings b1, b2;
+    for (std::size_t i = 0; i < matched.size(); ++i) {
+      const MapPoint* lp = map_.point(matched[i]);
+      const MapPoint* cp = map_.point(kf->points[i]);
+      if (lp == nullptr || cp == nullptr) continue;
+      p1.push_back(kf->T_cw * cp->position);
+      p2.push_back(cand->T_cw * lp->position);
+      b1.push_back(kf->features.bearings[i]);
+      b2.push_back(p2.back().normalized());
+    }
+    if (p1.size() < 20) continue;
+    auto s = sim3_ransac(p1, p2, b1, b2, 4.0 * sigma(2), 300, 20, rng_state_++);
+    if (!s) continue;
+    // More matches by projecting the candidate's neighbourhood with the Sim(3) guess.
+    const Sim3 S_kw = s->S_12 * Sim3(cand->T_cw);
+    const SE3 T_guess(S_kw.quaternion(), S_kw.translation() / S_kw.scale());
+    std::vector<int64_t> loop_pts;
+    std::set<int64_t> loop_kfs{cand_id};
+    for (int64_t n : map_.covisible(cand_id, 10)) loop_kfs.insert(n);
+    for (int64_t k : loop_kfs) {
+      for (int64_t p : map_.keyframe(k)->points) {
+        if (p != kNone) loop_pts.push_back(p);
+      }
+    }
+    std::sort(loop_pts.begin(), loop_pts.end());
+    loop_pts.erase(std::unique(loop_pts.begin(), loop_pts.end()), loop_pts.end());
+    std::vector<int64_t> loop_match(kf->features.size(), kNone);
+    ProjectionOptions po;
+    po.radius = 8.0;
+    po.min_view_cos = -1.0;
+    const int n = match_by_projection(map_, loop_pts, T_guess, *geometry_, extractor_.pyramid(),
+                                      kf->features, &loop_match, po);
+    spdlog::debug("slam: loop candidate {} for keyframe {}: score {:.3f}, sim3 inliers {}, "
+                  "projected {}", cand_id, kf_id, score, s->num_inliers, n);
+    if (n < opt_.loop_min_inliers) continue;
+
+    // Correct the current neighbourhood with the loop's Sim(3).
+    std::set<int64_t> conn{kf_id};
+    for (int64_t c : nbs) conn.insert(c);
+    std::map<int64_t, Sim3> non_corrected, corrected;
+    const SE3 T_wk = kf->T_cw.inverse();
+    for (int64_t c : conn) {
+      const SE3& T_cw = map_.keyframe(c)->T_cw;
+      non_corrected[c] = Sim3(T_cw);
+      corrected[c] = Sim3(T_cw * T_wk) * S_kw;
+    }
+    // Fuse: the loop's points replace the current keyframe's duplicates.
+    for (std::size_t i = 0; i < loop_match.size(); ++i) {
+      const int64_t lp = loop_match[i];
+      if (lp == kNone || map_.point(lp) == nullptr) continue;
+      const int64_t cur = kf->points[i];
+      if (cur == lp) continue;
+      if (cur != kNone && map_.point(cur) != nullptr) {
+        map_.replace_point(cur, lp);
+      } else if (!map_.point(lp)->observations.count(kf_id)) {
+        map_.add_observation(kf_id, static_cast<int>(i), lp);
+      }
+    }
+    for (int64_t c : conn) {
+      if (c == kf_id) continue;
+      const Sim3& S = corrected.at(c);
+      fuse_into(map_, c, loop_pts, SE3(S.quaternion(), S.translation() / S.scale()), *geometry_,
+                geometry_->pixel_angle(), extractor_.pyramid());
+    }
+    // New links: connections of the neighbourhood into the loop side.
+    std::vector<LoopConnection> links;
+    for (int64_t c : conn) {
+      map_.update_connections(c);
+      for (const auto& [other, w] : map_.keyframe(c)->covisibility) {
+        if (!conn.count(other)) links.push_back({c, other});
+      }
+    }
+    kf->loop_edges.insert(cand_id);
+    cand->loop_edges.insert(kf_id);
+    optimize_essential_graph(map_, cand_id, non_corrected, corrected, links);
+    if (opt_.global_ba_after_loop) global_bundle_adjustment(map_, ba_options(10));
+    LoopEvent ev;
+    ev.frame_index = frame_index;
+    ev.keyframe = kf_id;
+    ev.loop_keyframe = cand_id;
+    ev.inliers = n;
+    ev.scale = s->S_12.scale();
+    loops_.push_back(ev);
+    last_loop_kf_ = kf_id;
+    spdlog::info("slam: loop closed at frame {}: keyframe {} ↔ {} ({} matches, scale {:.3f})",
+                 frame_index, kf_id, cand_id, n, ev.scale);
+    return true;
+  }
+  return false;
+}
+
+bool Slam::relocalize(Frame& f) {
+  if (map_.num_keyframes() == 0) return false;
+  const BowVector bow = places_.bow(f.features.descriptors);
+  const auto cands = places_.query(bow, 8);
+  for (const auto& [kf_id, score] : cands) {
+    const KeyFrame* kf = map_.keyframe(kf_id);
+    if (kf == nullptr) continue;
+    std::vector<int64_t> matched;
+    if (match_keyframe(*kf, f.features, &matched) < 15) continue;
+    Bearings b;
+    std::vector<Eigen::Vector3d> X;
+    std::vector<int> idx;
+    for (std::size_t i = 0; i < matched.size(); ++i) {
+      if (const MapPoint* p = map_.point(matched[i])) {
+        b.push_back(f.features.bearings[i]);
+        X.push_back(p->position);
+        idx.push_back(static_cast<int>(i));
+      }
+    }
+    auto res = absolute_pose(b, X, 4.0 * sigma(2), 300, 15);
+    if (!res) continue;
+    f.T_cw = res->T_cw;
+    std::fill(f.points.begin(), f.points.end(), kNone);
+    for (std::size_t k = 0; k < idx.size(); ++k) {
+      if (res->inlier[k]) f.points[idx[k]] = matched[idx[k]];
+    }
+    if (optimize_frame(f) < 10) continue;
+    ref_kf_ = kf_id;
+    spdlog::debug("slam: relocalized frame {} against keyframe {}", f.index, kf_id);
+    return true;
+  }
+  return false;
+}
+
+void Slam::set_map(Map map) {
+  map_ = std::move(map);
+  places_ = PlaceRecognizer(opt_.place);
+  for (const auto& [id, kf] : map_.keyframes()) {
+    if (kf->bow.empty()) kf->bow = places_.bow(kf->features.descriptors);
+    if (kf->features.grid_empty()) kf->features.build_grid();
+    places_.add(id, kf->bow);
+  }
+  state_ = map_.num_keyframes() > 0 ? TrackState::kLost : TrackState::kNotInitialized;
+  ref_kf_ = map_.num_keyframes() > 0 ? map_.keyframes().rbegin()->first : kNone;
+  last_.reset();
+  velocity_.reset();
+  init_ref_.reset();
+  recent_points_.clear();
+}
+
+void Slam::apply_scale(double s) {
+  map_.transform(Sim3(s, Eigen::Quaterniond::Identity(), Eigen::Vector3d::Zero()));
+  if (last_) last_->T_cw = SE3(last_->T_cw.quaternion(), last_->T_cw.translation() * s);
+  if (velocity_) velocity_ = SE3(velocity_->quaternion(), velocity_->translation() * s);
+}
+
+void Slam::global_ba(int iterations) { global_bundle_adjustment(map_, ba_options(iterations)); }
+
+}  // namespace valet::slam

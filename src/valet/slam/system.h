@@ -1,0 +1,147 @@
+#pragma once
+// The SLAM system: tracking (two-view initialization, motion model, local-map projection
+// matching, pose optimization, keyframe decision), local mapping (triangulation, point and
+// keyframe culling, local bundle adjustment), loop closing (place recognition, Sim(3)
+// verification, pose graph, global BA) and relocalization, on bearings from any ImageGeometry.
+//
+// Local mapping and loop closing run synchronously after each keyframe insertion, in the
+// tracking thread: results are then deterministic for a given input and seed, which the tests
+// and the evaluation rely on. (ORB-SLAM runs them in threads; doing so here is future work, see
+// docs/slam.md.)
+#include <cstdint>
+#include <memory>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include <opencv2/core.hpp>
+
+#include "valet/slam/features.h"
+#include "valet/slam/image_geometry.h"
+#include "valet/slam/map.h"
+#include "valet/slam/optimizer.h"
+#include "valet/slam/place_recognition.h"
+#include "valet/slam/solvers.h"
+
+namespace valet::slam {
+
+struct SlamOptions {
+  ExtractorOptions extractor;
+  PlaceOptions place;
+  TwoViewOptions init;
+  int init_min_matches = 100;
+  double init_window_px = 60;     // search window for initial matches, pixels
+  double motion_radius_px = 12;   // projection search after the motion model
+  double local_radius_px = 5;     // projection search of the local map
+  int min_tracked = 30;           // inliers for tracking to count as successful
+  int min_relocalized = 40;
+  // Keyframe when the tracked points fall below this fraction of the reference keyframe's, or
+  // after max_keyframe_gap frames.
+  double keyframe_ratio = 0.9;
+  int max_keyframe_gap = 20;
+  int max_local_keyframes = 40;
+  int triangulation_neighbours = 10;
+  double min_parallax_deg = 0.8;
+  int local_ba_iterations = 8;
+  bool loop_closing = true;
+  int loop_min_gap = 25;       // loop candidates must be this many keyframe ids older
+  int loop_min_inliers = 40;
+  bool global_ba_after_loop = true;
+  bool localize_only = false;  // track against a loaded map, never change it
+  uint32_t seed = 1;
+};
+
+enum class TrackState { kNotInitialized, kTracking, kLost };
+const char* track_state_name(TrackState s);
+
+struct FrameResult {
+  int index = 0;
+  double timestamp = 0;
+  TrackState state = TrackState::kNotInitialized;
+  geometry::SE3 T_cw;  // valid when state == kTracking
+  int tracked = 0;     // inlier map points
+  bool relocalized = false;
+  int64_t new_keyframe = kNone;
+  bool loop_closed = false;
+};
+
+struct LoopEvent {
+  int frame_index = 0;
+  int64_t keyframe = kNone, loop_keyframe = kNone;
+  int inliers = 0;
+  double scale = 1.0;  // of the Sim(3) correction (scale drift)
+};
+
+class Slam {
+ public:
+  Slam(std::shared_ptr<const ImageGeometry> geometry, const SlamOptions& opt = {});
+
+  // Grey 8-bit image of the geometry's size.
+  FrameResult track_image(const cv::Mat& image, double timestamp, int index);
+  // Features made elsewhere (tests, other front ends); bearings and descriptors filled.
+  FrameResult track(Features features, double timestamp, int index);
+
+  Map& map() { return map_; }
+  const Map& map() const { return map_; }
+  const std::vector<LoopEvent>& loops() const { return loops_; }
+  const ImageGeometry& geometry() const { return *geometry_; }
+  const OrbExtractor& extractor() const { return extractor_; }
+  const SlamOptions& options() const { return opt_; }
+  TrackState state() const { return state_; }
+
+  // Replaces the map (loaded from a file): rebuilds the place database; tracking starts by
+  // relocalizing.
+  void set_map(Map map);
+  // Scales the map and everything derived from it (metric scale once known).
+  void apply_scale(double s);
+  // A final global bundle adjustment (e.g. at the end of a recording).
+  void global_ba(int iterations = 20);
+
+ private:
+  struct Frame {
+    int index = 0;
+    double timestamp = 0;
+    Features features;
+    std::vector<int64_t> points;
+    std::vector<bool> outlier;
+    geometry::SE3 T_cw;
+  };
+
+  void try_initialize(Frame& f);
+  bool track_motion_model(Frame& f);
+  bool track_reference_keyframe(Frame& f);
+  bool relocalize(Frame& f);
+  int track_local_map(Frame& f);
+  int optimize_frame(Frame& f);
+  bool need_keyframe(const Frame& f) const;
+  int64_t insert_keyframe(const Frame& f);
+  void local_mapping(int64_t kf);
+  void cull_points(int64_t kf);
+  void create_points(int64_t kf);
+  void fuse_neighbours(int64_t kf);
+  void cull_keyframes(int64_t kf);
+  bool detect_and_close_loop(int64_t kf, int frame_index);
+  std::vector<int64_t> local_points(const Frame& f, std::vector<int64_t>* local_kfs) const;
+  double sigma(int octave) const;
+  BaOptions ba_options(int iterations) const;
+  int match_keyframe(const KeyFrame& kf, const Features& f, std::vector<int64_t>* matched) const;
+
+  std::shared_ptr<const ImageGeometry> geometry_;
+  SlamOptions opt_;
+  OrbExtractor extractor_;
+  PlaceRecognizer places_;
+  Map map_;
+  TrackState state_ = TrackState::kNotInitialized;
+  std::optional<Frame> init_ref_;
+  std::optional<Frame> last_;
+  std::optional<geometry::SE3> velocity_;  // T_cur_last of the last two frames
+  int64_t ref_kf_ = kNone;
+  int last_kf_frame_ = 0;
+  int last_reloc_frame_ = -1000;
+  std::vector<int64_t> recent_points_;
+  std::vector<LoopEvent> loops_;
+  int64_t last_loop_kf_ = kNone;
+  uint32_t rng_state_;
+};
+
+}  // namespace valet::slam
