@@ -16,6 +16,10 @@
 
 #include "valet/common/error.h"
 
+#if defined(__SSE2__)
+#include <emmintrin.h>
+#endif
+
 namespace valet::surround {
 
 const char* view_kind_name(ViewKind kind) {
@@ -87,10 +91,8 @@ std::uint64_t rig_hash(const camera::Rig& rig) {
 void Lut::Taps::resize(std::size_t n) {
   dst.resize(n);
   src.resize(n);
-  w00.resize(n);
-  w01.resize(n);
-  w10.resize(n);
-  w11.resize(n);
+  top.resize(n);
+  bottom.resize(n);
 }
 
 Lut Lut::build(LutHeader header, std::vector<LutSample> samples) {
@@ -195,19 +197,29 @@ double Lut::source_y(std::size_t i) const {
 
 namespace {
 
-// Bilinear weights times the blend weight, in Q14, summing exactly to `blend`.
-std::array<std::uint16_t, 4> tap_weights(int blend, int fx, int fy) {
-  const int gx = kSubpixelOne - fx, gy = kSubpixelOne - fy;
-  const std::array<int, 4> bil{gx * gy, fx * gy, gx * fy, fx * fy};  // sum 65536
-  std::array<int, 4> w{};
-  int sum = 0, big = 0;
-  for (int k = 0; k < 4; ++k) {
-    w[k] = int((std::int64_t(bil[k]) * blend + (1 << 15)) >> 16);
-    sum += w[k];
-    if (bil[k] > bil[big]) big = k;
+// Bilinear × blend weights of one target pixel's n entries (n <= 2), 4 taps each in Q14,
+// summing to exactly kWeightOne (the rounding residue goes to the largest tap).
+void tap_weights(const std::uint16_t* blend, const std::uint8_t* fx, const std::uint8_t* fy,
+                 int n, int (*w)[4]) {
+  double exact[kMaxContributors][4];
+  int sum = 0, bi = 0, bk = 0;
+  for (int e = 0; e < n; ++e) {
+    const double ax = fx[e] / double(kSubpixelOne), ay = fy[e] / double(kSubpixelOne);
+    const double b = blend[e];
+    exact[e][0] = b * (1 - ax) * (1 - ay);
+    exact[e][1] = b * ax * (1 - ay);
+    exact[e][2] = b * (1 - ax) * ay;
+    exact[e][3] = b * ax * ay;
+    for (int k = 0; k < 4; ++k) {
+      w[e][k] = int(std::lround(exact[e][k]));
+      sum += w[e][k];
+      if (exact[e][k] > exact[bi][bk]) {
+        bi = e;
+        bk = k;
+      }
+    }
   }
-  w[big] += blend - sum;
-  return {std::uint16_t(w[0]), std::uint16_t(w[1]), std::uint16_t(w[2]), std::uint16_t(w[3])};
+  w[bi][bk] += kWeightOne - sum;
 }
 
 }  // namespace
@@ -216,46 +228,72 @@ void Lut::compile() {
   const std::size_t n_src = header_.sources.size();
   solo_ = {};
   pair_ = {};
-  solo_begin_.assign(n_src + 1, 0);
-  // Count solo pixels per camera and pairs.
+  // Solo entries per camera, in target order; pairs in target order.
+  std::vector<std::vector<std::size_t>> by_cam(n_src);
   std::size_t n_pairs = 0;
   for (std::size_t i = 0; i < target_.size();) {
     if (i + 1 < target_.size() && target_[i + 1] == target_[i]) {
       ++n_pairs;
       i += 2;
     } else {
-      ++solo_begin_[camera_[i] + 1];
+      by_cam[camera_[i]].push_back(i);
       i += 1;
     }
   }
-  std::partial_sum(solo_begin_.begin(), solo_begin_.end(), solo_begin_.begin());
-  solo_.resize(solo_begin_.back());
+  // Runs of consecutive target pixels, capped so threads can share a camera's work.
+  constexpr std::uint32_t kMaxRun = 1024;
+  solo_.cam_runs.push_back(0);
+  for (std::size_t c = 0; c < n_src; ++c) {
+    for (std::size_t k = 0; k < by_cam[c].size(); ++k) {
+      const std::size_t e = by_cam[c][k];
+      const bool extend = k > 0 && target_[e] == target_[by_cam[c][k - 1]] + 1 &&
+                          solo_.run_len.back() < kMaxRun;
+      if (extend) {
+        ++solo_.run_len.back();
+      } else {
+        solo_.run_dst.push_back(target_[e]);
+        solo_.run_first.push_back(std::uint32_t(solo_.src.size()));
+        solo_.run_len.push_back(1);
+      }
+      solo_.src.push_back(src_[e]);
+      solo_.fx.push_back(fx_[e]);
+      solo_.fy.push_back(fy_[e]);
+    }
+    solo_.cam_runs.push_back(solo_.run_dst.size());
+  }
+
+  // Runs of target pixels no entry covers: the only ones clearing has to touch.
+  holes_.clear();
+  const std::uint32_t n_target = std::uint32_t(header_.width) * std::uint32_t(header_.height);
+  std::uint32_t next = 0;
+  for (std::size_t i = 0; i <= target_.size(); ++i) {
+    const std::uint32_t t = i < target_.size() ? target_[i] : n_target;
+    if (t > next) holes_.push_back({next, t - next});
+    next = std::max(next, t + 1);
+  }
+
   pair_.a.resize(n_pairs);
   pair_.b.resize(n_pairs);
   pair_.cam_a.resize(n_pairs);
   pair_.cam_b.resize(n_pairs);
-
-  auto put = [&](Taps& t, std::size_t k, std::size_t e) {
-    const auto w = tap_weights(blend_[e], fx_[e], fy_[e]);
+  auto put = [&](Taps& t, std::size_t k, std::size_t e, const int* w) {
     t.dst[k] = target_[e];
     t.src[k] = src_[e];
-    t.w00[k] = w[0];
-    t.w01[k] = w[1];
-    t.w10[k] = w[2];
-    t.w11[k] = w[3];
+    t.top[k] = std::uint32_t(w[0]) | (std::uint32_t(w[1]) << 16);
+    t.bottom[k] = std::uint32_t(w[2]) | (std::uint32_t(w[3]) << 16);
   };
-  std::vector<std::size_t> fill(solo_begin_.begin(), solo_begin_.end() - 1);
   std::size_t p = 0;
+  int w[kMaxContributors][4];
   for (std::size_t i = 0; i < target_.size();) {
     if (i + 1 < target_.size() && target_[i + 1] == target_[i]) {
-      put(pair_.a, p, i);
-      put(pair_.b, p, i + 1);
+      tap_weights(&blend_[i], &fx_[i], &fy_[i], 2, w);
+      put(pair_.a, p, i, w[0]);
+      put(pair_.b, p, i + 1, w[1]);
       pair_.cam_a[p] = camera_[i];
       pair_.cam_b[p] = camera_[i + 1];
       ++p;
       i += 2;
     } else {
-      put(solo_, fill[camera_[i]]++, i);
       i += 1;
     }
   }
@@ -266,58 +304,148 @@ void Lut::compile() {
 
 namespace {
 
-// The inner loops. Plain indexed loops over structure-of-arrays with restrict pointers and a
-// compile-time channel count, so the compiler unrolls the channels and keeps everything in
-// registers; the source reads are gathers, which bound the speed.
+struct TapPtrs {
+  const std::uint32_t* __restrict dst;
+  const std::uint32_t* __restrict src;
+  const std::uint32_t* __restrict top;     // Q14 weights of the top-left, top-right taps
+  const std::uint32_t* __restrict bottom;  // bottom-left, bottom-right
+};
+
+struct SoloPtrs {
+  const std::uint32_t* __restrict src;
+  const std::uint8_t* __restrict fx;
+  const std::uint8_t* __restrict fy;
+  const std::uint32_t* __restrict run_dst;
+  const std::uint32_t* __restrict run_first;
+  const std::uint32_t* __restrict run_len;
+};
+
+struct Source {
+  const std::uint8_t* base;
+  std::size_t stride;  // bytes per row
+  std::uint32_t safe;  // entries with src < safe may use the SIMD loads (which read ahead)
+  std::uint32_t gain;  // Q8
+};
+
+// Scalar bilinear of channel ch at p, Q14. The portable path, used for gray images, for the
+// last pixels of an image and where SSE2 is missing.
+template <int C>
+inline std::uint32_t scalar_sample(const std::uint8_t* p, std::size_t stride, int ch,
+                                   std::uint32_t top, std::uint32_t bottom) {
+  return (top & 0xFFFFu) * p[ch] + (top >> 16) * p[ch + C] + (bottom & 0xFFFFu) * p[stride + ch] +
+         (bottom >> 16) * p[stride + ch + C];
+}
+
+#if defined(__SSE2__)
+// One BGR row of a 2 x 2 sample: the two neighbouring pixels interleaved per channel
+// (B0 B1 G0 G1 R0 R1 ..) and multiplied-and-added with the pair of weights in one pmaddwd, so
+// the three channels take a handful of instructions instead of twelve scalar loads.
+inline __m128i bgr_row(const std::uint8_t* p, std::uint32_t w) {
+  const __m128i x0 = _mm_loadl_epi64(reinterpret_cast<const __m128i*>(p));
+  const __m128i x1 = _mm_loadl_epi64(reinterpret_cast<const __m128i*>(p + 3));
+  const __m128i il = _mm_unpacklo_epi8(_mm_unpacklo_epi8(x0, x1), _mm_setzero_si128());
+  return _mm_madd_epi16(il, _mm_set1_epi32(int(w)));
+}
+// SSE2 loads read 11 bytes from a row start.
+constexpr std::size_t kReadAhead = 11;
+#else
+constexpr std::size_t kReadAhead = 0;
+#endif
+
+// Q14 sample of all channels of the 2 x 2 taps at source pixel index src into v.
+template <int C>
+inline void sample(const Source& s, std::uint32_t src, std::uint32_t top, std::uint32_t bottom,
+                   std::uint32_t v[C]) {
+  const std::uint8_t* p = s.base + std::size_t(src) * C;
+#if defined(__SSE2__)
+  if constexpr (C == 3) {
+    if (src < s.safe) {
+      const __m128i r = _mm_add_epi32(bgr_row(p, top), bgr_row(p + s.stride, bottom));
+      alignas(16) std::uint32_t lanes[4];
+      _mm_store_si128(reinterpret_cast<__m128i*>(lanes), r);
+      v[0] = lanes[0];
+      v[1] = lanes[1];
+      v[2] = lanes[2];
+      return;
+    }
+  }
+#endif
+  for (int ch = 0; ch < C; ++ch) v[ch] = scalar_sample<C>(p, s.stride, ch, top, bottom);
+}
+
+// Q14 tap weights from the 1/256 fractions of a solo pixel (blend weight 1), exact sum.
+inline void solo_weights(std::uint32_t fx, std::uint32_t fy, std::uint32_t* top,
+                         std::uint32_t* bottom) {
+  const std::uint32_t wy1 = fy << (kWeightBits - kSubpixelBits), wy0 = kWeightOne - wy1;
+  const std::uint32_t a = ((kSubpixelOne - fx) * wy0) >> kSubpixelBits;
+  const std::uint32_t c = ((kSubpixelOne - fx) * wy1) >> kSubpixelBits;
+  *top = a | ((wy0 - a) << 16);
+  *bottom = c | ((wy1 - c) << 16);
+}
+
+inline std::uint8_t q14_to_u8(std::uint32_t v) { return std::uint8_t((v + (1u << 13)) >> 14); }
+// Q14 value times Q8 gain → 8 bit, saturated. 255 · 2^14 · 1021 still fits 32 bits.
+inline std::uint8_t q22_to_u8(std::uint32_t v) {
+  return std::uint8_t(std::min<std::uint32_t>((v + (1u << 21)) >> 22, 255u));
+}
+
+#if defined(__SSE2__)
+// BGR solo pixel without gain: rounded and packed in SIMD; returns B | G << 8 | R << 16.
+inline std::uint32_t bgr_packed(const Source& s, std::uint32_t src, std::uint32_t top,
+                                std::uint32_t bottom) {
+  const std::uint8_t* p = s.base + std::size_t(src) * 3;
+  __m128i r = _mm_add_epi32(bgr_row(p, top), bgr_row(p + s.stride, bottom));
+  r = _mm_srli_epi32(_mm_add_epi32(r, _mm_set1_epi32(1 << (kWeightBits - 1))), kWeightBits);
+  r = _mm_packs_epi32(r, r);
+  return std::uint32_t(_mm_cvtsi128_si32(_mm_packus_epi16(r, r)));
+}
+#endif
+
 template <int C, bool kGain>
-void run_solo(const std::uint8_t* __restrict s, std::size_t stride, const std::uint32_t* __restrict dst,
-              const std::uint32_t* __restrict src, const std::uint16_t* __restrict w00,
-              const std::uint16_t* __restrict w01, const std::uint16_t* __restrict w10,
-              const std::uint16_t* __restrict w11, std::uint32_t gain, std::uint8_t* __restrict out,
-              std::size_t begin, std::size_t end) {
-  for (std::size_t i = begin; i < end; ++i) {
-    const std::uint8_t* p = s + std::size_t(src[i]) * C;
-    std::uint8_t* o = out + std::size_t(dst[i]) * C;
-    const std::uint32_t a = w00[i], b = w01[i], c = w10[i], d = w11[i];
-    for (int ch = 0; ch < C; ++ch) {
-      const std::uint32_t v =
-          a * p[ch] + b * p[ch + C] + c * p[stride + ch] + d * p[stride + ch + C];
-      if constexpr (kGain) {
-        o[ch] = std::uint8_t(std::min<std::uint32_t>((v * gain + (1u << 21)) >> 22, 255u));
-      } else {
-        o[ch] = std::uint8_t((v + (1u << 13)) >> 14);
+void run_solo(const Source& s, const SoloPtrs& t, std::uint8_t* __restrict out,
+              std::size_t run_begin, std::size_t run_end) {
+  std::uint32_t v[C], top, bottom;
+  for (std::size_t r = run_begin; r < run_end; ++r) {
+    std::uint8_t* __restrict o = out + std::size_t(t.run_dst[r]) * C;
+    const std::size_t first = t.run_first[r], n = t.run_len[r];
+    const std::uint32_t* __restrict src = t.src + first;
+    const std::uint8_t* __restrict fx = t.fx + first;
+    const std::uint8_t* __restrict fy = t.fy + first;
+    std::size_t k = 0;
+#if defined(__SSE2__)
+    if constexpr (C == 3 && !kGain) {
+      // Within a run the target pixels are consecutive: a 4-byte store whose last byte the
+      // next pixel overwrites; the run's last pixel takes the general path below.
+      for (; k + 1 < n && src[k] < s.safe; ++k) {
+        solo_weights(fx[k], fy[k], &top, &bottom);
+        const std::uint32_t px = bgr_packed(s, src[k], top, bottom);
+        std::memcpy(o + k * 3, &px, 4);
+      }
+    }
+#endif
+    for (; k < n; ++k) {
+      solo_weights(fx[k], fy[k], &top, &bottom);
+      sample<C>(s, src[k], top, bottom, v);
+      for (int ch = 0; ch < C; ++ch) {
+        o[k * C + ch] = kGain ? q22_to_u8(v[ch] * s.gain) : q14_to_u8(v[ch]);
       }
     }
   }
 }
 
 template <int C, bool kGain>
-void run_pairs(const std::uint8_t* const* base, const std::size_t* stride,
-               const std::uint32_t* gains, const std::uint8_t* __restrict cam_a,
-               const std::uint8_t* __restrict cam_b, const std::uint32_t* __restrict dst,
-               const std::uint32_t* __restrict src_a, const std::uint16_t* __restrict a00,
-               const std::uint16_t* __restrict a01, const std::uint16_t* __restrict a10,
-               const std::uint16_t* __restrict a11, const std::uint32_t* __restrict src_b,
-               const std::uint16_t* __restrict b00, const std::uint16_t* __restrict b01,
-               const std::uint16_t* __restrict b10, const std::uint16_t* __restrict b11,
+void run_pairs(const Source* srcs, const std::uint8_t* __restrict cam_a,
+               const std::uint8_t* __restrict cam_b, const TapPtrs& a, const TapPtrs& b,
                std::uint8_t* __restrict out, std::size_t begin, std::size_t end) {
+  std::uint32_t va[C], vb[C];
   for (std::size_t i = begin; i < end; ++i) {
-    const std::size_t sa = stride[cam_a[i]], sb = stride[cam_b[i]];
-    const std::uint8_t* p = base[cam_a[i]] + std::size_t(src_a[i]) * C;
-    const std::uint8_t* q = base[cam_b[i]] + std::size_t(src_b[i]) * C;
-    std::uint8_t* o = out + std::size_t(dst[i]) * C;
+    const Source& sa = srcs[cam_a[i]];
+    const Source& sb = srcs[cam_b[i]];
+    sample<C>(sa, a.src[i], a.top[i], a.bottom[i], va);
+    sample<C>(sb, b.src[i], b.top[i], b.bottom[i], vb);
+    std::uint8_t* o = out + std::size_t(a.dst[i]) * C;
     for (int ch = 0; ch < C; ++ch) {
-      std::uint32_t va = a00[i] * p[ch] + a01[i] * p[ch + C] + a10[i] * p[sa + ch] +
-                         a11[i] * p[sa + ch + C];
-      std::uint32_t vb = b00[i] * q[ch] + b01[i] * q[ch + C] + b10[i] * q[sb + ch] +
-                         b11[i] * q[sb + ch + C];
-      if constexpr (kGain) {
-        // Q14 * Q8 each; the sum of both fits 32 bits for gains up to 4.
-        const std::uint32_t v = va * gains[cam_a[i]] + vb * gains[cam_b[i]];
-        o[ch] = std::uint8_t(std::min<std::uint32_t>((v + (1u << 21)) >> 22, 255u));
-      } else {
-        o[ch] = std::uint8_t((va + vb + (1u << 13)) >> 14);
-      }
+      o[ch] = kGain ? q22_to_u8(va[ch] * sa.gain + vb[ch] * sb.gain) : q14_to_u8(va[ch] + vb[ch]);
     }
   }
 }
@@ -382,53 +510,71 @@ template <int C>
 void Lut::apply_impl(std::span<const cv::Mat> sources, cv::Mat* out,
                      const ApplyOptions& opt) const {
   const std::size_t n_src = sources.size();
+  const bool use_gain = !opt.gains.empty();
+  if (use_gain && opt.gains.size() != n_src) {
+    throw InputError("lut: need one gain per camera (" + std::to_string(n_src) + ")");
+  }
   // The tables index pixels as y * width + x, which needs continuous rows.
   std::vector<cv::Mat> owned;
-  std::vector<const std::uint8_t*> base(n_src);
-  std::vector<std::size_t> stride(n_src);
+  owned.reserve(n_src);
+  std::vector<Source> src(n_src);
   for (std::size_t c = 0; c < n_src; ++c) {
     const cv::Mat* m = &sources[c];
     if (!m->isContinuous()) {
       owned.push_back(m->clone());
       m = &owned.back();
     }
-    base[c] = m->ptr<std::uint8_t>();
-    stride[c] = std::size_t(m->cols) * C;
-  }
-  const bool use_gain = !opt.gains.empty();
-  if (use_gain && opt.gains.size() != n_src) {
-    throw InputError("lut: need one gain per camera (" + std::to_string(n_src) + ")");
-  }
-  std::vector<std::uint32_t> gq(n_src, 256);
-  for (std::size_t c = 0; use_gain && c < n_src; ++c) {
-    gq[c] = std::uint32_t(std::lround(std::clamp(opt.gains[c], 0.0, 3.99) * 256.0));
+    const std::size_t stride = std::size_t(m->cols) * C;
+    const std::size_t bytes = stride * std::size_t(m->rows);
+    // The SIMD path reads kReadAhead bytes from offset src * C + stride.
+    const std::size_t safe =
+        bytes > stride + kReadAhead ? (bytes - stride - kReadAhead) / C + 1 : 0;
+    const double g = use_gain ? std::clamp(opt.gains[c], 0.0, 3.99) : 1.0;
+    src[c] = {m->ptr<std::uint8_t>(), stride, std::uint32_t(std::min<std::size_t>(safe, 0xFFFFFFFFu)),
+              std::uint32_t(std::lround(g * 256.0))};
   }
 
   out->create(header_.height, header_.width, CV_8UC(C));
-  if (opt.clear) out->setTo(opt.fill);
+  if (opt.clear) {
+    // Only the uncovered pixels; every covered one is written below.
+    std::uint8_t fill[4];
+    for (int ch = 0; ch < C; ++ch) fill[ch] = cv::saturate_cast<std::uint8_t>(opt.fill[ch]);
+    std::uint8_t* base = out->ptr<std::uint8_t>();
+    for (const auto& [start, len] : holes_) {
+      std::uint8_t* q = base + std::size_t(start) * C;
+      if (C == 1 || (fill[0] == fill[1] && fill[1] == fill[2])) {
+        std::memset(q, fill[0], std::size_t(len) * C);
+      } else {
+        for (std::uint32_t k = 0; k < len; ++k) std::memcpy(q + std::size_t(k) * C, fill, C);
+      }
+    }
+  }
   std::uint8_t* o = out->ptr<std::uint8_t>();
   const std::size_t grain = std::max<std::size_t>(std::size_t(header_.width), 1024);
 
+  const SoloPtrs solo{solo_.src.data(),     solo_.fx.data(),        solo_.fy.data(),
+                      solo_.run_dst.data(), solo_.run_first.data(), solo_.run_len.data()};
   for (std::size_t c = 0; c < n_src; ++c) {
-    for_range(solo_begin_[c], solo_begin_[c + 1], opt.parallel, grain,
+    // Runs are at most 1024 pixels: a few rows' worth of work per chunk.
+    for_range(solo_.cam_runs[c], solo_.cam_runs[c + 1], opt.parallel, 16,
               [&](std::size_t b, std::size_t e) {
                 if (use_gain) {
-                  run_solo<C, true>(base[c], stride[c], solo_.dst.data(), solo_.src.data(),
-                                    solo_.w00.data(), solo_.w01.data(), solo_.w10.data(),
-                                    solo_.w11.data(), gq[c], o, b, e);
+                  run_solo<C, true>(src[c], solo, o, b, e);
                 } else {
-                  run_solo<C, false>(base[c], stride[c], solo_.dst.data(), solo_.src.data(),
-                                     solo_.w00.data(), solo_.w01.data(), solo_.w10.data(),
-                                     solo_.w11.data(), 256, o, b, e);
+                  run_solo<C, false>(src[c], solo, o, b, e);
                 }
               });
   }
-  const PairTaps& P = pair_;
-  for_range(0, P.a.size(), opt.parallel, grain, [&](std::size_t b, std::size_t e) {
-    auto run = use_gain ? &run_pairs<C, true> : &run_pairs<C, false>;
-    run(base.data(), stride.data(), gq.data(), P.cam_a.data(), P.cam_b.data(), P.a.dst.data(),
-        P.a.src.data(), P.a.w00.data(), P.a.w01.data(), P.a.w10.data(), P.a.w11.data(),
-        P.b.src.data(), P.b.w00.data(), P.b.w01.data(), P.b.w10.data(), P.b.w11.data(), o, b, e);
+  const Taps& A = pair_.a;
+  const Taps& B = pair_.b;
+  const TapPtrs pa{A.dst.data(), A.src.data(), A.top.data(), A.bottom.data()};
+  const TapPtrs pb{B.dst.data(), B.src.data(), B.top.data(), B.bottom.data()};
+  for_range(0, A.size(), opt.parallel, grain, [&](std::size_t b, std::size_t e) {
+    if (use_gain) {
+      run_pairs<C, true>(src.data(), pair_.cam_a.data(), pair_.cam_b.data(), pa, pb, o, b, e);
+    } else {
+      run_pairs<C, false>(src.data(), pair_.cam_a.data(), pair_.cam_b.data(), pa, pb, o, b, e);
+    }
   });
 }
 

@@ -7,6 +7,7 @@
 #include <filesystem>
 #include <span>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include <opencv2/core.hpp>
@@ -69,7 +70,7 @@ class Lut {
   int width() const { return header_.width; }
   int height() const { return header_.height; }
   std::size_t size() const { return target_.size(); }  // number of entries
-  std::size_t covered_pixels() const { return solo_.size() + pair_.a.size(); }
+  std::size_t covered_pixels() const { return solo_.src.size() + pair_.a.size(); }
 
   // Entry i (sorted by target, then camera).
   std::uint32_t target(std::size_t i) const { return target_[i]; }
@@ -112,10 +113,11 @@ class Lut {
   std::vector<std::uint8_t> fx_, fy_;
   std::vector<std::uint16_t> blend_;  // Q14
 
-  // Apply-time tables: bilinear weights premultiplied by the blend weight, Q14.
+  // Apply-time tables: bilinear weights premultiplied by the blend weight.
   struct Taps {
     std::vector<std::uint32_t> dst, src;
-    std::vector<std::uint16_t> w00, w01, w10, w11;
+    // Q14 weight pairs (low 16 bits: left tap) of the top and bottom source rows.
+    std::vector<std::uint32_t> top, bottom;
     void resize(std::size_t n);
     std::size_t size() const { return dst.size(); }
   };
@@ -123,9 +125,17 @@ class Lut {
     Taps a, b;
     std::vector<std::uint8_t> cam_a, cam_b;
   };
-  Taps solo_;                          // pixels seen by one camera, grouped by camera
-  std::vector<std::size_t> solo_begin_;  // per camera, size sources + 1
-  PairTaps pair_;                      // pixels blended from two cameras, by target
+  // Pixels seen by one camera: grouped by camera, in runs of consecutive target pixels, with
+  // the weights computed from the fractions while applying (6 bytes per pixel to stream).
+  struct Solo {
+    std::vector<std::uint32_t> src;
+    std::vector<std::uint8_t> fx, fy;
+    std::vector<std::uint32_t> run_dst, run_first, run_len;
+    std::vector<std::size_t> cam_runs;  // per camera its first run; size sources + 1
+  };
+  Solo solo_;
+  PairTaps pair_;
+  std::vector<std::pair<std::uint32_t, std::uint32_t>> holes_;  // uncovered (start, length)                      // pixels blended from two cameras, by target
 
 };
 
