@@ -5,6 +5,7 @@
 #include <spdlog/spdlog.h>
 
 #include <Eigen/Dense>
+#include <algorithm>
 #include <cmath>
 #include <fstream>
 #include <nlohmann/json.hpp>
@@ -66,10 +67,21 @@ geometry::SE3 nominal_pose(const std::string& name, const camera::VehicleGeometr
   return {looking(0, 0.5), Eigen::Vector3d(front, 0, 1.0)};
 }
 
-void check_names(const std::map<std::string, std::filesystem::path>& files) {
+// The files in rig order: front, rear, left, right, then any others by name.
+std::vector<std::pair<std::string, std::filesystem::path>> ordered_files(
+    const std::map<std::string, std::filesystem::path>& files) {
+  std::vector<std::pair<std::string, std::filesystem::path>> out;
   for (const auto& name : camera::required_cameras()) {
-    if (!files.count(name)) throw InputError("--" + name + ": missing (a rig needs all four cameras)");
+    auto it = files.find(name);
+    if (it == files.end()) throw InputError("--" + name + ": missing (a rig needs all four cameras)");
+    out.emplace_back(*it);
   }
+  for (const auto& [name, path] : files) {
+    if (std::find(out.begin(), out.end(), std::make_pair(name, path)) == out.end()) {
+      out.emplace_back(name, path);
+    }
+  }
+  return out;
 }
 
 // ---- JSON field access with messages naming the field -------------------------------------
@@ -340,7 +352,7 @@ OCamCalibFile ocamcalib_of(const camera::OCamCamera& cam) {
 
 camera::Rig import_ocam_rig(const std::map<std::string, std::filesystem::path>& files,
                             const camera::Rig* extrinsics, ImportReport* report) {
-  check_names(files);
+  const auto ordered = ordered_files(files);
   camera::Rig rig;
   rig.name = "ocam-import";
   rig.vehicle = extrinsics ? extrinsics->vehicle : assumed_vehicle();
@@ -351,7 +363,7 @@ camera::Rig import_ocam_rig(const std::map<std::string, std::filesystem::path>& 
   if (!extrinsics && report) {
     report->notes.push_back("no --extrinsics: camera poses are nominal placeholders");
   }
-  for (const auto& [name, path] : files) {
+  for (const auto& [name, path] : ordered) {
     const OCamCalibFile f = read_ocamcalib(path);
     camera::RigCamera cam;
     cam.name = name;
@@ -484,7 +496,7 @@ std::unique_ptr<camera::KannalaBrandtCamera> woodscape_to_kb(const WoodScapeCali
 
 camera::Rig import_woodscape_rig(const std::map<std::string, std::filesystem::path>& files,
                                  const camera::Rig* vehicle, ImportReport* report) {
-  check_names(files);
+  const auto ordered = ordered_files(files);
   camera::Rig rig;
   rig.name = "woodscape-import";
   rig.vehicle = vehicle ? vehicle->vehicle : assumed_vehicle();
@@ -492,7 +504,7 @@ camera::Rig import_woodscape_rig(const std::map<std::string, std::filesystem::pa
   if (!vehicle && report) {
     report->notes.push_back("no vehicle geometry in WoodScape files: a generic car is assumed");
   }
-  for (const auto& [name, path] : files) {
+  for (const auto& [name, path] : ordered) {
     const WoodScapeCalib w = read_woodscape(path);
     CameraImportReport r;
     r.name = name;
