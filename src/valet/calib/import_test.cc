@@ -11,6 +11,9 @@
 #include <sstream>
 #include <unistd.h>
 
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+
 #include "valet/common/error.h"
 
 namespace fs = std::filesystem;
@@ -416,4 +419,64 @@ TEST(WoodScape, RigAndBadInputs) {
       [&] { calib::parse_woodscape(std::regex_replace(good, std::regex("radial_poly"), "mei"), "j.json"); },
       {"j.json", "intrinsic.model"});
   fs::remove_all(d);
+}
+
+// End to end against the sample's own result: the bird's-eye view built through each camera's
+// ground_homography and fisheye model must look like reference-birdview.png, and the rigid pose
+// nearly so. Compared on the cloth in each camera's exclusive part (no blending there).
+TEST(SurroundSample, BirdsEyeViewMatchesTheReferenceImage) {
+  const camera::Rig rig = calib::import_surround_sample(kSample);
+  const calib::SurroundSampleLayout layout;
+  const Eigen::Matrix3d M_inv = layout.vehicle_to_bev().inverse();
+  cv::Mat ref = cv::imread((kSample / "reference-birdview.png").string(), cv::IMREAD_GRAYSCALE);
+  ASSERT_FALSE(ref.empty());
+  const double scale = ref.cols / 1200.0;  // the reference is shrunk to 480 x 640
+  const std::pair<const char*, const char*> cams[] = {
+      {"front", "front.png"}, {"rear", "back.png"}, {"left", "left.png"}, {"right", "right.png"}};
+  for (const auto& [name, file] : cams) {
+    SCOPED_TRACE(name);
+    const cv::Mat img = cv::imread((kSample / file).string(), cv::IMREAD_GRAYSCALE);
+    ASSERT_FALSE(img.empty());
+    const auto& cam = rig.camera(name);
+    const geometry::SE3 T_cv = cam.T_vehicle_camera.inverse();
+    // Exclusive regions: front/rear between the side strips, sides between front and rear, all
+    // off the bare ground around the car (the cloth's hole spans about x 488..725, y 512..1100).
+    double u0 = 500, u1 = 700, v0 = 300, v1 = 505;
+    if (std::string(name) == "rear") v0 = 1110, v1 = 1300;
+    if (std::string(name) == "left") u0 = 300, u1 = 480, v0 = 560, v1 = 1040;
+    if (std::string(name) == "right") u0 = 735, u1 = 900, v0 = 560, v1 = 1040;
+    std::vector<double> r, h, g;
+    for (double v = v0; v < v1; v += 2) {
+      for (double u = u0; u < u1; u += 2) {
+        const Eigen::Vector2d ground = (M_inv * Eigen::Vector3d(u, v, 1)).hnormalized();
+        Eigen::Vector2d ph, pr;
+        if (!cam.model->project(*cam.ground_homography * ground.homogeneous(), &ph)) continue;
+        if (!cam.model->project(T_cv * Eigen::Vector3d(ground.x(), ground.y(), 0), &pr)) continue;
+        cv::Mat px;
+        cv::getRectSubPix(img, cv::Size(1, 1), cv::Point2f(ph.x(), ph.y()), px);
+        h.push_back(px.at<uint8_t>(0, 0));
+        cv::getRectSubPix(img, cv::Size(1, 1), cv::Point2f(pr.x(), pr.y()), px);
+        g.push_back(px.at<uint8_t>(0, 0));
+        cv::getRectSubPix(ref, cv::Size(1, 1), cv::Point2f(u * scale, v * scale), px);
+        r.push_back(px.at<uint8_t>(0, 0));
+      }
+    }
+    ASSERT_GT(r.size(), 5000u);
+    const auto corr = [](const std::vector<double>& a, const std::vector<double>& b) {
+      double ma = 0, mb = 0;
+      for (std::size_t i = 0; i < a.size(); ++i) ma += a[i] / a.size(), mb += b[i] / b.size();
+      double sab = 0, saa = 0, sbb = 0;
+      for (std::size_t i = 0; i < a.size(); ++i) {
+        sab += (a[i] - ma) * (b[i] - mb);
+        saa += (a[i] - ma) * (a[i] - ma);
+        sbb += (b[i] - mb) * (b[i] - mb);
+      }
+      return sab / std::sqrt(saa * sbb);
+    };
+    const double c_h = corr(h, r), c_g = corr(g, r);
+    std::printf("surround-sample %-5s bird's-eye vs reference image: correlation %.3f through the "
+                "homography, %.3f through the rigid pose\n", name, c_h, c_g);
+    EXPECT_GT(c_h, 0.9);
+    EXPECT_GT(c_g, 0.88);
+  }
 }

@@ -203,6 +203,8 @@ TEST(Intrinsics, KannalaBrandtFromRenderedImages) {
               res.rms_px, cal.used.size(), p.fx, truth_p.fx, p.fy, truth_p.fy, p.cx, truth_p.cx,
               p.cy, truth_p.cy, res.max_observed_angle_deg, bearing_err,
               std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
+  std::printf("kb: k1 %.5f (%.5f) k2 %.5f (%.5f) k3 %.5f (%.5f) k4 %.5f (%.5f), max_fov %.1f deg\n",
+              p.k1, truth_p.k1, p.k2, truth_p.k2, p.k3, truth_p.k3, p.k4, truth_p.k4, kb->fov_deg());
   EXPECT_LT(res.rms_px, 0.2);
   EXPECT_NEAR(p.fx, truth_p.fx, 0.005 * truth_p.fx);
   EXPECT_NEAR(p.fy, truth_p.fy, 0.005 * truth_p.fy);
