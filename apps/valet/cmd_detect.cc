@@ -1,0 +1,477 @@
+// `valet detect slots|arrows|scale-line|templates` and `valet eval slots|arrows`: perception on
+// AVM images, recordings and their ground truth (docs/perception.md).
+#include <fmt/core.h>
+
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <memory>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "commands.h"
+#include "eval_common.h"
+#include "valet/common/error.h"
+#include "valet/common/log.h"
+#include "valet/common/progress.h"
+#include "valet/io/recording.h"
+#include "valet/perception/arrows.h"
+#include "valet/perception/scale_line.h"
+#include "valet/perception/slot_eval.h"
+#include "valet/perception/slots.h"
+#include "valet/surround/views.h"
+
+namespace valet::cli {
+namespace {
+
+namespace fs = std::filesystem;
+namespace pc = valet::perception;
+
+cv::Mat read_image(const std::string& path) {
+  if (!fs::exists(path)) throw InputError(path + ": no such image");
+  cv::Mat img = cv::imread(path, cv::IMREAD_COLOR);
+  if (img.empty()) throw InputError(path + ": not a readable image");
+  return img;
+}
+
+std::vector<int> parse_ints(const std::string& s, size_t n, const std::string& what) {
+  std::vector<int> v;
+  size_t pos = 0;
+  try {
+    while (pos <= s.size()) {
+      const size_t comma = s.find(',', pos);
+      const std::string part = s.substr(pos, comma == std::string::npos ? comma : comma - pos);
+      v.push_back(std::stoi(part));
+      if (comma == std::string::npos) break;
+      pos = comma + 1;
+    }
+  } catch (const std::exception&) {
+    v.clear();
+  }
+  if (v.size() != n) throw InputError(what + ": expected " + std::to_string(n) + " integers, got '" + s + "'");
+  return v;
+}
+
+void write_json(const fs::path& path, const nlohmann::json& j) {
+  if (path.has_parent_path()) fs::create_directories(path.parent_path());
+  std::ofstream out(path);
+  if (!out) throw InputError(path.string() + ": cannot write");
+  out << j.dump(1) << "\n";
+}
+
+pc::TemplateDatabase load_templates(const std::string& dir) {
+  if (dir.empty()) return pc::TemplateDatabase::generate();
+  return pc::TemplateDatabase::load(dir);
+}
+
+// The AVM of a recording: the surround module's default geometry for its rig.
+struct AvmSource {
+  surround::AvmGeometry geometry;
+  surround::Lut lut;
+  pc::AvmFrame frame;
+  cv::Mat render(const io::FrameSet& fs_) const {
+    std::vector<cv::Mat> src;
+    for (const auto& s : lut.header().sources) {
+      auto it = fs_.images.find(s.name);
+      if (it == fs_.images.end()) {
+        throw InputError(fmt::format("frame {}: camera '{}' missing", fs_.index, s.name));
+      }
+      src.push_back(it->second);
+    }
+    return lut.apply(src);
+  }
+};
+
+AvmSource make_avm(const io::RecordingReader& rec) {
+  AvmSource a;
+  surround::AvmOptions opt;
+  opt.geometry = surround::default_avm_geometry(rec.rig());
+  a.geometry = opt.geometry;
+  a.lut = surround::build_avm_lut(rec.rig(), opt);
+  a.frame.width = a.geometry.width();
+  a.frame.height = a.geometry.height();
+  a.frame.px_per_m = a.geometry.ppm;
+  a.frame.center = a.geometry.center;
+  return a;
+}
+
+// Ground-truth slot labels of one frame of a simulated recording: the world's bays projected
+// into this frame's AVM, kept when both entrance points are inside the image.
+pc::SlotLabels frame_gt(const io::RecordingReader& rec, int i, const pc::AvmFrame& f) {
+  pc::SlotLabels l;
+  l.px_per_m = f.px_per_m;
+  const auto& world = *rec.world();
+  const geometry::SE3 T_vw = rec.trajectory().at(i).pose.inverse();
+  const double margin = 0.15 * f.px_per_m;
+  auto to_px = [&](const Eigen::Vector2d& w) {
+    const Eigen::Vector3d v = T_vw * Eigen::Vector3d(w.x(), w.y(), 0.0);
+    return f.to_pixel(v.head<2>());
+  };
+  auto in_img = [&](const Eigen::Vector2d& p) {
+    return p.x() >= margin && p.y() >= margin && p.x() < f.width - margin &&
+           p.y() < f.height - margin;
+  };
+  for (const auto& b : world.bays) {
+    const Eigen::Vector2d e0 = to_px(b.corners[0]), e1 = to_px(b.corners[1]);
+    if (!in_img(e0) || !in_img(e1)) continue;
+    l.entrances.push_back({e0, e1});
+    l.occupied.push_back(b.occupied);
+    for (const auto& p : {e0, e1}) {
+      bool dup = false;
+      for (const auto& q : l.points) dup = dup || (q - p).norm() < 2.0;
+      if (!dup) l.points.push_back(p);
+    }
+  }
+  return l;
+}
+
+std::string frame_name(int index) { return fmt::format("{:06d}", index); }
+
+struct SlotArgs {
+  std::string image, json, draw, mask, recording, out, templates;
+  double ppm = 60.0;
+  double strip = 0;
+  bool draw_all = false;
+};
+
+void run_detect_slots(const SlotArgs& a) {
+  pc::SlotDetectorOptions opt;
+  opt.roi_strip_m = a.strip;
+  if (!a.mask.empty()) {
+    const auto v = parse_ints(a.mask, 4, "--mask-vehicle");
+    opt.vehicle_mask = cv::Rect(cv::Point(v[0], v[1]), cv::Point(v[2], v[3]));
+  }
+  const pc::TemplateDatabase db = load_templates(a.templates);
+  const pc::SlotDetector det(opt, &db);
+  if (!a.image.empty()) {
+    if (a.ppm <= 0) throw InputError("--px-per-m: must be positive");
+    const cv::Mat img = read_image(a.image);
+    pc::AvmFrame f;
+    f.width = img.cols;
+    f.height = img.rows;
+    f.px_per_m = a.ppm;
+    const auto d = det.detect(img, f);
+    nlohmann::json j = pc::slots_to_json(d, f);
+    j["image"] = fs::path(a.image).filename().string();
+    if (!a.json.empty()) {
+      write_json(a.json, j);
+    } else {
+      fmt::print("{}\n", j.dump(1));
+    }
+    if (!a.draw.empty() && !cv::imwrite(a.draw, pc::draw_slots(img, d))) {
+      throw InputError(a.draw + ": cannot write image");
+    }
+    spdlog::info("{}: {} marking points, {} slots", a.image, d.marking_points.size(),
+                 d.slots.size());
+    return;
+  }
+  if (a.recording.empty() || a.out.empty()) {
+    throw InputError("detect slots: give --image (with --json) or --recording with --out");
+  }
+  io::RecordingReader rec(a.recording);
+  const AvmSource avm = make_avm(rec);
+  fs::create_directories(a.out);
+  Progress prog("detect slots", rec.frame_count());
+  int total = 0;
+  for (int i = 0; i < rec.frame_count(); ++i) {
+    const io::FrameSet fr = rec.frame(i);
+    const cv::Mat img = avm.render(fr);
+    const auto d = det.detect(img, avm.frame);
+    nlohmann::json j = pc::slots_to_json(d, avm.frame);
+    j["frame"] = fr.index;
+    j["timestamp"] = fr.timestamp;
+    write_json(fs::path(a.out) / (frame_name(fr.index) + ".json"), j);
+    if (a.draw_all) cv::imwrite((fs::path(a.out) / (frame_name(fr.index) + ".png")).string(),
+                                pc::draw_slots(img, d));
+    total += static_cast<int>(d.slots.size());
+    prog.tick();
+  }
+  prog.done();
+  spdlog::info("{} frames, {} slots, written to {}", rec.frame_count(), total, a.out);
+}
+
+struct ArrowArgs {
+  std::string recording, camera = "front", json;
+  int frames = 10, suspend = 30;
+  double hfov = 100;
+};
+
+// Front view of each frame (a perspective undistortion of the front camera), arrow readings per
+// frame and the confirmed commands. While turning (yaw rate from the ground truth when the
+// recording has it, else for `suspend` frames after each command) reading is suspended.
+nlohmann::json run_arrows(const ArrowArgs& a) {
+  io::RecordingReader rec(a.recording);
+  const auto view = surround::PerspectiveView::from_fov(640, 480, a.hfov);
+  const surround::Lut lut = surround::build_perspective_lut(rec.rig(), a.camera, view);
+  const pc::ArrowDetector det;
+  pc::ArrowCommandFilter filter(a.frames);
+  nlohmann::json frames = nlohmann::json::array(), commands = nlohmann::json::array();
+  int suspend_left = 0;
+  Progress prog("detect arrows", rec.frame_count());
+  for (int i = 0; i < rec.frame_count(); ++i) {
+    const io::FrameSet fr = rec.frame(i);
+    std::vector<cv::Mat> src;
+    for (const auto& s : lut.header().sources) {
+      auto it = fr.images.find(s.name);
+      if (it == fr.images.end()) {
+        throw InputError(fmt::format("{}: frame {}: camera '{}' missing", a.recording, fr.index,
+                                     s.name));
+      }
+      src.push_back(it->second);
+    }
+    const cv::Mat img = lut.apply(src);
+    // Floor arrows lie in the lower half of the forward view.
+    cv::Mat roi(img.size(), CV_8U, cv::Scalar(0));
+    roi(cv::Rect(0, img.rows / 2, img.cols, img.rows - img.rows / 2)).setTo(255);
+    const auto arrows = det.detect(img, roi);
+    bool turning = suspend_left > 0;
+    if (rec.has_ground_truth() && i > 0) {
+      const auto& p0 = rec.trajectory()[i - 1];
+      const auto& p1 = rec.trajectory()[i];
+      const Eigen::Matrix3d dR = p0.pose.rotation().transpose() * p1.pose.rotation();
+      const double yaw = std::atan2(dR(1, 0), dR(0, 0));
+      const double dt = std::max(1e-3, p1.t - p0.t);
+      turning = std::abs(yaw / dt) > 10.0 * M_PI / 180.0;
+    }
+    std::optional<pc::ArrowDirection> reading;
+    if (!arrows.empty()) reading = arrows.front().direction;
+    const auto cmd = filter.update(reading, turning);
+    if (suspend_left > 0) --suspend_left;
+    nlohmann::json fj = {{"frame", fr.index}, {"timestamp", fr.timestamp}, {"turning", turning}};
+    fj["arrow"] = reading ? nlohmann::json(pc::arrow_direction_name(*reading)) : nlohmann::json();
+    if (!arrows.empty()) fj["center"] = {arrows.front().center.x(), arrows.front().center.y()};
+    frames.push_back(fj);
+    if (cmd) {
+      commands.push_back({{"frame", fr.index}, {"timestamp", fr.timestamp},
+                          {"command", pc::arrow_direction_name(*cmd)}});
+      if (!rec.has_ground_truth()) suspend_left = a.suspend;
+    }
+    prog.tick();
+  }
+  prog.done();
+  return {{"recording", a.recording}, {"frames", frames}, {"commands", commands}};
+}
+
+struct EvalSlotArgs {
+  std::string pred, gt, json;
+  double tol = 10.0;
+};
+
+void run_eval_slots(const EvalSlotArgs& a) {
+  if (!fs::is_directory(a.pred)) throw InputError(a.pred + ": not a directory");
+  if (!fs::is_directory(a.gt)) throw InputError(a.gt + ": not a directory");
+  pc::SlotEvalCounts total;
+  nlohmann::json per = nlohmann::json::array();
+  int files = 0;
+  auto add = [&](const std::string& name, const pc::SlotLabels& pred, const pc::SlotLabels& gt) {
+    const auto c = pc::evaluate_slots(pred, gt, a.tol);
+    total.add(c);
+    ++files;
+    per.push_back({{"name", name},
+                   {"points", {c.point_tp, c.point_pred, c.point_gt}},
+                   {"slots", {c.slot_tp, c.slot_pred, c.slot_gt}},
+                   {"occupied_reported_empty", c.occupied_reported_empty}});
+  };
+  if (fs::exists(fs::path(a.gt) / "frames.csv")) {
+    // A simulated recording: ground truth from its world.json and trajectory.
+    io::RecordingReader rec(a.gt);
+    if (!rec.world() || !rec.has_ground_truth()) {
+      throw InputError(a.gt + ": recording has no ground truth (groundtruth/world.json)");
+    }
+    const pc::AvmFrame f = make_avm(rec).frame;
+    for (int i = 0; i < rec.frame_count(); ++i) {
+      const std::string name = frame_name(rec.entry(i).index);
+      const fs::path p = fs::path(a.pred) / (name + ".json");
+      if (!fs::exists(p)) throw InputError(p.string() + ": missing prediction for frame");
+      add(name, pc::read_slot_labels(p), frame_gt(rec, i, f));
+    }
+  } else {
+    std::vector<fs::path> gts;
+    for (const auto& e : fs::directory_iterator(a.gt)) {
+      if (e.path().extension() == ".json") gts.push_back(e.path());
+    }
+    std::sort(gts.begin(), gts.end());
+    for (const auto& g : gts) {
+      const fs::path p = fs::path(a.pred) / g.filename();
+      pc::SlotLabels pred;
+      if (fs::exists(p)) {
+        pred = pc::read_slot_labels(p);
+      } else {
+        spdlog::warn("{}: no prediction, counted as empty", p.string());
+      }
+      add(g.stem().string(), pred, pc::read_slot_labels(g));
+    }
+  }
+  if (files == 0) throw InputError(a.gt + ": no label files");
+  fmt::print("{} images\n", files);
+  fmt::print("marking points: precision {:.4f} ({}/{})  recall {:.4f} ({}/{})\n",
+             total.point_precision(), total.point_tp, total.point_pred, total.point_recall(),
+             total.point_tp, total.point_gt);
+  fmt::print("slots:          precision {:.4f} ({}/{})  recall {:.4f} ({}/{})\n",
+             total.slot_precision(), total.slot_tp, total.slot_pred, total.slot_recall(),
+             total.slot_tp, total.slot_gt);
+  fmt::print("occupied bays reported empty: {}\n", total.occupied_reported_empty);
+  if (!a.json.empty()) {
+    write_json(a.json, {{"images", files},
+                        {"point_precision", total.point_precision()},
+                        {"point_recall", total.point_recall()},
+                        {"slot_precision", total.slot_precision()},
+                        {"slot_recall", total.slot_recall()},
+                        {"occupied_reported_empty", total.occupied_reported_empty},
+                        {"per_image", per}});
+  }
+}
+
+struct EvalArrowArgs {
+  std::string pred, recording;
+  double lookahead = 6.0;
+};
+
+// A confirmed command is right when it matches the direction of the ground-truth arrow nearest
+// ahead of the vehicle (within `lookahead` m) at the command's frame.
+void run_eval_arrows(const EvalArrowArgs& a) {
+  io::RecordingReader rec(a.recording);
+  if (!rec.world() || !rec.has_ground_truth()) {
+    throw InputError(a.recording + ": recording has no ground truth");
+  }
+  std::ifstream in(a.pred);
+  if (!in) throw InputError(a.pred + ": cannot read");
+  nlohmann::json j;
+  try {
+    j = nlohmann::json::parse(in);
+  } catch (const std::exception& e) {
+    throw InputError(a.pred + ": not JSON: " + e.what());
+  }
+  std::map<int, int> by_index;
+  for (int i = 0; i < rec.frame_count(); ++i) by_index[rec.entry(i).index] = i;
+  int right = 0, total = 0;
+  try {
+    for (const auto& c : j.at("commands")) {
+      const int idx = c.at("frame").get<int>();
+      const std::string cmd = c.at("command").get<std::string>();
+      ++total;
+      auto it = by_index.find(idx);
+      if (it == by_index.end()) continue;
+      const geometry::SE3 T_vw = rec.trajectory()[it->second].pose.inverse();
+      double best = 1e9;
+      std::string expect;
+      for (const auto& ar : rec.world()->arrows) {
+        const Eigen::Vector3d v = T_vw * Eigen::Vector3d(ar.position.x(), ar.position.y(), 0);
+        if (v.x() < 0 || v.x() > a.lookahead || std::abs(v.y()) > 3.0) continue;
+        if (v.x() < best) {
+          best = v.x();
+          expect = ar.direction;
+        }
+      }
+      right += expect == cmd ? 1 : 0;
+    }
+  } catch (const nlohmann::json::exception& e) {
+    throw InputError(a.pred + ": " + e.what());
+  }
+  fmt::print("confirmed commands: {} correct of {} ({:.1f} %)\n", right, total,
+             total ? 100.0 * right / total : 100.0);
+}
+
+}  // namespace
+
+void register_detect(CLI::App& app) {
+  CLI::App* detect = app.add_subcommand("detect", "perception: parking slots, arrows, scale line");
+  detect->require_subcommand(1);
+
+  auto sa = std::make_shared<SlotArgs>();
+  CLI::App* slots = detect->add_subcommand("slots", "parking slots on an AVM image or a recording");
+  slots->add_option("--image", sa->image, "AVM image (bird's-eye view)");
+  slots->add_option("--px-per-m", sa->ppm, "AVM resolution, pixels per metre")->capture_default_str();
+  slots->add_option("--mask-vehicle", sa->mask, "vehicle footprint to ignore: x0,y0,x1,y1 (px)");
+  slots->add_option("--json", sa->json, "output JSON (default: standard output)");
+  slots->add_option("--draw", sa->draw, "output image with the detections drawn");
+  slots->add_option("--recording", sa->recording, "recording folder (AVM built from its rig)");
+  slots->add_option("--out", sa->out, "output folder: one <frame>.json per frame");
+  slots->add_flag("--draw-all", sa->draw_all, "with --recording: also write <frame>.png");
+  slots->add_option("--templates", sa->templates, "template database folder (default: built-in)");
+  slots->add_option("--roi-strip", sa->strip,
+                    "search only strips this wide (m) beside the vehicle mask (0: everywhere)");
+  slots->callback([sa]() { run_detect_slots(*sa); });
+
+  auto out_dir = std::make_shared<std::string>();
+  CLI::App* templ = detect->add_subcommand("templates", "rebuild the template database");
+  templ->add_option("--out", *out_dir, "folder (e.g. data/templates)")->required();
+  templ->callback([out_dir]() {
+    const auto db = pc::TemplateDatabase::generate();
+    db.save(*out_dir);
+    fmt::print("{} templates written to {}\n", db.templates().size(), *out_dir);
+  });
+
+  auto aa = std::make_shared<ArrowArgs>();
+  CLI::App* arrows = detect->add_subcommand("arrows", "floor arrows on the front view");
+  arrows->add_option("--recording", aa->recording, "recording folder")->required();
+  arrows->add_option("--camera", aa->camera, "camera for the front view")->capture_default_str();
+  arrows->add_option("--json", aa->json, "output JSON (default: standard output)");
+  arrows->add_option("--frames", aa->frames, "consecutive frames to confirm a command")
+      ->capture_default_str();
+  arrows->add_option("--suspend", aa->suspend,
+                     "frames suspended after a command when the turn is not known")
+      ->capture_default_str();
+  arrows->callback([aa]() {
+    const nlohmann::json j = run_arrows(*aa);
+    if (!aa->json.empty()) {
+      write_json(aa->json, j);
+    } else {
+      fmt::print("{}\n", j.dump(1));
+    }
+    for (const auto& c : j["commands"]) {
+      spdlog::info("frame {}: command {}", c["frame"].get<int>(), c["command"].get<std::string>());
+    }
+  });
+
+  auto region0 = std::make_shared<std::string>(), region1 = std::make_shared<std::string>();
+  auto srec = std::make_shared<std::string>();
+  CLI::App* scale = detect->add_subcommand("scale-line",
+                                           "frames at which the scale line crosses two AVM regions");
+  scale->add_option("--recording", *srec, "recording folder")->required();
+  scale->add_option("--region0", *region0, "first AVM region x,y,w,h (px)")->required();
+  scale->add_option("--region1", *region1, "second AVM region x,y,w,h (px)")->required();
+  scale->callback([srec, region0, region1]() {
+    const auto r0 = parse_ints(*region0, 4, "--region0"), r1 = parse_ints(*region1, 4, "--region1");
+    io::RecordingReader rec(*srec);
+    const AvmSource avm = make_avm(rec);
+    pc::LineFilterOptions lf;
+    lf.window = std::max(3, static_cast<int>(std::lround(0.15 * avm.frame.px_per_m)));
+    lf.max_width = 0.4 * avm.frame.px_per_m;
+    pc::ScaleLineMonitor mon({r0[0], r0[1], r0[2], r0[3]}, {r1[0], r1[1], r1[2], r1[3]}, lf);
+    for (int i = 0; i < rec.frame_count(); ++i) {
+      const io::FrameSet fr = rec.frame(i);
+      for (const auto& c : mon.update(avm.render(fr), fr.index, fr.timestamp)) {
+        fmt::print("region {}: frame {} (t = {:.3f} s)\n", c.region, c.frame, c.time);
+      }
+    }
+    if (mon.crossings().size() < 2) {
+      fmt::print("the scale line crossed {} of the 2 regions\n", mon.crossings().size());
+    }
+  });
+}
+
+void register_eval_slots(CLI::App& app) {
+  CLI::App* eval = ensure_eval(app);
+  auto ea = std::make_shared<EvalSlotArgs>();
+  CLI::App* slots = eval->add_subcommand("slots", "slot detection vs labels (PS2.0 rule)");
+  slots->add_option("--pred", ea->pred, "folder of predicted <name>.json")->required();
+  slots->add_option("--gt", ea->gt, "folder of label JSON (PS2.0 style) or a simulated recording")
+      ->required();
+  slots->add_option("--tolerance", ea->tol, "marking point tolerance at 60 px/m, px")
+      ->capture_default_str();
+  slots->add_option("--json", ea->json, "write the figures as JSON");
+  slots->callback([ea]() { run_eval_slots(*ea); });
+
+  auto ar = std::make_shared<EvalArrowArgs>();
+  CLI::App* arrows = eval->add_subcommand("arrows", "confirmed arrow commands vs ground truth");
+  arrows->add_option("--pred", ar->pred, "output of `valet detect arrows --json`")->required();
+  arrows->add_option("--recording", ar->recording, "the simulated recording")->required();
+  arrows->callback([ar]() { run_eval_arrows(*ar); });
+}
+
+}  // namespace valet::cli

@@ -1,0 +1,190 @@
+#include "valet/perception/line_filter.h"
+
+#include <algorithm>
+#include <cmath>
+
+#include <opencv2/core.hpp>
+
+namespace valet::perception {
+namespace {
+
+// One extremum of the response: sign, magnitude and the centroid of its upper half, in
+// "boundary" coordinates (b = index - 0.5 is where the two windows meet).
+struct Extremum {
+  int sign;
+  float b;
+  float magnitude;
+};
+
+// Fills r for one scan line using prefix sums; invalid samples poison every window touching
+// them, so the vehicle mask's border never reads as a line edge.
+template <typename T>
+void response_row(const T* s, const unsigned char* valid, int n, int w, float* r,
+                  std::vector<double>& sum, std::vector<int>& bad) {
+  sum.resize(n + 1);
+  bad.resize(n + 1);
+  sum[0] = 0.0;
+  bad[0] = 0;
+  for (int i = 0; i < n; ++i) {
+    sum[i + 1] = sum[i] + s[i];
+    bad[i + 1] = bad[i] + ((valid && !valid[i]) ? 1 : 0);
+  }
+  const double inv = 1.0 / w;
+  for (int x = 0; x < n; ++x) {
+    if (x - w < 0 || x + w > n || bad[x + w] - bad[x - w] > 0) {
+      r[x] = 0.f;
+      continue;
+    }
+    r[x] = static_cast<float>((sum[x + w] - 2.0 * sum[x] + sum[x - w]) * inv);
+  }
+}
+
+// Extrema of r above a per-sample threshold, in order along the scan line.
+void find_extrema(const float* r, const float* thr, int n, std::vector<Extremum>& out) {
+  out.clear();
+  int x = 0;
+  while (x < n) {
+    const int sign = r[x] > thr[x] ? 1 : (r[x] < -thr[x] ? -1 : 0);
+    if (sign == 0) {
+      ++x;
+      continue;
+    }
+    int end = x;
+    int arg = x;
+    float best = 0.f;
+    while (end < n && sign * r[end] > thr[end]) {
+      if (sign * r[end] > best) {
+        best = sign * r[end];
+        arg = end;
+      }
+      ++end;
+    }
+    // Centroid of the part above half the extremum: symmetric for peak and valley, so the
+    // midpoint of a pair is unbiased even when the window and the line width differ.
+    const float half = 0.5f * best;
+    int lo = arg, hi = arg;
+    while (lo > 0 && sign * r[lo - 1] >= half) --lo;
+    while (hi + 1 < n && sign * r[hi + 1] >= half) ++hi;
+    double wsum = 0, xsum = 0;
+    for (int i = lo; i <= hi; ++i) {
+      const double wt = sign * r[i] - half;
+      wsum += wt;
+      xsum += wt * i;
+    }
+    const double c = wsum > 0 ? xsum / wsum : arg;
+    out.push_back({sign, static_cast<float>(c - 0.5), best});
+    x = std::max(end, hi + 1);
+  }
+}
+
+void pair_extrema(const std::vector<Extremum>& ext, const LineFilterOptions& opt,
+                  std::vector<ScanHit>& hits) {
+  hits.clear();
+  for (size_t i = 0; i + 1 < ext.size(); ++i) {
+    const Extremum& p = ext[i];
+    const Extremum& v = ext[i + 1];
+    if (p.sign != 1 || v.sign != -1) continue;
+    const float width = v.b - p.b;
+    if (width < opt.min_width || width > opt.max_width) continue;
+    const float lo = std::min(p.magnitude, v.magnitude);
+    const float hi = std::max(p.magnitude, v.magnitude);
+    if (hi > opt.max_asymmetry * lo) continue;
+    hits.push_back({0.5f * (p.b + v.b), width, lo});
+  }
+}
+
+// The horizontal filter over all rows of `img` (CV_8U); `transposed` swaps x and y of the
+// reported points so the same code serves the vertical filter. The threshold is adaptive per
+// tile: a multiple of the robust noise level (MAD) of the response over a subsample of the
+// tile, so it follows glare and shadow across the image. Row buffers only: no image-sized
+// temporaries.
+double scan(const cv::Mat& img, const cv::Mat& mask, const LineFilterOptions& opt,
+            bool transposed, std::vector<LinePoint>& out) {
+  const int rows = img.rows, cols = img.cols;
+  const int tile = std::max(32, std::min(rows, cols) / 4);
+  const int tx_n = (cols + tile - 1) / tile, ty_n = (rows + tile - 1) / tile;
+  std::vector<float> r(cols), thr(cols);
+  std::vector<double> sum;
+  std::vector<int> bad;
+  std::vector<std::vector<float>> samples(tx_n * ty_n);
+  for (int y = 0; y < rows; y += 3) {
+    response_row(img.ptr<unsigned char>(y), mask.empty() ? nullptr : mask.ptr<unsigned char>(y),
+                 cols, opt.window, r.data(), sum, bad);
+    for (int x = 0; x < cols; x += 2) {
+      if (r[x] != 0.f) samples[(y / tile) * tx_n + x / tile].push_back(std::abs(r[x]));
+    }
+  }
+  std::vector<float> tile_thr(tx_n * ty_n, static_cast<float>(opt.min_contrast));
+  double mean_thr = 0;
+  for (size_t t = 0; t < samples.size(); ++t) {
+    auto& v = samples[t];
+    if (v.size() > 20) {
+      auto mid = v.begin() + v.size() / 2;
+      std::nth_element(v.begin(), mid, v.end());
+      tile_thr[t] = static_cast<float>(std::max(opt.min_contrast, opt.noise_k * 1.4826 * *mid));
+    }
+    mean_thr += tile_thr[t];
+  }
+  std::vector<Extremum> ext;
+  std::vector<ScanHit> hits;
+  for (int y = 0; y < rows; ++y) {
+    response_row(img.ptr<unsigned char>(y), mask.empty() ? nullptr : mask.ptr<unsigned char>(y),
+                 cols, opt.window, r.data(), sum, bad);
+    for (int x = 0; x < cols; ++x) thr[x] = tile_thr[(y / tile) * tx_n + x / tile];
+    find_extrema(r.data(), thr.data(), cols, ext);
+    pair_extrema(ext, opt, hits);
+    for (const ScanHit& h : hits) {
+      LinePoint p;
+      p.width = h.width;
+      p.contrast = h.contrast;
+      if (transposed) {
+        p.x = static_cast<float>(y);
+        p.y = h.center;
+        p.axis = ScanAxis::kCols;
+      } else {
+        p.x = h.center;
+        p.y = static_cast<float>(y);
+        p.axis = ScanAxis::kRows;
+      }
+      out.push_back(p);
+    }
+  }
+  return mean_thr / tile_thr.size();
+}
+
+}  // namespace
+
+std::vector<float> line_filter_response(const float* signal, const unsigned char* valid, int n,
+                                        int window) {
+  std::vector<float> r(n);
+  std::vector<double> sum;
+  std::vector<int> bad;
+  response_row(signal, valid, n, window, r.data(), sum, bad);
+  return r;
+}
+
+std::vector<ScanHit> find_line_centers(const std::vector<float>& response, double threshold,
+                                       const LineFilterOptions& opt) {
+  const std::vector<float> thr(response.size(), static_cast<float>(threshold));
+  std::vector<Extremum> ext;
+  std::vector<ScanHit> hits;
+  find_extrema(response.data(), thr.data(), static_cast<int>(response.size()), ext);
+  pair_extrema(ext, opt, hits);
+  return hits;
+}
+
+LineFilterResult detect_line_points(const cv::Mat& gray, const cv::Mat& roi_mask,
+                                    const LineFilterOptions& opt) {
+  CV_Assert(gray.type() == CV_8UC1);
+  CV_Assert(roi_mask.empty() || (roi_mask.type() == CV_8UC1 && roi_mask.size() == gray.size()));
+  LineFilterResult res;
+  res.points.reserve(8192);
+  res.threshold_rows = scan(gray, roi_mask, opt, false, res.points);
+  cv::Mat gt, mt;
+  cv::transpose(gray, gt);
+  if (!roi_mask.empty()) cv::transpose(roi_mask, mt);
+  res.threshold_cols = scan(gt, mt, opt, true, res.points);
+  return res;
+}
+
+}  // namespace valet::perception

@@ -1,0 +1,118 @@
+// The line filter on synthetic stripes: the centre of a peak-valley pair must land within
+// 0.5 px of the true line centre for several widths and sub-pixel positions, with noise, glare
+// ramps and shadows; plain edges must give no line points.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <random>
+
+#include <opencv2/imgproc.hpp>
+
+#include "valet/perception/line_filter.h"
+#include "valet/perception/lines.h"
+
+namespace valet::perception {
+namespace {
+
+// A bright line [c - w/2, c + w/2] on a floor, sampled by pixel-area coverage, plus a ramp.
+std::vector<float> stripe(int n, double c, double w, double floor, double line, double ramp,
+                          std::mt19937& rng, double noise) {
+  std::normal_distribution<double> nd(0.0, noise);
+  std::vector<float> s(n);
+  for (int i = 0; i < n; ++i) {
+    const double lo = std::max(i - 0.5, c - w / 2), hi = std::min(i + 0.5, c + w / 2);
+    const double cover = std::max(0.0, hi - lo);
+    s[i] = static_cast<float>(floor + ramp * i + (line - floor) * cover + nd(rng));
+  }
+  return s;
+}
+
+TEST(LineFilter, CentreWithinHalfPixelForSeveralWidths) {
+  std::mt19937 rng(7);
+  LineFilterOptions opt;
+  opt.window = 8;
+  for (double w : {3.0, 4.5, 6.0, 8.0, 11.0, 15.0}) {
+    for (double frac : {0.0, 0.25, 0.5, 0.8}) {
+      const double c = 60.0 + frac;
+      const auto s = stripe(128, c, w, 90, 170, 0.3, rng, 2.0);
+      const auto r = line_filter_response(s.data(), nullptr, 128, opt.window);
+      const auto hits = find_line_centers(r, 15.0, opt);
+      ASSERT_EQ(hits.size(), 1u) << "width " << w << " offset " << frac;
+      EXPECT_NEAR(hits[0].center, c, 0.5) << "width " << w;
+      EXPECT_NEAR(hits[0].width, std::max(w, 1.0 * opt.window), 0.5 * w + 2.0);
+    }
+  }
+}
+
+TEST(LineFilter, EdgesAndDarkLinesGiveNoPoints) {
+  std::mt19937 rng(3);
+  LineFilterOptions opt;
+  std::vector<float> step(128);
+  for (int i = 0; i < 128; ++i) step[i] = i < 64 ? 60.f : 180.f;
+  EXPECT_TRUE(find_line_centers(line_filter_response(step.data(), nullptr, 128, 8), 10, opt)
+                  .empty());
+  const auto dark = stripe(128, 64, 8, 170, 60, 0, rng, 1.0);
+  EXPECT_TRUE(find_line_centers(line_filter_response(dark.data(), nullptr, 128, 8), 10, opt)
+                  .empty());
+}
+
+TEST(LineFilter, MaskedSamplesPoisonTheirWindows) {
+  std::vector<float> s(100, 50.f);
+  std::vector<unsigned char> valid(100, 1);
+  for (int i = 40; i < 60; ++i) {
+    s[i] = 0.f;  // a black vehicle mask next to bright floor
+    valid[i] = 0;
+  }
+  const auto r = line_filter_response(s.data(), valid.data(), 100, 8);
+  for (int i = 32; i < 68; ++i) EXPECT_EQ(r[i], 0.f) << i;
+}
+
+TEST(LineFilter, ImageWithGlareAndShadowFindsBothLines) {
+  // A vertical and a horizontal line across a strong glare blob and a shadow band.
+  cv::Mat img(240, 240, CV_8U);
+  std::mt19937 rng(11);
+  std::normal_distribution<double> nd(0, 3);
+  for (int y = 0; y < img.rows; ++y) {
+    for (int x = 0; x < img.cols; ++x) {
+      double v = 80 + 120 * std::exp(-((x - 170.0) * (x - 170.0) + (y - 60.0) * (y - 60.0)) /
+                                     (2 * 40.0 * 40.0));
+      if (x < 70) v *= 0.45;  // shadow
+      img.at<unsigned char>(y, x) = cv::saturate_cast<unsigned char>(v + nd(rng));
+    }
+  }
+  cv::Mat lines = img.clone();
+  cv::rectangle(lines, cv::Rect(118, 0, 9, 240), cv::Scalar(255), cv::FILLED);  // centre 122
+  cv::Mat paint(img.size(), CV_8U, cv::Scalar(0));
+  cv::rectangle(paint, cv::Rect(0, 178, 240, 9), cv::Scalar(1), cv::FILLED);  // centre 182
+  for (int y = 0; y < img.rows; ++y) {
+    for (int x = 0; x < img.cols; ++x) {
+      if (paint.at<unsigned char>(y, x)) {
+        lines.at<unsigned char>(y, x) =
+            cv::saturate_cast<unsigned char>(img.at<unsigned char>(y, x) * 1.6 + 25);
+      }
+    }
+  }
+  LineFilterOptions opt;
+  opt.window = 9;
+  const auto res = detect_line_points(lines, cv::Mat(), opt);
+  int vert = 0, horiz = 0, stray = 0;
+  for (const auto& p : res.points) {
+    if (p.axis == ScanAxis::kRows && std::abs(p.x - 122.0) < 1.0) {
+      ++vert;
+    } else if (p.axis == ScanAxis::kCols && std::abs(p.y - 182.0) < 1.0) {
+      ++horiz;
+    } else {
+      ++stray;
+    }
+  }
+  EXPECT_GT(vert, 200);   // almost every row, shadow and glare included
+  EXPECT_GT(horiz, 200);  // across the shadow boundary too
+  EXPECT_LT(stray, 20);
+  const auto segs = fit_line_segments(res.points, LineFitOptions());
+  ASSERT_GE(segs.size(), 2u);
+  EXPECT_GT(segs[0].length, 200);
+  EXPECT_GT(segs[1].length, 200);
+}
+
+}  // namespace
+}  // namespace valet::perception

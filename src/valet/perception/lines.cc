@@ -1,0 +1,220 @@
+#include "valet/perception/lines.h"
+
+#include <algorithm>
+#include <cmath>
+#include <numeric>
+
+#include "valet/geometry/fit.h"
+
+namespace valet::perception {
+namespace {
+
+// A chain of line points, one per scan line, in scan order.
+using Chain = std::vector<int>;
+
+// Coordinates along the scan direction (b) and across scan lines (a) for one filter's points.
+double coord_a(const LinePoint& p) { return p.axis == ScanAxis::kRows ? p.y : p.x; }
+double coord_b(const LinePoint& p) { return p.axis == ScanAxis::kRows ? p.x : p.y; }
+
+std::vector<Chain> chain_points(const std::vector<LinePoint>& pts, ScanAxis axis,
+                                const LineFitOptions& opt) {
+  std::vector<int> idx;
+  for (int i = 0; i < static_cast<int>(pts.size()); ++i) {
+    if (pts[i].axis == axis) idx.push_back(i);
+  }
+  std::sort(idx.begin(), idx.end(), [&](int i, int j) {
+    const double ai = coord_a(pts[i]), aj = coord_a(pts[j]);
+    return ai != aj ? ai < aj : coord_b(pts[i]) < coord_b(pts[j]);
+  });
+  std::vector<Chain> done, active;
+  size_t k = 0;
+  std::vector<char> taken;
+  while (k < idx.size()) {
+    const double a = coord_a(pts[idx[k]]);
+    size_t end = k;
+    while (end < idx.size() && coord_a(pts[idx[end]]) == a) ++end;
+    // Retire chains that have not grown for too long.
+    for (size_t c = 0; c < active.size();) {
+      if (a - coord_a(pts[active[c].back()]) > opt.max_gap + 1) {
+        done.push_back(std::move(active[c]));
+        active.erase(active.begin() + c);
+      } else {
+        ++c;
+      }
+    }
+    taken.assign(active.size(), 0);
+    for (size_t q = k; q < end; ++q) {
+      const LinePoint& p = pts[idx[q]];
+      int best = -1;
+      double best_d = 1e9;
+      for (size_t c = 0; c < active.size(); ++c) {
+        if (taken[c]) continue;
+        const Chain& ch = active[c];
+        const LinePoint& last = pts[ch.back()];
+        const double da = a - coord_a(last);
+        if (da < 1) continue;
+        // Predict with the chain's recent slope so slanted lines link as well as straight ones.
+        double slope = 0;
+        if (ch.size() >= 4) {
+          const LinePoint& old = pts[ch[ch.size() - 4]];
+          const double dd = coord_a(last) - coord_a(old);
+          if (dd > 0) slope = (coord_b(last) - coord_b(old)) / dd;
+        }
+        const double pred = coord_b(last) + slope * da;
+        const double d = std::abs(coord_b(p) - pred);
+        const double tol = ch.size() >= 4 ? opt.link_tolerance * std::sqrt(da)
+                                          : opt.link_tolerance + 1.0 * da;
+        const double wr = p.width / std::max(0.5f, last.width);
+        if (d <= tol && wr < 2.0 && wr > 0.5 && d < best_d) {
+          best_d = d;
+          best = static_cast<int>(c);
+        }
+      }
+      if (best >= 0) {
+        active[best].push_back(idx[q]);
+        taken[best] = 1;
+      } else {
+        active.push_back({idx[q]});
+        taken.push_back(1);
+      }
+    }
+    k = end;
+  }
+  for (auto& c : active) done.push_back(std::move(c));
+  return done;
+}
+
+std::vector<Eigen::Vector2d> positions(const std::vector<LinePoint>& pts, const Chain& ids) {
+  std::vector<Eigen::Vector2d> v;
+  v.reserve(ids.size());
+  for (int i : ids) v.emplace_back(pts[i].x, pts[i].y);
+  return v;
+}
+
+struct Piece {
+  std::vector<int> ids;
+  LineSegment seg;
+};
+
+bool make_segment(const std::vector<LinePoint>& pts, const std::vector<int>& ids,
+                  LineSegment* seg) {
+  const auto pos = positions(pts, ids);
+  const auto fit = geometry::fit_line(pos);
+  if (!fit) return false;
+  Eigen::Vector2d d = fit->direction.normalized();
+  double lo = 1e18, hi = -1e18;
+  for (const auto& p : pos) {
+    const double t = d.dot(p - fit->point);
+    lo = std::min(lo, t);
+    hi = std::max(hi, t);
+  }
+  seg->p0 = fit->point + lo * d;
+  seg->p1 = fit->point + hi * d;
+  seg->dir = d;
+  seg->length = hi - lo;
+  seg->rms = fit->rms;
+  seg->support = static_cast<int>(ids.size());
+  // The filter measures width along its scan axis; across the line it is shorter by the cosine
+  // between the scan axis and the line normal.
+  std::vector<double> widths, contrasts;
+  for (int i : ids) {
+    const Eigen::Vector2d axis =
+        pts[i].axis == ScanAxis::kRows ? Eigen::Vector2d(1, 0) : Eigen::Vector2d(0, 1);
+    widths.push_back(pts[i].width * std::abs(axis.dot(seg->normal())));
+    contrasts.push_back(pts[i].contrast);
+  }
+  auto median = [](std::vector<double>& v) {
+    auto m = v.begin() + v.size() / 2;
+    std::nth_element(v.begin(), m, v.end());
+    return *m;
+  };
+  seg->width = median(widths);
+  seg->contrast = median(contrasts);
+  return true;
+}
+
+// Recursive split at the worst point until every piece is straight within max_deviation.
+void split_chain(const std::vector<LinePoint>& pts, const std::vector<int>& ids,
+                 const LineFitOptions& opt, std::vector<Piece>& out, int depth = 0) {
+  if (static_cast<int>(ids.size()) < opt.min_points) return;
+  LineSegment seg;
+  if (!make_segment(pts, ids, &seg)) return;
+  double worst = 0;
+  size_t wi = 0;
+  for (size_t i = 0; i < ids.size(); ++i) {
+    const double d = std::abs(seg.offset({pts[ids[i]].x, pts[ids[i]].y}));
+    if (d > worst) {
+      worst = d;
+      wi = i;
+    }
+  }
+  if (worst <= opt.max_deviation || depth > 12) {
+    out.push_back({ids, seg});
+    return;
+  }
+  wi = std::clamp<size_t>(wi, 1, ids.size() - 1);
+  split_chain(pts, std::vector<int>(ids.begin(), ids.begin() + wi), opt, out, depth + 1);
+  split_chain(pts, std::vector<int>(ids.begin() + wi, ids.end()), opt, out, depth + 1);
+}
+
+bool collinear(const LineSegment& a, const LineSegment& b, const LineFitOptions& opt) {
+  const double cos_tol = std::cos(opt.merge_angle_deg * M_PI / 180.0);
+  if (std::abs(a.dir.dot(b.dir)) < cos_tol) return false;
+  const double off = std::max(std::abs(a.offset(b.p0)), std::abs(a.offset(b.p1)));
+  const double off2 = std::max(std::abs(b.offset(a.p0)), std::abs(b.offset(a.p1)));
+  const double tol = std::max(opt.merge_offset, 0.5 * std::max(a.width, b.width));
+  if (std::min(off, off2) > tol) return false;
+  // Gap along a's direction between the two intervals (negative when they overlap).
+  double b0 = a.along(b.p0), b1 = a.along(b.p1);
+  if (b0 > b1) std::swap(b0, b1);
+  const double gap = std::max(b0 - a.length, -b1);
+  return gap <= opt.merge_gap;
+}
+
+}  // namespace
+
+std::vector<LineSegment> fit_line_segments(const std::vector<LinePoint>& points,
+                                           const LineFitOptions& opt) {
+  std::vector<Piece> pieces;
+  for (ScanAxis axis : {ScanAxis::kRows, ScanAxis::kCols}) {
+    for (const Chain& c : chain_points(points, axis, opt)) split_chain(points, c, opt, pieces);
+  }
+  // Greedy merging, longest first, refitting after each merge.
+  std::sort(pieces.begin(), pieces.end(),
+            [](const Piece& a, const Piece& b) { return a.seg.length > b.seg.length; });
+  // Each pass absorbs into every piece all later pieces collinear with it; passes repeat until
+  // nothing changes (usually two).
+  bool merged = true;
+  while (merged) {
+    merged = false;
+    std::vector<char> gone(pieces.size(), 0);
+    for (size_t i = 0; i < pieces.size(); ++i) {
+      if (gone[i]) continue;
+      for (size_t j = i + 1; j < pieces.size(); ++j) {
+        if (gone[j] || !collinear(pieces[i].seg, pieces[j].seg, opt)) continue;
+        std::vector<int> ids = pieces[i].ids;
+        ids.insert(ids.end(), pieces[j].ids.begin(), pieces[j].ids.end());
+        LineSegment seg;
+        if (!make_segment(points, ids, &seg)) continue;
+        if (seg.rms > opt.max_deviation) continue;  // would bend a real line
+        pieces[i] = {std::move(ids), seg};
+        gone[j] = 1;
+        merged = true;
+      }
+    }
+    std::vector<Piece> rest;
+    for (size_t i = 0; i < pieces.size(); ++i) {
+      if (!gone[i]) rest.push_back(std::move(pieces[i]));
+    }
+    pieces = std::move(rest);
+  }
+  std::vector<LineSegment> out;
+  for (const Piece& p : pieces) {
+    if (p.seg.length >= opt.min_length) out.push_back(p.seg);
+  }
+  std::sort(out.begin(), out.end(),
+            [](const LineSegment& a, const LineSegment& b) { return a.length > b.length; });
+  return out;
+}
+
+}  // namespace valet::perception

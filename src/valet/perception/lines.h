@@ -1,0 +1,43 @@
+#pragma once
+// From definite line points to straight painted-line segments, without Hough or RANSAC: points
+// are chained scan line by scan line (each filter's own axis), chains are split where a
+// total-least-squares fit stops explaining them (curves, corners), and collinear pieces (dashed
+// or broken lines, and 45-degree lines seen by both filters) are merged and refitted.
+#include <Eigen/Core>
+#include <vector>
+
+#include "valet/perception/line_filter.h"
+
+namespace valet::perception {
+
+struct LineSegment {
+  Eigen::Vector2d p0, p1;  // end points, px (projections of the extreme points on the fit)
+  Eigen::Vector2d dir;     // unit, p0 -> p1
+  double length = 0;       // px
+  double width = 0;        // painted width across the line, px (median)
+  double contrast = 0;     // median filter contrast, grey levels
+  double rms = 0;          // TLS residual, px
+  int support = 0;         // number of line points
+  Eigen::Vector2d normal() const { return {-dir.y(), dir.x()}; }
+  // Signed distance of p from the infinite line.
+  double offset(const Eigen::Vector2d& p) const { return normal().dot(p - p0); }
+  // Position of p along the line, 0 at p0.
+  double along(const Eigen::Vector2d& p) const { return dir.dot(p - p0); }
+  Eigen::Vector2d mid() const { return 0.5 * (p0 + p1); }
+};
+
+struct LineFitOptions {
+  double link_tolerance = 2.0;  // px, lateral step accepted between consecutive scan lines
+  int max_gap = 3;              // scan lines a chain may skip
+  int min_points = 12;          // chains shorter than this are noise
+  double max_deviation = 2.0;   // px, split a chain where the fit is worse than this
+  double min_length = 24.0;     // px, shortest segment kept
+  double merge_angle_deg = 4.0;
+  double merge_offset = 3.0;  // px, lateral distance for collinear merging
+  double merge_gap = 40.0;    // px, longest gap bridged along the line
+};
+
+std::vector<LineSegment> fit_line_segments(const std::vector<LinePoint>& points,
+                                           const LineFitOptions& opt);
+
+}  // namespace valet::perception

@@ -1,0 +1,154 @@
+#include "valet/perception/slot_eval.h"
+
+#include <algorithm>
+#include <fstream>
+
+#include "valet/common/error.h"
+
+namespace valet::perception {
+namespace {
+
+nlohmann::json pt(const Eigen::Vector2d& p) { return {p.x(), p.y()}; }
+
+Eigen::Vector2d read_pt(const nlohmann::json& j) {
+  if (!j.is_array() || j.size() < 2) throw std::runtime_error("a point is not [x, y]");
+  return {j[0].get<double>(), j[1].get<double>()};
+}
+
+// One-to-one greedy matching of a to b within tol, closest pairs first; returns b's index
+// matched to each a (-1: none).
+std::vector<int> match_points(const std::vector<Eigen::Vector2d>& a,
+                              const std::vector<Eigen::Vector2d>& b, double tol) {
+  struct Pair {
+    double d;
+    int i, j;
+  };
+  std::vector<Pair> pairs;
+  for (int i = 0; i < static_cast<int>(a.size()); ++i) {
+    for (int j = 0; j < static_cast<int>(b.size()); ++j) {
+      const double d = (a[i] - b[j]).norm();
+      if (d <= tol) pairs.push_back({d, i, j});
+    }
+  }
+  std::sort(pairs.begin(), pairs.end(), [](const Pair& x, const Pair& y) { return x.d < y.d; });
+  std::vector<int> ma(a.size(), -1), mb(b.size(), -1);
+  for (const auto& p : pairs) {
+    if (ma[p.i] < 0 && mb[p.j] < 0) {
+      ma[p.i] = p.j;
+      mb[p.j] = p.i;
+    }
+  }
+  return ma;
+}
+
+}  // namespace
+
+nlohmann::json slots_to_json(const SlotDetection& det, const AvmFrame& frame) {
+  nlohmann::json j;
+  j["px_per_m"] = frame.px_per_m;
+  j["marking_points"] = nlohmann::json::array();
+  for (const auto& m : det.marking_points) j["marking_points"].push_back(pt(m.px));
+  j["slots"] = nlohmann::json::array();
+  for (const auto& s : det.slots) {
+    nlohmann::json o;
+    o["entrance"] = {pt(s.corners[0]), pt(s.corners[1])};
+    o["corners"] = nlohmann::json::array();
+    o["corners_m"] = nlohmann::json::array();
+    for (int c = 0; c < 4; ++c) {
+      o["corners"].push_back(pt(s.corners[c]));
+      o["corners_m"].push_back(pt(s.corners_m[c]));
+    }
+    o["points"] = {s.points[0], s.points[1]};
+    o["type"] = slot_type_name(s.type);
+    o["occupied"] = s.occupied;
+    o["score"] = s.score;
+    o["base_line"] = s.base_line;
+    o["width_m"] = s.width_m;
+    o["depth_m"] = s.depth_m;
+    o["angle_deg"] = s.angle_deg;
+    o["template"] = s.template_name;
+    j["slots"].push_back(o);
+  }
+  return j;
+}
+
+SlotLabels labels_from_json(const nlohmann::json& j, const std::string& source) {
+  SlotLabels l;
+  try {
+    if (j.contains("px_per_m")) l.px_per_m = j.at("px_per_m").get<double>();
+    for (const auto& p : j.at("marking_points")) l.points.push_back(read_pt(p));
+    for (const auto& s : j.at("slots")) {
+      std::array<Eigen::Vector2d, 2> e;
+      if (s.contains("entrance")) {
+        e = {read_pt(s.at("entrance")[0]), read_pt(s.at("entrance")[1])};
+      } else {
+        const auto& ids = s.at("points");
+        const int a = ids.at(0).get<int>() , b = ids.at(1).get<int>();
+        if (a < 0 || b < 0 || a >= static_cast<int>(l.points.size()) ||
+            b >= static_cast<int>(l.points.size())) {
+          throw std::runtime_error("slot point index out of range");
+        }
+        e = {l.points[a], l.points[b]};
+      }
+      l.entrances.push_back(e);
+      l.occupied.push_back(s.contains("occupied") && s.at("occupied").get<bool>());
+    }
+  } catch (const std::exception& e) {
+    throw InputError(source + ": " + e.what());
+  }
+  return l;
+}
+
+SlotLabels read_slot_labels(const std::filesystem::path& path) {
+  std::ifstream in(path);
+  if (!in) throw InputError(path.string() + ": cannot read");
+  nlohmann::json j;
+  try {
+    j = nlohmann::json::parse(in);
+  } catch (const std::exception& e) {
+    throw InputError(path.string() + ": not JSON: " + e.what());
+  }
+  return labels_from_json(j, path.string());
+}
+
+void SlotEvalCounts::add(const SlotEvalCounts& o) {
+  point_tp += o.point_tp;
+  point_pred += o.point_pred;
+  point_gt += o.point_gt;
+  slot_tp += o.slot_tp;
+  slot_pred += o.slot_pred;
+  slot_gt += o.slot_gt;
+  occupied_reported_empty += o.occupied_reported_empty;
+}
+
+SlotEvalCounts evaluate_slots(const SlotLabels& pred, const SlotLabels& gt,
+                              double tolerance_px_at_60) {
+  const double tol = tolerance_px_at_60 * gt.px_per_m / 60.0;
+  SlotEvalCounts c;
+  c.point_pred = static_cast<int>(pred.points.size());
+  c.point_gt = static_cast<int>(gt.points.size());
+  const auto mp = match_points(pred.points, gt.points, tol);
+  for (int m : mp) c.point_tp += m >= 0 ? 1 : 0;
+  c.slot_pred = static_cast<int>(pred.entrances.size());
+  c.slot_gt = static_cast<int>(gt.entrances.size());
+  std::vector<char> used(gt.entrances.size(), 0);
+  for (size_t i = 0; i < pred.entrances.size(); ++i) {
+    const auto& p = pred.entrances[i];
+    for (size_t k = 0; k < gt.entrances.size(); ++k) {
+      if (used[k]) continue;
+      const auto& g = gt.entrances[k];
+      const bool same = (p[0] - g[0]).norm() <= tol && (p[1] - g[1]).norm() <= tol;
+      const bool swapped = (p[0] - g[1]).norm() <= tol && (p[1] - g[0]).norm() <= tol;
+      if (same || swapped) {
+        used[k] = 1;
+        ++c.slot_tp;
+        const bool pred_occ = i < pred.occupied.size() && pred.occupied[i];
+        if (gt.occupied[k] && !pred_occ) ++c.occupied_reported_empty;
+        break;
+      }
+    }
+  }
+  return c;
+}
+
+}  // namespace valet::perception

@@ -1,0 +1,48 @@
+#pragma once
+// Slot JSON (the detector's output) and the PS2.0 evaluation rule: a predicted marking point is
+// right within 10 px of a labelled one at 60 px/m (scaled with the resolution), a slot when both
+// its entrance points are (in either order). Matching is one-to-one, closest pairs first.
+#include <Eigen/Core>
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "valet/perception/avm_frame.h"
+#include "valet/perception/slots.h"
+
+namespace valet::perception {
+
+// {"marking_points": [[x, y], ...], "slots": [{"entrance": [[x, y], [x, y]], "corners": [...],
+//  "corners_m": [...], "type": "...", "occupied": false, "score": 0.0, ...}], "px_per_m": ...}
+nlohmann::json slots_to_json(const SlotDetection& det, const AvmFrame& frame);
+
+// The labels of one image, whatever the source: our own output, PS2.0-style labels
+// (marking_points + slots with "points" indices), or a projection of simulator ground truth.
+struct SlotLabels {
+  std::vector<Eigen::Vector2d> points;
+  std::vector<std::array<Eigen::Vector2d, 2>> entrances;
+  std::vector<bool> occupied;  // per entrance; false when unknown
+  double px_per_m = 60.0;
+};
+// Reads either format; throws InputError naming the file on bad content.
+SlotLabels read_slot_labels(const std::filesystem::path& path);
+SlotLabels labels_from_json(const nlohmann::json& j, const std::string& source);
+
+struct SlotEvalCounts {
+  int point_tp = 0, point_pred = 0, point_gt = 0;
+  int slot_tp = 0, slot_pred = 0, slot_gt = 0;
+  int occupied_reported_empty = 0;  // GT occupied bays matched by a prediction marked empty
+  void add(const SlotEvalCounts& o);
+  double point_precision() const { return point_pred ? double(point_tp) / point_pred : 1.0; }
+  double point_recall() const { return point_gt ? double(point_tp) / point_gt : 1.0; }
+  double slot_precision() const { return slot_pred ? double(slot_tp) / slot_pred : 1.0; }
+  double slot_recall() const { return slot_gt ? double(slot_tp) / slot_gt : 1.0; }
+};
+
+// `pred_occupied` (optional, per predicted entrance) feeds occupied_reported_empty.
+SlotEvalCounts evaluate_slots(const SlotLabels& pred, const SlotLabels& gt,
+                              double tolerance_px_at_60 = 10.0);
+
+}  // namespace valet::perception

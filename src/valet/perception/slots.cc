@@ -1,0 +1,547 @@
+#include "valet/perception/slots.h"
+
+#include <algorithm>
+#include <cmath>
+
+#include <opencv2/imgproc.hpp>
+
+namespace valet::perception {
+namespace {
+
+using Eigen::Vector2d;
+
+double cross2(const Vector2d& a, const Vector2d& b) { return a.x() * b.y() - a.y() * b.x(); }
+
+std::optional<Vector2d> intersect(const LineSegment& a, const LineSegment& b) {
+  const double den = cross2(a.dir, b.dir);
+  if (std::abs(den) < 1e-6) return std::nullopt;
+  const double t = cross2(b.p0 - a.p0, b.dir) / den;
+  return a.p0 + t * a.dir;
+}
+
+// Metric parameters turned into pixels for one image.
+struct Px {
+  double tol, min_w, max_w, min_par, max_par, depth_perp, depth_par, ppm;
+};
+
+// Whether a pixel (rounded) is inside the image and the ROI.
+bool inside(const cv::Mat& roi, const Vector2d& p, int margin) {
+  const int x = static_cast<int>(std::lround(p.x())), y = static_cast<int>(std::lround(p.y()));
+  if (x < margin || y < margin || x >= roi.cols - margin || y >= roi.rows - margin) return false;
+  for (int dy = -margin; dy <= margin; dy += std::max(1, margin)) {
+    for (int dx = -margin; dx <= margin; dx += std::max(1, margin)) {
+      if (!roi.at<unsigned char>(y + dy, x + dx)) return false;
+    }
+  }
+  return true;
+}
+
+// T or L junctions: a separating line (split) ending on an entrance line.
+std::vector<MarkingPoint> find_junctions(const std::vector<LineSegment>& segs, const Px& px,
+                                         double min_angle_deg) {
+  std::vector<MarkingPoint> out;
+  const double max_cos = std::cos(min_angle_deg * M_PI / 180.0);
+  for (int i = 0; i < static_cast<int>(segs.size()); ++i) {
+    const LineSegment& a = segs[i];
+    for (int j = 0; j < static_cast<int>(segs.size()); ++j) {
+      if (i == j) continue;
+      const LineSegment& b = segs[j];
+      if (std::abs(a.dir.dot(b.dir)) > max_cos) continue;
+      const auto x = intersect(a, b);
+      if (!x) continue;
+      const double ta = a.along(*x), tb = b.along(*x);
+      // The crossing must lie on (or just past the end of) the entrance line...
+      if (tb < -1.5 * px.tol || tb > b.length + 1.5 * px.tol) continue;
+      // ... and the split line must end there, on one side only.
+      // The split line's points stop short of the entrance line (the filters lose it where the
+      // two lines meet) and may overshoot it by up to half its width.
+      const double short_tol = 1.5 * px.tol + 0.5 * b.width;
+      const double over_tol = 0.5 * px.tol + 0.5 * b.width;
+      Vector2d split_dir;
+      if (ta > -short_tol && ta < over_tol) {
+        split_dir = a.dir;
+      } else if (ta < a.length + short_tol && ta > a.length - over_tol) {
+        split_dir = -a.dir;
+      } else {
+        continue;
+      }
+      // The split line must reach well away from the entrance line.
+      if (a.length < 1.5 * px.tol) continue;
+      MarkingPoint m;
+      m.px = *x;
+      m.split_dir = split_dir;
+      m.entrance_dir = b.dir;
+      m.split = i;
+      m.entrance = j;
+      out.push_back(m);
+    }
+  }
+  // Keep one junction per place and split direction: the one with the longest lines.
+  std::vector<MarkingPoint> kept;
+  std::vector<double> weight;
+  for (const auto& m : out) {
+    const double w = segs[m.split].length + segs[m.entrance].length;
+    bool merged = false;
+    for (size_t k = 0; k < kept.size(); ++k) {
+      if ((kept[k].px - m.px).norm() < px.tol && kept[k].split_dir.dot(m.split_dir) > 0.9) {
+        if (w > weight[k]) {
+          kept[k] = m;
+          weight[k] = w;
+        }
+        merged = true;
+        break;
+      }
+    }
+    if (!merged) {
+      kept.push_back(m);
+      weight.push_back(w);
+    }
+  }
+  return kept;
+}
+
+// Entrance points from separating lines alone (no entrance line seen): the ends of two
+// parallel lines at bay spacing whose ends line up, taking the end nearer the vehicle.
+std::vector<MarkingPoint> split_only_points(const std::vector<LineSegment>& segs,
+                                            const std::vector<MarkingPoint>& junctions,
+                                            const Px& px, const Vector2d& vehicle) {
+  std::vector<MarkingPoint> out;
+  const double cos_tol = std::cos(6.0 * M_PI / 180.0);
+  for (int i = 0; i < static_cast<int>(segs.size()); ++i) {
+    for (int j = i + 1; j < static_cast<int>(segs.size()); ++j) {
+      const LineSegment& a = segs[i];
+      const LineSegment& b = segs[j];
+      if (a.length < 2.0 * px.tol || b.length < 2.0 * px.tol) continue;
+      if (std::abs(a.dir.dot(b.dir)) < cos_tol) continue;
+      const double gap = std::abs(a.offset(b.mid()));
+      if (gap < px.min_w || gap > px.max_w) continue;
+      // The entrance end of each: the one nearer the vehicle along the line.
+      const Vector2d da = (a.p0 - vehicle).squaredNorm() < (a.p1 - vehicle).squaredNorm()
+                              ? a.p0 : a.p1;
+      const Vector2d db = (b.p0 - vehicle).squaredNorm() < (b.p1 - vehicle).squaredNorm()
+                              ? b.p0 : b.p1;
+      if (std::abs(a.along(da) - a.along(db)) > px.tol) continue;
+      bool covered = false;
+      for (const auto& m : junctions) {
+        if ((m.px - da).norm() < 2 * px.tol || (m.px - db).norm() < 2 * px.tol) covered = true;
+      }
+      if (covered) continue;
+      const Vector2d sa = ((a.p0 + a.p1) - 2 * da).normalized();
+      const Vector2d sb = ((b.p0 + b.p1) - 2 * db).normalized();
+      const Vector2d e = (db - da).normalized();
+      for (int k = 0; k < 2; ++k) {
+        MarkingPoint m;
+        m.px = k == 0 ? da : db;
+        m.split_dir = k == 0 ? sa : sb;
+        m.entrance_dir = e;
+        m.has_entrance_line = false;
+        m.split = k == 0 ? i : j;
+        out.push_back(m);
+      }
+    }
+  }
+  return out;
+}
+
+struct Hypothesis {
+  int i, j;  // marking points
+  SlotType type;
+  double D;      // entrance spacing, px
+  double theta;  // angle between entrance (i -> j) and split, rad
+};
+
+}  // namespace
+
+const char* slot_type_name(SlotType t) {
+  switch (t) {
+    case SlotType::kPerpendicular: return "perpendicular";
+    case SlotType::kParallel: return "parallel";
+    case SlotType::kAngled: return "angled";
+  }
+  return "perpendicular";
+}
+
+std::optional<SlotType> slot_type_from_name(const std::string& s) {
+  if (s == "perpendicular") return SlotType::kPerpendicular;
+  if (s == "parallel") return SlotType::kParallel;
+  if (s == "angled") return SlotType::kAngled;
+  return std::nullopt;
+}
+
+cv::Mat slot_roi_mask(const cv::Size& size, const cv::Rect& vehicle, double strip_px) {
+  cv::Mat roi(size, CV_8U, cv::Scalar(strip_px > 0 && !vehicle.empty() ? 0 : 255));
+  if (vehicle.empty()) return roi;
+  if (strip_px > 0) {
+    const int s = static_cast<int>(std::lround(strip_px));
+    const cv::Rect all(0, 0, size.width, size.height);
+    roi(cv::Rect(vehicle.x - s, 0, s, size.height) & all).setTo(255);
+    roi(cv::Rect(vehicle.br().x, 0, s, size.height) & all).setTo(255);
+  }
+  roi(vehicle & cv::Rect(0, 0, size.width, size.height)).setTo(0);
+  return roi;
+}
+
+SlotDetector::SlotDetector(SlotDetectorOptions opt, const TemplateDatabase* db)
+    : opt_(std::move(opt)), db_(db) {
+  if (!db_ && opt_.use_templates) own_db_ = TemplateDatabase::generate();
+}
+
+SlotDetection SlotDetector::detect(const cv::Mat& image, const AvmFrame& frame) const {
+  CV_Assert(!image.empty());
+  const TemplateDatabase& db = db_ ? *db_ : own_db_;
+  cv::Mat gray;
+  if (image.channels() == 3) {
+    cv::cvtColor(image, gray, cv::COLOR_BGR2GRAY);
+  } else {
+    gray = image;
+  }
+  const double ppm = frame.px_per_m;
+  Px px{opt_.junction_tolerance_m * ppm,     opt_.min_bay_width_m * ppm,
+        opt_.max_bay_width_m * ppm,          opt_.min_parallel_length_m * ppm,
+        opt_.max_parallel_length_m * ppm,    opt_.perpendicular_depth_m * ppm,
+        opt_.parallel_depth_m * ppm,         ppm};
+
+  // ROI: the requested region minus pixels no camera saw (black), grown a little so their
+  // border is never read as a painted edge.
+  cv::Mat roi = slot_roi_mask(gray.size(), opt_.vehicle_mask, opt_.roi_strip_m * ppm);
+  {
+    cv::Mat dark = gray <= 2;
+    cv::Mat open;
+    cv::morphologyEx(dark, open, cv::MORPH_OPEN, cv::getStructuringElement(cv::MORPH_RECT, {5, 5}));
+    cv::dilate(open, open, cv::getStructuringElement(cv::MORPH_RECT, {5, 5}));
+    roi.setTo(0, open);
+  }
+
+  LineFilterOptions fo = opt_.filter;
+  fo.window = std::max(3, static_cast<int>(std::lround(opt_.line_width_m * ppm)));
+  fo.min_width = std::max(2.0, opt_.min_line_width_m * ppm);
+  fo.max_width = opt_.max_line_width_m * ppm;
+  const LineFilterResult lf = detect_line_points(gray, roi, fo);
+  LineFitOptions fit = opt_.fit;
+  fit.min_length = opt_.min_segment_m * ppm;
+  fit.merge_gap = 1.5 * ppm;
+
+  SlotDetection det;
+  det.line_points = static_cast<int>(lf.points.size());
+  det.lines = fit_line_segments(lf.points, fit);
+  const auto& segs = det.lines;
+
+  std::vector<MarkingPoint> pts = find_junctions(segs, px, opt_.min_split_angle_deg);
+  Vector2d vehicle_px(gray.cols / 2.0, gray.rows / 2.0);
+  if (!opt_.vehicle_mask.empty()) {
+    vehicle_px = Vector2d(opt_.vehicle_mask.x + opt_.vehicle_mask.width / 2.0,
+                          opt_.vehicle_mask.y + opt_.vehicle_mask.height / 2.0);
+  }
+  {
+    auto extra = split_only_points(segs, pts, px, vehicle_px);
+    pts.insert(pts.end(), extra.begin(), extra.end());
+  }
+  det.candidates = pts;
+
+  // Slot hypotheses: neighbouring marking points whose split lines run the same way.
+  std::vector<Hypothesis> hyps;
+  const double cos_par = std::cos(12.0 * M_PI / 180.0);
+  const double min_sin = std::sin(opt_.min_split_angle_deg * M_PI / 180.0);
+  for (int i = 0; i < static_cast<int>(pts.size()); ++i) {
+    for (int j = 0; j < static_cast<int>(pts.size()); ++j) {
+      if (i == j) continue;
+      const MarkingPoint& a = pts[i];
+      const MarkingPoint& b = pts[j];
+      if (a.split_dir.dot(b.split_dir) < cos_par) continue;
+      if (a.split == b.split) continue;
+      const Vector2d e = b.px - a.px;
+      const double D = e.norm();
+      if (D < px.min_w * 0.8) continue;
+      const Vector2d eu = e / D;
+      // Orientation convention: the bay lies on the left of i -> j in image coordinates
+      // (cross > 0), so each pair is considered once.
+      const Vector2d s = (a.split_dir + b.split_dir).normalized();
+      if (cross2(eu, s) <= 0) continue;
+      const double sin_t = cross2(eu, s);
+      if (sin_t < min_sin) continue;
+      if (a.has_entrance_line && b.has_entrance_line) {
+        if (std::abs(eu.dot(a.entrance_dir)) < std::cos(12.0 * M_PI / 180.0)) continue;
+        if (std::abs(eu.dot(b.entrance_dir)) < std::cos(12.0 * M_PI / 180.0)) continue;
+      }
+      const double theta = std::atan2(sin_t, eu.dot(s));
+      const double across = D * sin_t;
+      const bool square = std::abs(theta - M_PI / 2) < 12.0 * M_PI / 180.0;
+      SlotType type;
+      // Parallel bays are shallow: a separating line much longer than their depth means a row
+      // of perpendicular bays whose middle junction was missed.
+      const double longest = std::max(segs[a.split].length, segs[b.split].length);
+      if (square && D >= px.min_par && D <= px.max_par && longest < px.depth_par + 0.8 * ppm) {
+        type = SlotType::kParallel;
+      } else if (across >= px.min_w && across <= px.max_w) {
+        type = square ? SlotType::kPerpendicular : SlotType::kAngled;
+      } else {
+        continue;
+      }
+      // Neighbours only: no other marking point on the entrance between the two.
+      bool between = false;
+      for (int k = 0; k < static_cast<int>(pts.size()) && !between; ++k) {
+        if (k == i || k == j) continue;
+        const Vector2d q = pts[k].px - a.px;
+        const double t = q.dot(eu);
+        if (t > 0.2 * D && t < 0.8 * D && std::abs(cross2(eu, q)) < px.tol &&
+            pts[k].split_dir.dot(s) > cos_par) {
+          between = true;
+        }
+      }
+      if (between) continue;
+      hyps.push_back({i, j, type, D, theta});
+    }
+  }
+
+  // The detected line segments drawn as the target image for template matching.
+  cv::Mat line_img(gray.size(), CV_8U, cv::Scalar(0));
+  for (const auto& sg : segs) {
+    const int th = std::max(2, static_cast<int>(std::lround(sg.width)));
+    cv::line(line_img, cv::Point2d(sg.p0.x(), sg.p0.y()), cv::Point2d(sg.p1.x(), sg.p1.y()),
+             cv::Scalar(255), th, cv::LINE_AA);
+  }
+  cv::Mat grad;
+  {
+    cv::Mat gx, gy;
+    cv::Sobel(gray, gx, CV_16S, 1, 0);
+    cv::Sobel(gray, gy, CV_16S, 0, 1);
+    cv::Mat ax, ay;
+    cv::convertScaleAbs(gx, ax);
+    cv::convertScaleAbs(gy, ay);
+    cv::addWeighted(ax, 0.5, ay, 0.5, 0, grad);
+  }
+
+  std::vector<Slot> slots;
+  std::vector<std::array<int, 2>> slot_pts;
+  for (const Hypothesis& h : hyps) {
+    const MarkingPoint& a = pts[h.i];
+    const MarkingPoint& b = pts[h.j];
+    const Vector2d eu = (b.px - a.px) / h.D;
+    const Vector2d n(-eu.y(), eu.x());  // into the bay (cross(eu, s) > 0 in image coords)
+    const Vector2d s = (a.split_dir + b.split_dir).normalized();
+    const double nominal = h.type == SlotType::kParallel ? px.depth_par : px.depth_perp;
+    // Depth: a painted base line if one is seen, else where both split lines end inside the
+    // ROI at the same depth, else the nominal depth.
+    double depth = nominal;
+    bool base = false;
+    for (const auto& sg : segs) {
+      if (std::abs(sg.dir.dot(eu)) < std::cos(10.0 * M_PI / 180.0)) continue;
+      const double d0 = n.dot(sg.p0 - a.px), d1 = n.dot(sg.p1 - a.px);
+      const double d = 0.5 * (d0 + d1);
+      if (d < 0.5 * nominal || d > 1.4 * nominal) continue;
+      double u0 = eu.dot(sg.p0 - a.px), u1 = eu.dot(sg.p1 - a.px);
+      if (u0 > u1) std::swap(u0, u1);
+      const double shift = d / std::tan(h.theta);
+      const double ov = std::min(u1, h.D + shift) - std::max(u0, shift);
+      if (ov < 0.4 * h.D) continue;
+      depth = d;
+      base = true;
+      break;
+    }
+    if (!base && a.split >= 0 && b.split >= 0 && a.split != b.split) {
+      auto far_end = [&](const MarkingPoint& m) {
+        const LineSegment& sg = segs[m.split];
+        return (sg.p0 - m.px).squaredNorm() > (sg.p1 - m.px).squaredNorm() ? sg.p0 : sg.p1;
+      };
+      const Vector2d fa = far_end(a), fb = far_end(b);
+      const double dfa = n.dot(fa - a.px), dfb = n.dot(fb - a.px);
+      if (inside(roi, fa, 6) && inside(roi, fb, 6) && std::abs(dfa - dfb) < 0.5 * ppm &&
+          0.5 * (dfa + dfb) > 0.6 * nominal && 0.5 * (dfa + dfb) < 1.4 * nominal) {
+        depth = 0.5 * (dfa + dfb);
+      }
+    }
+    const Vector2d back = s * (depth / std::sin(h.theta));
+
+    Slot slot;
+    // Entrance-left as seen driving in along s: larger dot with left = (s.y, -s.x) (y down).
+    const Vector2d left(s.y(), -s.x());
+    const bool a_left = left.dot(a.px) >= left.dot(b.px);
+    const Vector2d el = a_left ? a.px : b.px, er = a_left ? b.px : a.px;
+    slot.corners = {el, er, er + back, el + back};
+    slot.points = {h.i, h.j};
+    slot.type = h.type;
+    slot.base_line = base;
+    slot.width_m = h.D / ppm;
+    slot.depth_m = depth / ppm;
+    slot.angle_deg = h.theta * 180.0 / M_PI;
+
+    // Template confirmation: rectify the line image into the normalized bay frame.
+    if (opt_.use_templates && !db.empty()) {
+      const double span = 1.0 + 2.0 * kMargin;
+      // Patch pixel (c, r) -> AVM: a + u * D * eu + v * depth * n.
+      const double su = span * h.D / kPatch, sv = span * depth / kPatch;
+      const Vector2d o = a.px + (-kMargin * h.D) * eu + (-kMargin * depth) * n +
+                         0.5 * su * eu + 0.5 * sv * n;
+      cv::Mat M = (cv::Mat_<double>(2, 3) << su * eu.x(), sv * n.x(), o.x(), su * eu.y(),
+                   sv * n.y(), o.y());
+      cv::Mat patch, pmask;
+      cv::warpAffine(line_img, patch, M, {kPatch, kPatch}, cv::INTER_AREA | cv::WARP_INVERSE_MAP,
+                     cv::BORDER_CONSTANT, 0);
+      cv::warpAffine(roi, pmask, M, {kPatch, kPatch}, cv::INTER_NEAREST | cv::WARP_INVERSE_MAP,
+                     cv::BORDER_CONSTANT, 0);
+      cv::Mat pf;
+      patch.convertTo(pf, CV_32F, 1.0 / 255.0);
+      cv::GaussianBlur(pf, pf, cv::Size(3, 3), 0.8);
+      std::vector<std::string> fam;
+      if (h.type == SlotType::kParallel) {
+        fam = {"parallel"};
+      } else {
+        fam = {"perpendicular", "angled"};
+      }
+      const auto m = db.best_match(pf, pmask, fam, slot.angle_deg, 15.0);
+      slot.score = std::max(0.0, m.score);
+      if (m.index >= 0) slot.template_name = db.templates()[m.index].spec.name();
+      // Bays without any entrance line rest on two lines alone: ask for a clearer match.
+      const bool weak = !a.has_entrance_line || !b.has_entrance_line;
+      if (slot.score < opt_.min_score + (weak ? 0.15 : 0.0)) continue;
+    } else {
+      slot.score = 1.0;
+    }
+
+    // Occupancy: strong-gradient density and deviation from the floor inside the bay vs the
+    // aisle just outside it. Anything not clearly empty, including bays the cameras cannot see
+    // (vehicle mask, image border), is reported occupied.
+    {
+      const double vis = std::min(depth, 3.0 * ppm);
+      auto bay_pt = [&](double u, double v) { return a.px + u * h.D * eu + v * s * vis / std::sin(h.theta); };
+      std::vector<cv::Point> inner = {
+          cv::Point2d(bay_pt(0.15, 0.1).x(), bay_pt(0.15, 0.1).y()),
+          cv::Point2d(bay_pt(0.85, 0.1).x(), bay_pt(0.85, 0.1).y()),
+          cv::Point2d(bay_pt(0.85, 0.95).x(), bay_pt(0.85, 0.95).y()),
+          cv::Point2d(bay_pt(0.15, 0.95).x(), bay_pt(0.15, 0.95).y())};
+      const double fl = 0.6 * ppm / vis;
+      std::vector<cv::Point> floor = {
+          cv::Point2d(bay_pt(0.1, -fl).x(), bay_pt(0.1, -fl).y()),
+          cv::Point2d(bay_pt(0.9, -fl).x(), bay_pt(0.9, -fl).y()),
+          cv::Point2d(bay_pt(0.9, -0.25 * fl).x(), bay_pt(0.9, -0.25 * fl).y()),
+          cv::Point2d(bay_pt(0.1, -0.25 * fl).x(), bay_pt(0.1, -0.25 * fl).y())};
+      // Work in the bounding box of both regions only.
+      std::vector<cv::Point> all = inner;
+      all.insert(all.end(), floor.begin(), floor.end());
+      const cv::Rect box = cv::boundingRect(all) & cv::Rect(0, 0, gray.cols, gray.rows);
+      bool occ = true;
+      if (box.area() > 0) {
+        for (auto& p : inner) p -= box.tl();
+        for (auto& p : floor) p -= box.tl();
+        cv::Mat m_in(box.size(), CV_8U, cv::Scalar(0)), m_fl(box.size(), CV_8U, cv::Scalar(0));
+        cv::fillConvexPoly(m_in, inner, cv::Scalar(255));
+        cv::fillConvexPoly(m_fl, floor, cv::Scalar(255));
+        const cv::Mat g = gray(box), gr = grad(box), rb = roi(box);
+        const double area = std::max(1, cv::countNonZero(m_in));
+        const cv::Mat vin = m_in & rb;
+        const cv::Mat vfl = m_fl & rb;
+        const int nin = cv::countNonZero(vin);
+        const double seen = nin / area;
+        const int strong = 60;
+        const double dens_in = cv::countNonZero((gr > strong) & vin) / std::max(1.0, 1.0 * nin);
+        const int nfl = cv::countNonZero(vfl);
+        const double dens_fl =
+            nfl > 0 ? cv::countNonZero((gr > strong) & vfl) / static_cast<double>(nfl) : 0.0;
+        occ = seen < 0.6 ||
+              dens_in > std::max(opt_.occupied_edge_density, opt_.occupied_edge_ratio * dens_fl);
+        if (nfl > 20 && !occ) {
+          // Pixels far from the floor's grey level: a car body or an obstacle.
+          cv::Scalar mu, sd;
+          cv::meanStdDev(g, mu, sd, vfl);
+          cv::Mat diff;
+          cv::absdiff(g, cv::Scalar(mu[0]), diff);
+          const double thr = std::max(45.0, 3.0 * sd[0]);
+          const double frac = cv::countNonZero((diff > thr) & vin) / std::max(1.0, 1.0 * nin);
+          if (frac > 0.25) occ = true;
+        }
+      }
+      slot.occupied = occ;
+    }
+    slots.push_back(slot);
+    slot_pts.push_back({h.i, h.j});
+  }
+
+  // Overlapping slots (the same bay from two hypotheses): keep the better-scored; a closed
+  // rectangle reads as a bay from either end, and the entrance is the end facing the aisle the
+  // vehicle drives in, so between such near-equals the entrance nearer the vehicle wins.
+  auto quad = [](const Slot& sl) {
+    // Shrunk a little: neighbours share an edge, which the intersection must not count.
+    const Vector2d m = 0.25 * (sl.corners[0] + sl.corners[1] + sl.corners[2] + sl.corners[3]);
+    std::vector<cv::Point2f> q;
+    for (const auto& c : sl.corners) {
+      const Vector2d p = m + 0.95 * (c - m);
+      q.emplace_back(static_cast<float>(p.x()), static_cast<float>(p.y()));
+    }
+    if (cv::contourArea(q, true) < 0) std::reverse(q.begin(), q.end());
+    return q;
+  };
+  auto entrance_dist = [&](const Slot& sl) {
+    return (0.5 * (sl.corners[0] + sl.corners[1]) - vehicle_px).norm();
+  };
+  std::vector<int> order(slots.size());
+  for (size_t i = 0; i < order.size(); ++i) order[i] = static_cast<int>(i);
+  std::sort(order.begin(), order.end(), [&](int x, int y) {
+    if (std::abs(slots[x].score - slots[y].score) < 0.15) {
+      return entrance_dist(slots[x]) < entrance_dist(slots[y]);
+    }
+    return slots[x].score > slots[y].score;
+  });
+  std::vector<int> keep;
+  for (int k : order) {
+    bool clash = false;
+    const auto qk = quad(slots[k]);
+    const double ak = cv::contourArea(qk);
+    for (int q : keep) {
+      const auto qq = quad(slots[q]);
+      std::vector<cv::Point2f> inter;
+      const double ai = cv::intersectConvexConvex(qk, qq, inter, true);
+      const double au = ak + cv::contourArea(qq) - ai;
+      if (au > 0 && ai / au > 0.3) clash = true;
+      // A bay cannot contain another's entrance point strictly inside its entrance.
+      const Vector2d c = 0.5 * (slots[k].corners[0] + slots[k].corners[1]);
+      const Vector2d cq = 0.5 * (slots[q].corners[0] + slots[q].corners[1]);
+      if ((c - cq).norm() < 0.4 * (slots[q].corners[1] - slots[q].corners[0]).norm()) clash = true;
+    }
+    if (!clash) keep.push_back(k);
+  }
+  // Output: the marking points of the kept slots, deduplicated.
+  for (int k : keep) {
+    Slot s = slots[k];
+    for (int e = 0; e < 2; ++e) {
+      const MarkingPoint& m = pts[slot_pts[k][e]];
+      int idx = -1;
+      for (size_t q = 0; q < det.marking_points.size(); ++q) {
+        if ((det.marking_points[q].px - m.px).norm() < px.tol) idx = static_cast<int>(q);
+      }
+      if (idx < 0) {
+        idx = static_cast<int>(det.marking_points.size());
+        det.marking_points.push_back(m);
+      }
+      s.points[e] = idx;
+    }
+    for (int c = 0; c < 4; ++c) s.corners_m[c] = frame.to_vehicle(s.corners[c]);
+    det.slots.push_back(s);
+  }
+  return det;
+}
+
+cv::Mat draw_slots(const cv::Mat& image, const SlotDetection& det) {
+  cv::Mat out;
+  if (image.channels() == 1) {
+    cv::cvtColor(image, out, cv::COLOR_GRAY2BGR);
+  } else {
+    out = image.clone();
+  }
+  auto P = [](const Vector2d& v) { return cv::Point2d(v.x(), v.y()); };
+  for (const auto& s : det.lines) cv::line(out, P(s.p0), P(s.p1), {255, 128, 0}, 1, cv::LINE_AA);
+  for (const auto& s : det.slots) {
+    const cv::Scalar col = s.occupied ? cv::Scalar(0, 0, 255) : cv::Scalar(0, 220, 0);
+    for (int i = 0; i < 4; ++i) {
+      cv::line(out, P(s.corners[i]), P(s.corners[(i + 1) % 4]), col, i == 0 ? 3 : 1,
+               cv::LINE_AA);
+    }
+    cv::putText(out, cv::format("%.2f", s.score), P(0.5 * (s.corners[0] + s.corners[2])),
+                cv::FONT_HERSHEY_SIMPLEX, 0.4, col, 1);
+  }
+  for (const auto& m : det.marking_points) {
+    cv::circle(out, P(m.px), 5, {0, 255, 255}, 2, cv::LINE_AA);
+  }
+  return out;
+}
+
+}  // namespace valet::perception

@@ -1,0 +1,96 @@
+#pragma once
+// Parking-slot detection on an AVM image: ROI -> line filter -> line segments -> marking points
+// (where a separating line meets an entrance line) -> slot hypotheses from neighbouring pairs
+// of separating lines at a plausible spacing -> confirmation by template matching -> occupancy.
+#include <Eigen/Core>
+#include <array>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include <opencv2/core.hpp>
+
+#include "valet/perception/avm_frame.h"
+#include "valet/perception/line_filter.h"
+#include "valet/perception/lines.h"
+#include "valet/perception/templates.h"
+
+namespace valet::perception {
+
+enum class SlotType { kPerpendicular, kParallel, kAngled };
+const char* slot_type_name(SlotType t);
+std::optional<SlotType> slot_type_from_name(const std::string& s);
+
+struct MarkingPoint {
+  Eigen::Vector2d px;          // AVM pixels
+  Eigen::Vector2d split_dir;   // unit, along the separating line into the slot
+  Eigen::Vector2d entrance_dir;  // unit, along the entrance line (arbitrary sign)
+  bool has_entrance_line = true;  // false: inferred from the separating line's end alone
+  int split = -1, entrance = -1;  // segment indices
+};
+
+struct Slot {
+  // Entrance-left, entrance-right (as seen driving in), back-right, back-left, AVM pixels.
+  std::array<Eigen::Vector2d, 4> corners;
+  std::array<Eigen::Vector2d, 4> corners_m;  // the same in the vehicle frame, metres
+  std::array<int, 2> points{-1, -1};          // indices into marking_points
+  SlotType type = SlotType::kPerpendicular;
+  bool occupied = false;
+  bool base_line = false;  // a painted base line was seen (otherwise inferred)
+  double score = 0;        // template-matching score, [0, 1]
+  std::string template_name;
+  double width_m = 0, depth_m = 0, angle_deg = 90;  // angle between entrance and split lines
+};
+
+struct SlotDetection {
+  std::vector<MarkingPoint> marking_points;
+  std::vector<Slot> slots;
+  std::vector<LineSegment> lines;  // all fitted segments (for drawing and debugging)
+  std::vector<MarkingPoint> candidates;  // every junction before slot pairing (debugging)
+  int line_points = 0;
+};
+
+struct SlotDetectorOptions {
+  LineFilterOptions filter;  // window and widths are set from the metric values below
+  LineFitOptions fit;
+  double line_width_m = 0.15;      // nominal painted line width
+  double min_line_width_m = 0.04, max_line_width_m = 0.40;
+  double min_segment_m = 0.45;     // shortest separating/entrance line piece
+  // Slot spacing along the entrance: perpendicular/angled (measured across the bay) and
+  // parallel bays.
+  double min_bay_width_m = 1.9, max_bay_width_m = 3.6;
+  double min_parallel_length_m = 4.2, max_parallel_length_m = 7.8;
+  double perpendicular_depth_m = 5.0, parallel_depth_m = 2.4;  // when no base line is seen
+  double min_split_angle_deg = 30;  // split lines meet the entrance at least this steeply
+  double junction_tolerance_m = 0.35;  // split-line end to entrance-line distance
+  double min_score = 0.45;         // template score to accept a slot
+  bool use_templates = true;
+  // Vehicle footprint in the AVM (px), masked out; empty: none.
+  cv::Rect vehicle_mask;
+  // The region searched: side strips of this width beside the vehicle mask (0: whole image).
+  double roi_strip_m = 0;
+  // Occupancy.
+  double occupied_edge_density = 0.10;  // fraction of strong-gradient pixels inside the bay
+  double occupied_edge_ratio = 2.5;     // ... relative to the floor just outside it
+};
+
+class SlotDetector {
+ public:
+  explicit SlotDetector(SlotDetectorOptions opt = {}, const TemplateDatabase* db = nullptr);
+  // `image`: BGR or grey AVM image; `frame`: its metric definition.
+  SlotDetection detect(const cv::Mat& image, const AvmFrame& frame) const;
+  const SlotDetectorOptions& options() const { return opt_; }
+
+ private:
+  SlotDetectorOptions opt_;
+  const TemplateDatabase* db_;
+  TemplateDatabase own_db_;
+};
+
+// The region of interest: everything except the vehicle mask, or the strips beside it.
+cv::Mat slot_roi_mask(const cv::Size& size, const cv::Rect& vehicle, double strip_px);
+
+// Draws lines, marking points and slots on a copy of the image.
+cv::Mat draw_slots(const cv::Mat& image, const SlotDetection& det);
+
+}  // namespace valet::perception

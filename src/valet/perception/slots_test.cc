@@ -1,0 +1,223 @@
+// Slot detection on synthetic AVM images drawn here: perpendicular, parallel and angled rows,
+// with and without base lines, on a noisy floor with a shading ramp; the slots must be found
+// with both entrance points within 10 px, nothing else reported, and an occupied bay must never
+// be reported empty. Also the evaluation rule and the template database round trip.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <filesystem>
+#include <random>
+
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include "valet/perception/slot_eval.h"
+#include "valet/perception/slots.h"
+#include "valet/perception/templates.h"
+
+namespace valet::perception {
+namespace {
+
+using Eigen::Vector2d;
+constexpr double kPpm = 60.0;
+
+struct Scene {
+  cv::Mat img;
+  std::vector<std::array<Vector2d, 2>> entrances;  // px
+  cv::Rect vehicle{250, 180, 100, 240};
+};
+
+cv::Point2d P(const Vector2d& v) { return {v.x(), v.y()}; }
+
+Scene floor_scene(uint32_t seed) {
+  Scene s;
+  s.img.create(600, 600, CV_8UC3);
+  std::mt19937 rng(seed);
+  std::normal_distribution<double> nd(0, 4);
+  for (int y = 0; y < 600; ++y) {
+    for (int x = 0; x < 600; ++x) {
+      const double v = 95 + 0.06 * x + 0.03 * y + nd(rng);
+      s.img.at<cv::Vec3b>(y, x) = cv::Vec3b::all(cv::saturate_cast<unsigned char>(v));
+    }
+  }
+  cv::rectangle(s.img, s.vehicle, cv::Scalar::all(0), cv::FILLED);
+  return s;
+}
+
+void paint(cv::Mat& img, const Vector2d& a, const Vector2d& b, double width_m = 0.15) {
+  cv::line(img, P(a), P(b), cv::Scalar::all(215), static_cast<int>(std::lround(width_m * kPpm)),
+           cv::LINE_AA);
+}
+
+// A row of `n` bays along the entrance line from `start` in direction `along` (unit); split
+// lines leave the entrance at `angle_deg` on the side `into` (unit, perpendicular to along).
+void bay_row(Scene& s, Vector2d start, Vector2d along, Vector2d into, int n, double spacing_m,
+             double depth_m, double angle_deg, bool base, bool record = true) {
+  const double a = angle_deg * M_PI / 180.0;
+  const Vector2d split = (std::cos(a) * along + std::sin(a) * into).normalized();
+  const double sp = spacing_m * kPpm, len = depth_m * kPpm / std::sin(a);
+  paint(s.img, start - 0.6 * kPpm * along, start + (n * sp + 0.6 * kPpm) * along);
+  for (int i = 0; i <= n; ++i) {
+    const Vector2d p = start + i * sp * along;
+    paint(s.img, p, p + len * split);
+    if (record && i < n) s.entrances.push_back({p, p + sp * along});
+  }
+  if (base) paint(s.img, start + len * split, start + n * sp * along + len * split);
+}
+
+void expect_found(const Scene& s, const SlotDetection& d, const std::string& what) {
+  SlotLabels gt;
+  for (const auto& e : s.entrances) gt.entrances.push_back(e), gt.occupied.push_back(false);
+  SlotLabels pred;
+  for (const auto& sl : d.slots) {
+    pred.entrances.push_back({sl.corners[0], sl.corners[1]});
+    pred.occupied.push_back(sl.occupied);
+  }
+  const auto c = evaluate_slots(pred, gt);
+  if (c.slot_tp != c.slot_gt || c.slot_tp != c.slot_pred) {
+    // Left behind for a look: the scene and what was detected.
+    const auto tmp = std::filesystem::temp_directory_path();
+    cv::imwrite((tmp / ("valet_slots_" + what + ".png")).string(), draw_slots(s.img, d));
+    cv::imwrite((tmp / ("valet_slots_" + what + "_input.png")).string(), s.img);
+  }
+  EXPECT_EQ(c.slot_tp, c.slot_gt) << what << ": missed slots";
+  EXPECT_EQ(c.slot_tp, c.slot_pred) << what << ": extra slots";
+}
+
+class SyntheticSlots : public ::testing::Test {
+ protected:
+  SlotDetectorOptions opt() const {
+    SlotDetectorOptions o;
+    o.vehicle_mask = Scene().vehicle;
+    return o;
+  }
+  AvmFrame frame;
+};
+
+TEST_F(SyntheticSlots, PerpendicularRowWithBaseLine) {
+  Scene s = floor_scene(1);
+  bay_row(s, {200, 40}, {0, 1}, {-1, 0}, 3, 2.6, 2.9, 90, true);  // bays 2.9 m deep visible
+  const auto d = SlotDetector(opt()).detect(s.img, frame);
+  expect_found(s, d, "perpendicular");
+  for (const auto& sl : d.slots) {
+    EXPECT_EQ(sl.type, SlotType::kPerpendicular);
+    EXPECT_FALSE(sl.occupied);
+  }
+}
+
+TEST_F(SyntheticSlots, PerpendicularWithoutBaseLine) {
+  Scene s = floor_scene(2);
+  bay_row(s, {400, 60}, {0, 1}, {1, 0}, 2, 2.5, 5.0, 90, false);
+  const auto d = SlotDetector(opt()).detect(s.img, frame);
+  expect_found(s, d, "no_base_line");
+}
+
+TEST_F(SyntheticSlots, ParallelBays) {
+  Scene s = floor_scene(3);
+  bay_row(s, {420, 20}, {0, 1}, {1, 0}, 1, 6.0, 2.2, 90, true);
+  const auto d = SlotDetector(opt()).detect(s.img, frame);
+  expect_found(s, d, "parallel");
+  ASSERT_FALSE(d.slots.empty());
+  EXPECT_EQ(d.slots[0].type, SlotType::kParallel);
+}
+
+TEST_F(SyntheticSlots, AngledBays) {
+  Scene s = floor_scene(4);
+  bay_row(s, {190, 30}, {0, 1}, {-1, 0}, 3, 3.0, 2.6, 60, false);
+  const auto d = SlotDetector(opt()).detect(s.img, frame);
+  expect_found(s, d, "angled");
+  for (const auto& sl : d.slots) EXPECT_EQ(sl.type, SlotType::kAngled);
+}
+
+TEST_F(SyntheticSlots, MetricCornersFollowTheAvmFrame) {
+  Scene s = floor_scene(5);
+  bay_row(s, {400, 60}, {0, 1}, {1, 0}, 1, 2.5, 5.0, 90, false);
+  const auto d = SlotDetector(opt()).detect(s.img, frame);
+  ASSERT_EQ(d.slots.size(), 1u);
+  for (int c = 0; c < 4; ++c) {
+    const Vector2d back = frame.to_pixel(d.slots[0].corners_m[c]);
+    EXPECT_NEAR((back - d.slots[0].corners[c]).norm(), 0.0, 1e-6);
+  }
+  // The bay lies right of the vehicle: negative y in the vehicle frame.
+  EXPECT_LT(d.slots[0].corners_m[0].y(), 0.0);
+}
+
+TEST_F(SyntheticSlots, OccupiedBayIsNeverReportedEmpty) {
+  Scene s = floor_scene(6);
+  bay_row(s, {200, 40}, {0, 1}, {-1, 0}, 3, 2.6, 2.9, 90, true);
+  // A car in the middle bay: dark body, bright windows, wheels.
+  const cv::Rect car(200 - 165, 40 + 156 + 14, 150, 128);
+  cv::rectangle(s.img, car, cv::Scalar(40, 40, 120), cv::FILLED);
+  cv::rectangle(s.img, cv::Rect(car.x + 20, car.y + 15, 110, 40), cv::Scalar(200, 200, 210),
+                cv::FILLED);
+  cv::rectangle(s.img, cv::Rect(car.x + 30, car.y + 75, 90, 35), cv::Scalar(190, 190, 200),
+                cv::FILLED);
+  const auto d = SlotDetector(opt()).detect(s.img, frame);
+  int empty_middle = 0, empty_others = 0;
+  for (const auto& sl : d.slots) {
+    const double cy = 0.5 * (sl.corners[0].y() + sl.corners[1].y());
+    const bool middle = std::abs(cy - (40 + 1.5 * 156)) < 30;
+    if (!sl.occupied) (middle ? empty_middle : empty_others)++;
+  }
+  EXPECT_EQ(empty_middle, 0);
+  EXPECT_GE(empty_others, 1);  // the free neighbours are still reported free
+}
+
+TEST_F(SyntheticSlots, EmptyFloorGivesNothing) {
+  Scene s = floor_scene(7);
+  paint(s.img, {100, 50}, {100, 550});  // a lone lane line
+  const auto d = SlotDetector(opt()).detect(s.img, frame);
+  EXPECT_TRUE(d.slots.empty());
+}
+
+TEST(SlotEval, Ps2RuleCountsBothEntrancePointsInEitherOrder) {
+  SlotLabels gt, pred;
+  gt.points = {{100, 100}, {100, 250}, {100, 400}};
+  gt.entrances = {{gt.points[0], gt.points[1]}, {gt.points[1], gt.points[2]}};
+  gt.occupied = {false, true};
+  pred.points = {{105, 104}, {100, 262}, {300, 300}};
+  pred.entrances = {{pred.points[1], pred.points[0]}, {pred.points[1], {100, 395}}};
+  pred.occupied = {false, false};
+  const auto c = evaluate_slots(pred, gt);
+  EXPECT_EQ(c.point_tp, 1);  // 12 px is outside the 10 px rule
+  EXPECT_EQ(c.slot_tp, 0);
+  pred.entrances[0][0] = {100, 255};
+  pred.entrances[1][0] = {100, 255};
+  const auto c2 = evaluate_slots(pred, gt);
+  EXPECT_EQ(c2.slot_tp, 2);
+  EXPECT_EQ(c2.occupied_reported_empty, 1);
+}
+
+TEST(Templates, SaveLoadRoundTripAndShippedDatabaseIsCurrent) {
+  const auto db = TemplateDatabase::generate();
+  ASSERT_GT(db.templates().size(), 100u);
+  const auto dir = std::filesystem::temp_directory_path() / "valet_templates_test";
+  std::filesystem::remove_all(dir);
+  db.save(dir);
+  const auto back = TemplateDatabase::load(dir);
+  ASSERT_EQ(back.templates().size(), db.templates().size());
+  for (size_t i = 0; i < db.templates().size(); ++i) {
+    EXPECT_EQ(back.templates()[i].spec.name(), db.templates()[i].spec.name());
+    EXPECT_LT(cv::norm(back.templates()[i].image, db.templates()[i].image, cv::NORM_INF),
+              1.0 / 255 + 1e-6);
+  }
+  const auto shipped = TemplateDatabase::load(std::string(VALET_SOURCE_DIR) + "/data/templates");
+  ASSERT_EQ(shipped.templates().size(), db.templates().size())
+      << "data/templates is stale: run `valet detect templates --out data/templates`";
+  std::filesystem::remove_all(dir);
+}
+
+TEST(Templates, NccPrefersTheMatchingShape) {
+  TemplateSpec perp;
+  perp.family = "perpendicular";
+  TemplateSpec angled = perp;
+  angled.family = "angled";
+  angled.angle_deg = 50;
+  const cv::Mat a = render_template(perp), b = render_template(angled);
+  const cv::Mat mask(a.size(), CV_8U, cv::Scalar(255));
+  EXPECT_NEAR(masked_ncc(a, mask, a), 1.0, 1e-9);
+  EXPECT_LT(masked_ncc(a, mask, b), 0.8);
+}
+
+}  // namespace
+}  // namespace valet::perception
