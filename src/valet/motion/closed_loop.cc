@@ -1,6 +1,7 @@
 #include "valet/motion/closed_loop.h"
 
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <limits>
 #include <random>
@@ -95,7 +96,10 @@ ParkResult park(const camera::VehicleGeometry& g, const Backend& backend, const 
 
   bool ok = false;
   if (opt.method == Method::kPlanner) {
+    const auto t0 = std::chrono::steady_clock::now();
     const PlanResult plan = plan_parking(g, run.state().pose, bay, obstacles, opt.planner);
+    res.plan_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0)
+                      .count();
     res.planned = plan.ok;
     res.plan_method = plan.method;
     if (!plan.ok) {
@@ -109,7 +113,9 @@ ParkResult park(const camera::VehicleGeometry& g, const Backend& backend, const 
     // Drive along the row to where the routine starts, then hand over to the routine.
     int side = 0;
     const SE2 s0 = routine_start_pose(g, run.state().pose, bay, &side);
-    const double ahead = (s0.translation() - run.state().pose.translation()).norm();
+    const SE2 here = run.state().pose;
+    const SE2 line_start(here.x(), here.y(), s0.theta());
+    const double ahead = (s0.translation() - here.translation()).norm();
     res.planned = true;
     ok = true;
     if (ahead > 1e-3) {
@@ -118,7 +124,7 @@ ParkResult park(const camera::VehicleGeometry& g, const Backend& backend, const 
       const int n = std::max(1, static_cast<int>(std::ceil(ahead / 0.02)));
       for (int i = 0; i <= n; ++i) {
         const double s = ahead * i / n;
-        seg.points.push_back({arc_step(run.state().pose, s, 0.0), 0.0, s});
+        seg.points.push_back({arc_step(line_start, s, 0.0), 0.0, s});
       }
       approach.segments.push_back(seg);
       ok = track(approach);
@@ -126,6 +132,7 @@ ParkResult park(const camera::VehicleGeometry& g, const Backend& backend, const 
     ParkingRoutine routine(g, side > 0 ? Side::kLeft : Side::kRight, 0.0, 0.0, [&] {
       RoutineConfig rc;
       rc.gap_threshold = 0.5 * (bay.depth() - g.length);
+      rc.steer_rate = opt.routine_steer_rate;
       return rc;
     }());
     while (ok && !routine.done() && !routine.failed() && run.t < opt.time_limit) {
@@ -155,8 +162,8 @@ ParkResult park(const camera::VehicleGeometry& g, const Backend& backend, const 
   res.margin = bay_margin(g, fin, bay);
   res.time = run.t;
   res.gear_changes = run.gear_changes;
-  res.success = ok && !res.collision && res.margin >= res.required_margin &&
-                std::abs(res.heading_error) <= opt.max_heading_error;
+  res.paper_rule = ok && !res.collision && res.margin >= res.required_margin;
+  res.success = res.paper_rule && std::abs(res.heading_error) <= opt.max_heading_error;
   if (ok && !res.success) {
     res.failure = res.collision ? "collision"
                   : res.margin < res.required_margin ? "not far enough inside the bay"
@@ -317,6 +324,9 @@ EvalSummary evaluate_parking(const camera::VehicleGeometry& g, BayType type, int
     const ParkResult r = park(g, b, pc.bay, pc.obstacles, opt);
     ++sum.runs;
     if (r.success) ++sum.successes;
+    if (r.paper_rule) ++sum.paper_rule_successes;
+    sum.max_plan_ms = std::max(sum.max_plan_ms, r.plan_ms);
+    sum.mean_plan_ms += r.plan_ms / count;
     if (r.collision) ++sum.collisions;
     if (r.planned) ++sum.planned;
     if (r.plan_method == "hybrid_astar") ++sum.hybrid;

@@ -33,10 +33,12 @@ struct ParkOptions {
   double dt = 0.02;          // control period, s
   double time_limit = 120;   // s
   double max_heading_error = 1.5 * M_PI / 180;  // rad, the target for a success
+  double routine_steer_rate = 0.0;  // the routine's early straightening (0: the paper's rule)
 };
 
 struct ParkResult {
-  bool success = false;
+  bool success = false;     // the paper's rule, no collision, and the heading target
+  bool paper_rule = false;  // the paper's rule alone: inside by the margin, no collision
   bool planned = false;
   std::string method;       // paper | planner
   std::string plan_method;  // reeds_shepp | hybrid_astar
@@ -49,6 +51,7 @@ struct ParkResult {
   double time = 0;              // s
   int gear_changes = 0;
   double path_length = 0;       // m, planned
+  double plan_ms = 0;           // wall time of the planning call
 };
 
 ParkResult park(const camera::VehicleGeometry& g, const Backend& backend, const Bay& bay,
@@ -90,6 +93,8 @@ ParkCase generate_case(const camera::VehicleGeometry& g, BayType type, std::uint
 
 struct EvalSummary {
   int runs = 0, successes = 0, collisions = 0, planned = 0, hybrid = 0;
+  int paper_rule_successes = 0;  // without the heading target
+  double max_plan_ms = 0, mean_plan_ms = 0;  // wall time of planning (planner method)
   double max_heading_error = 0, mean_heading_error = 0;  // rad, over successful-or-not runs
   double mean_margin = 0, min_margin = 0;
   double mean_time = 0, mean_gear_changes = 0;

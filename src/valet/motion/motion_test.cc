@@ -189,6 +189,13 @@ TEST(ParkingRoutine, StepsInOrderIntoBaysOnEitherSide) {
     EXPECT_GT(r.margin, 0.0) << seed;
     EXPECT_LT(std::abs(r.heading_error), 3 * M_PI / 180) << seed;
     EXPECT_EQ(r.gear_changes, 1) << seed;  // forward arc, then reverse
+    // Straightening early by the wheels' return time removes most of the heading error.
+    KinematicVehicle car2(g, pc.start);
+    Backend b2{&car2, [&car2](double dt) { car2.step(dt); }};
+    o.routine_steer_rate = 1.0;  // KinematicVehicle's steering rate
+    const ParkResult r2 = park(g, b2, pc.bay, pc.obstacles, o);
+    EXPECT_LT(std::abs(r2.heading_error), 0.6 * std::abs(r.heading_error)) << seed;
+    EXPECT_GE(r2.margin, r2.required_margin) << seed;
   }
 }
 

@@ -21,7 +21,7 @@ ParkingRoutine::ParkingRoutine(const camera::VehicleGeometry& g, Side bay_side, 
   if (cfg_.max_straight_reverse <= 0) cfg_.max_straight_reverse = 3.0 * g.length;
 }
 
-bool ParkingRoutine::slopes_match(const RoutineInputs& in) {
+bool ParkingRoutine::slopes_match(const RoutineInputs& in, double lead) {
   // Mean difference over the cameras that see a line; a sign change between two frames counts as
   // equality too, since at speed the exact value falls between frames.
   double sum = 0;
@@ -38,7 +38,7 @@ bool ParkingRoutine::slopes_match(const RoutineInputs& in) {
   const double diff = sum / n;
   const bool crossed = last_diff_ && ((*last_diff_ > 0) != (diff > 0));
   last_diff_ = diff;
-  return std::abs(diff) < cfg_.slope_tolerance || crossed;
+  return std::abs(diff) < cfg_.slope_tolerance + lead || crossed;
 }
 
 DriveCommand ParkingRoutine::update(const RoutineInputs& in) {
@@ -81,7 +81,12 @@ DriveCommand ParkingRoutine::update(const RoutineInputs& in) {
         }
         return cmd;
       }
-      if (slopes_match(in)) {
+      // Heading still turned while the wheels return at the actuator's rate: speed x time x
+      // mean curvature.
+      const double lead = cfg_.steer_rate > 0 ? std::abs(in.speed) * (steer_ / cfg_.steer_rate) *
+                                                    0.5 * std::tan(steer_) / g_.wheelbase
+                                              : 0.0;
+      if (slopes_match(in, lead)) {
         step_ = Step::kReverseStraight;
         straight_start_ = in.pose.translation();
         cmd.steering = 0.0;

@@ -47,6 +47,9 @@ struct RoutineConfig {
   double slow_gap = 0.3;  // below this rear gap (m), reverse at final_speed
   double gap_threshold = 0.1;       // step 5, m
   double slope_tolerance = 0.005;   // rad
+  // Steering actuator rate, rad/s. When set, step 4 starts early by the heading the car still
+  // turns while the wheels come back to straight (0: the paper's rule, straighten on equality).
+  double steer_rate = 0.0;
   double steer_tolerance = 0.02;    // rad: wheels have reached the commanded angle
   double stop_speed = 0.01;         // m/s: the vehicle counts as standing
   // Give up when step 3 turns this much further than planned without a slope match (rad).
@@ -71,7 +74,7 @@ class ParkingRoutine {
   const char* failure() const { return failure_; }
 
  private:
-  bool slopes_match(const RoutineInputs& in);
+  bool slopes_match(const RoutineInputs& in, double lead);
 
   camera::VehicleGeometry g_;
   Side side_;

@@ -119,11 +119,15 @@ PlanResult plan_parking(const camera::VehicleGeometry& g, const SE2& start, cons
 SE2 routine_start_pose(const camera::VehicleGeometry& g, const SE2& now, const Bay& bay,
                        int* side) {
   const RoutineGeometry rg = routine_geometry(g);
-  const Eigen::Vector2d h(std::cos(now.theta()), std::sin(now.theta()));
+  // Along the row: square to the bay's axis, the way round nearer the vehicle's heading.
+  const Eigen::Vector2d ax = bay.axis();
+  Eigen::Vector2d h(-ax.y(), ax.x());
+  if (h.dot(Eigen::Vector2d(std::cos(now.theta()), std::sin(now.theta()))) < 0) h = -h;
+  const SE2 on_row(now.x(), now.y(), std::atan2(h.y(), h.x()));
   const Eigen::Vector2d rel = bay.center() - now.translation();
   *side = (h.x() * rel.y() - h.y() * rel.x()) > 0 ? 1 : -1;
   const double ahead = rel.dot(h) - rg.start_offset;
-  return arc_step(now, ahead, 0.0);
+  return arc_step(on_row, ahead, 0.0);
 }
 
 Path routine_nominal_path(const camera::VehicleGeometry& g, const SE2& s0, int side,

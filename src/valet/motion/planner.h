@@ -60,8 +60,9 @@ Method choose_method(const camera::VehicleGeometry& g, const SE2& start, const B
 Path routine_nominal_path(const camera::VehicleGeometry& g, const SE2& routine_start, int side,
                           double rear_travel);
 
-// Where the routine starts for this bay: on the vehicle's current line along the row, with the
-// bay's centre line the routine's start offset ahead; `side` +1 for a bay on the left.
+// Where the routine starts for this bay: on the line along the row through the vehicle, facing
+// along the row, with the bay's centre line the routine's start offset ahead; `side` +1 for a
+// bay on the left.
 SE2 routine_start_pose(const camera::VehicleGeometry& g, const SE2& now, const Bay& bay, int* side);
 
 }  // namespace valet::motion
