@@ -15,6 +15,7 @@
 #include <opencv2/imgcodecs.hpp>
 
 #include "valet/camera/models.h"
+#include "valet/camera/rig.h"
 #include "valet/surround/lut.h"
 #include "valet/surround/views.h"
 
@@ -380,6 +381,31 @@ TEST_F(SurroundSample, RigidPoseAndHomographyAgainstReference) {
   ao.gains = gains;
   cv::imwrite("avm-surround-sample.png", homog.apply(imgs, ao));
   cv::imwrite("avm-surround-sample-rigid.png", rigid.apply(imgs, ao));
+}
+
+// The rig shipped in data/rigs (imported by `valet rig import`, docs/calibration.md): its default
+// AVM centre is the car rectangle's centre, so a 12 m x 16 m view at 100 px/m lies on the
+// reference's pixel grid.
+TEST_F(SurroundSample, ShippedRigReproducesReference) {
+  const fs::path file = fs::path(VALET_SOURCE_DIR) / "data" / "rigs" / "surround-sample.yaml";
+  if (!fs::exists(file)) GTEST_SKIP() << file << " not there yet";
+  const camera::Rig rig = camera::load_rig(file);
+  AvmOptions opt;
+  opt.geometry = geometry_;
+  opt.geometry.center = default_avm_geometry(rig).center;
+  opt.mask_margin = 0.0;
+  opt.mapping = GroundMapping::kRigidPose;
+  const Stats sr = table_error(build_avm_lut(rig, opt));
+  opt.mapping = GroundMapping::kHomography;
+  const Stats sh = table_error(build_avm_lut(rig, opt));
+  std::printf("shipped rig, rigid pose : median %.3f px, max %.3f px (%zu cloth samples)\n",
+              sr.median, sr.max, sr.n);
+  std::printf("shipped rig, homography : median %.3f px, max %.3f px (%zu cloth samples)\n",
+              sh.median, sh.max, sh.n);
+  EXPECT_GT(sh.n, 5000u);
+  EXPECT_LT(sh.max, 0.05);
+  EXPECT_LT(sr.median, 1.5);
+  EXPECT_LT(sr.max, 6.0);
 }
 
 }  // namespace
