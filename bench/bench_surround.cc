@@ -4,6 +4,7 @@
 // Rig: data/rigs/passenger.yaml (four 1280x960 fisheyes), AVM 600x600 (10 m at 60 px/m).
 #include <benchmark/benchmark.h>
 
+#include <algorithm>
 #include <cmath>
 #include <memory>
 
@@ -47,6 +48,10 @@ struct Fixture {
   }
 };
 
+// On a shared machine the fastest of several repetitions is the figure least disturbed by
+// other processes; run with --benchmark_repetitions=N to get it as "_min".
+double min_of(const std::vector<double>& v) { return *std::min_element(v.begin(), v.end()); }
+
 Fixture& fixture() {
   static Fixture f;  // built once per process, shared by the benchmarks
   return f;
@@ -61,7 +66,7 @@ void BM_LutApply(benchmark::State& state) {
   }
   state.counters["entries"] = double(f.avm.size());
 }
-BENCHMARK(BM_LutApply)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_LutApply)->Unit(benchmark::kMillisecond)->UseRealTime()->ComputeStatistics("min", min_of);
 
 void BM_LutApplyGray(benchmark::State& state) {
   Fixture& f = fixture();
@@ -71,7 +76,7 @@ void BM_LutApplyGray(benchmark::State& state) {
     benchmark::DoNotOptimize(out.data);
   }
 }
-BENCHMARK(BM_LutApplyGray)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_LutApplyGray)->Unit(benchmark::kMillisecond)->UseRealTime()->ComputeStatistics("min", min_of);
 
 void BM_LutApplyGains(benchmark::State& state) {
   Fixture& f = fixture();
@@ -84,7 +89,7 @@ void BM_LutApplyGains(benchmark::State& state) {
     benchmark::DoNotOptimize(out.data);
   }
 }
-BENCHMARK(BM_LutApplyGains)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_LutApplyGains)->Unit(benchmark::kMillisecond)->UseRealTime()->ComputeStatistics("min", min_of);
 
 void BM_LutApplyThreads(benchmark::State& state) {
   Fixture& f = fixture();
@@ -96,7 +101,7 @@ void BM_LutApplyThreads(benchmark::State& state) {
     benchmark::DoNotOptimize(out.data);
   }
 }
-BENCHMARK(BM_LutApplyThreads)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_LutApplyThreads)->Unit(benchmark::kMillisecond)->UseRealTime()->ComputeStatistics("min", min_of);
 
 void BM_RoiSideStrips(benchmark::State& state) {
   Fixture& f = fixture();
@@ -109,7 +114,7 @@ void BM_RoiSideStrips(benchmark::State& state) {
   }
   state.counters["entries"] = double(f.roi.size());
 }
-BENCHMARK(BM_RoiSideStrips)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_RoiSideStrips)->Unit(benchmark::kMillisecond)->UseRealTime()->ComputeStatistics("min", min_of);
 
 void BM_CubemapFrontGray(benchmark::State& state) {
   Fixture& f = fixture();
@@ -121,7 +126,7 @@ void BM_CubemapFrontGray(benchmark::State& state) {
   }
   state.counters["face"] = 320;
 }
-BENCHMARK(BM_CubemapFrontGray)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_CubemapFrontGray)->Unit(benchmark::kMillisecond)->UseRealTime()->ComputeStatistics("min", min_of);
 
 void BM_CubemapFrontBgr(benchmark::State& state) {
   Fixture& f = fixture();
@@ -132,7 +137,7 @@ void BM_CubemapFrontBgr(benchmark::State& state) {
     benchmark::DoNotOptimize(out.data);
   }
 }
-BENCHMARK(BM_CubemapFrontBgr)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_CubemapFrontBgr)->Unit(benchmark::kMillisecond)->UseRealTime()->ComputeStatistics("min", min_of);
 
 // (i) No table: every AVM pixel through the camera models (the same geometry and weights the
 // table stores), float bilinear, blend.
@@ -168,7 +173,7 @@ void BM_ProjectEveryPixel(benchmark::State& state) {
     benchmark::DoNotOptimize(out.data);
   }
 }
-BENCHMARK(BM_ProjectEveryPixel)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_ProjectEveryPixel)->Unit(benchmark::kMillisecond)->UseRealTime()->ComputeStatistics("min", min_of);
 
 // (ii) The OpenCV chain of public surround-view code: per camera a precomputed fisheye
 // undistortion map (cv::fisheye::initUndistortRectifyMap, fixed-point CV_16SC2) applied with
@@ -247,7 +252,7 @@ void BM_OpenCvChain(benchmark::State& state) {
     benchmark::DoNotOptimize(out.data);
   }
 }
-BENCHMARK(BM_OpenCvChain)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_OpenCvChain)->Unit(benchmark::kMillisecond)->UseRealTime()->ComputeStatistics("min", min_of);
 
 void BM_BuildAvmLut(benchmark::State& state) {
   Fixture& f = fixture();
