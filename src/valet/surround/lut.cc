@@ -579,6 +579,7 @@ void Lut::apply_impl(std::span<const cv::Mat> sources, cv::Mat* out,
 }
 
 void Lut::apply(std::span<const cv::Mat> sources, cv::Mat* out, const ApplyOptions& opt) const {
+  if (header_.sources.empty()) throw InputError("lut apply: empty table (build or load one)");
   check_sources(sources, "lut apply");
   if (sources[0].channels() == 1) {
     apply_impl<1>(sources, out, opt);

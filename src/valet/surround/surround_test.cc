@@ -12,6 +12,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "valet/camera/models.h"
+#include "valet/camera/rig.h"
 #include "valet/common/error.h"
 #include "valet/surround/lut.h"
 #include "valet/surround/views.h"
@@ -544,6 +545,41 @@ TEST(Homography, RigidEquivalentHomographyGivesSameTable) {
   for (std::size_t i = 0; i < rigid.size(); ++i) {
     ASSERT_EQ(rigid.target(i), homog.target(i));
     ASSERT_NEAR(rigid.source_x(i), homog.source_x(i), 2.0 / kSubpixelOne);
+  }
+}
+
+// Every view builds from every shipped rig, and the default AVM covers everything but the
+// vehicle.
+TEST(ShippedRigs, AllViewsBuild) {
+  for (const char* name : {"passenger", "rideon", "surround-sample"}) {
+    const fs::path file = fs::path(VALET_SOURCE_DIR) / "data" / "rigs" / (std::string(name) + ".yaml");
+    if (!fs::exists(file)) continue;
+    SCOPED_TRACE(name);
+    const Rig rig = camera::load_rig(file);
+    AvmOptions opt;
+    opt.geometry = default_avm_geometry(rig);
+    EXPECT_EQ(opt.geometry.width(), 600);
+    EXPECT_EQ(opt.geometry.height(), 600);
+    const Lut avm = build_avm_lut(rig, opt);
+    // Pixels outside the grown footprint that no camera covers.
+    const AvmSampler sampler(rig, opt);
+    std::size_t outside = 0;
+    for (int y = 0; y < avm.height(); ++y) {
+      for (int x = 0; x < avm.width(); ++x) {
+        outside += !sampler.masked(opt.geometry.to_ground(Eigen::Vector2d(x, y)));
+      }
+    }
+    const double coverage = double(avm.covered_pixels()) / double(outside);
+    std::printf("%s: AVM %s, %zu entries, coverage %.4f of the non-vehicle pixels\n", name,
+                opt.geometry.describe().c_str(), avm.size(), coverage);
+    EXPECT_GT(coverage, 0.999);
+    const Lut roi = build_roi_lut(rig, opt, side_strip_rois(rig, opt.geometry, 0.3 * opt.geometry.extent_width));
+    EXPECT_GT(roi.size(), 0u);
+    EXPECT_LT(roi.size(), avm.size());
+    const Lut cube = build_cubemap_lut(rig, "front", 128);
+    EXPECT_GT(cube.covered_pixels(), 128u * 128u);
+    const Lut persp = build_perspective_lut(rig, "rear", PerspectiveView::from_fov(320, 240, 100));
+    EXPECT_EQ(persp.covered_pixels(), 320u * 240u);
   }
 }
 
