@@ -7,7 +7,7 @@ seed: 3
 frame_rate: 10
 extent: [0, 0, 14.6, 14]
 floor: {material: epoxy, color: [150, 158, 150], texture: 1.0, stains: 0.35, patches: 0.05}
-lighting: {kind: indoor, ambient: 0.35, ceiling_height: 3.0, light_spacing: [3.6, 3.5], light_size: [1.2, 0.3], light: 1.0, glare: 0.7, glare_width_deg: 2.5}
+lighting: {kind: indoor, ambient: 0.35, ceiling_height: 3.0, light_spacing: [3.6, 3.5], light_size: [1.2, 0.3], light: 1.0, glare: 0.6, glare_width_deg: 4}
 effects: {noise: 2.0, exposure_jitter: 0.08, white_balance_jitter: 0.04, vignetting: 0.35, motion_blur: 0}
 paint: {width: 0.05, color: [235, 235, 228], wear: 0.1}
 car_size: [1.25, 0.8, 0.75]

@@ -43,6 +43,12 @@ struct MapArgs {
   double ppm = 0;
 };
 
+struct SheetArgs {
+  std::vector<std::string> recordings;
+  std::string out;
+  int frames = 3, width = 320;
+};
+
 struct GenerateArgs {
   uint64_t seed = 1;
   std::string kind = "outdoor", rig, out;
@@ -93,6 +99,19 @@ void register_sim(CLI::App& app) {
     const cv::Mat img = sim::draw_map(world, ma->ppm);
     if (!cv::imwrite(ma->out, img)) throw InputError(ma->out + ": cannot write image");
     spdlog::info("wrote {} ({}x{})", ma->out, img.cols, img.rows);
+  });
+
+  auto sa = std::make_shared<SheetArgs>();
+  CLI::App* sheet = sim->add_subcommand("sheet", "contact sheet of frames from recordings");
+  sheet->add_option("--recording", sa->recordings, "recording folders")->required();
+  sheet->add_option("--out", sa->out, "output PNG")->required();
+  sheet->add_option("--frames", sa->frames, "frame sets per recording")->capture_default_str();
+  sheet->add_option("--width", sa->width, "thumbnail width")->capture_default_str();
+  sheet->callback([sa]() {
+    std::vector<fs::path> dirs(sa->recordings.begin(), sa->recordings.end());
+    const cv::Mat img = sim::contact_sheet(dirs, sa->frames, sa->width);
+    if (!cv::imwrite(sa->out, img)) throw InputError(sa->out + ": cannot write image");
+    spdlog::info("wrote {} ({}x{})", sa->out, img.cols, img.rows);
   });
 
   auto ga = std::make_shared<GenerateArgs>();

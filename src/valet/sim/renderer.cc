@@ -66,6 +66,7 @@ struct CameraTable {
   int tiles_x = 0, tiles_y = 0;
   std::vector<V3> tile_dir;    // unit centre bearing per tile, vehicle frame
   std::vector<float> tile_cos;  // cos of the tile's cone half-angle
+  std::vector<float> tile_sin;
   std::vector<float> tile_ang;
   std::vector<float> tile_tmax;  // longest ray to the ground in the tile (inf if any misses it)
   V3 gain = V3::Ones();        // exposure times white balance
@@ -77,8 +78,7 @@ struct CameraFrame {
   float c = 1, s = 0;            // vehicle heading
   float yaw = 0;
   std::vector<int> box_offset, boxes;  // CSR lists of candidate box groups per tile
-  std::vector<int> lamp_offset, lamps;
-  std::vector<V3> lamp_dir;            // unit direction to each lamp's mirror image, world
+  std::vector<float> box_near;         // distance from the camera to each group's sphere
   std::vector<std::array<float, 4>> box_origin;  // camera centre in each box's frame (x, y, z)
 };
 
@@ -288,6 +288,7 @@ struct Renderer::Impl {
     const int nt = t.tiles_x * t.tiles_y;
     t.tile_dir.assign(nt, V3::Zero());
     t.tile_cos.assign(nt, 1.0f);
+    t.tile_sin.assign(nt, 0.0f);
     t.tile_ang.assign(nt, 0.0f);
     t.tile_tmax.assign(nt, 0.0f);
     for (int ty = 0; ty < t.tiles_y; ++ty) {
@@ -318,6 +319,7 @@ struct Renderer::Impl {
         t.tile_dir[k] = c;
         t.tile_ang[k] = std::acos(std::clamp(mc, -1.0f, 1.0f)) + 0.002f;
         t.tile_cos[k] = std::cos(t.tile_ang[k]);
+        t.tile_sin[k] = std::sin(t.tile_ang[k]);
       }
     }
     return t;
@@ -337,8 +339,8 @@ struct Renderer::Impl {
     f.cy = static_cast<float>(cw.y());
     f.cz = static_cast<float>(t.origin.z());
     const int nt = t.tiles_x * t.tiles_y;
-    // Which box groups each tile's cone can see.
-    std::vector<std::vector<int>> lists(nt);
+    // Which box groups each tile's cone can see, nearest first so tracing can stop early.
+    std::vector<std::vector<std::pair<float, int>>> lists(nt);
     for (size_t gi = 0; gi < world.groups.size(); ++gi) {
       const BoxGroup& g = world.groups[gi];
       const double dx = g.center.x() - cw.x(), dy = g.center.y() - cw.y();
@@ -346,21 +348,30 @@ struct Renderer::Impl {
       const V3 p(static_cast<float>(f.c * dx + f.s * dy), static_cast<float>(-f.s * dx + f.c * dy),
                  static_cast<float>(g.center.z() - t.origin.z()));
       const float dist = p.norm();
-      const bool inside = dist <= g.radius * 1.001;
-      const float beta = inside ? 0.0f : std::asin(static_cast<float>(g.radius) / dist);
+      const float rad = static_cast<float>(g.radius);
+      const bool inside = dist <= rad * 1.001f;
+      const float sb = inside ? 1.0f : rad / dist, cb = std::sqrt(std::max(0.0f, 1 - sb * sb));
       const V3 ph = inside ? V3::Zero() : V3(p / dist);
+      const float near = std::max(0.0f, dist - rad);
       for (int k = 0; k < nt; ++k) {
         if (t.tile_cos[k] > 1.5f) continue;
-        if (!inside && dist - static_cast<float>(g.radius) > t.tile_tmax[k]) continue;
-        if (inside || t.tile_dir[k].dot(ph) >= std::cos(std::min(3.1f, t.tile_ang[k] + beta))) {
-          lists[k].push_back(static_cast<int>(gi));
+        if (!inside && near > t.tile_tmax[k]) continue;
+        // cos(tile angle + beta), or "always" once the sum passes pi.
+        const float ca = t.tile_cos[k], sa = t.tile_sin[k];
+        const bool wide = inside || (ca * cb - sa * sb < -0.999f);
+        if (wide || t.tile_dir[k].dot(ph) >= ca * cb - sa * sb) {
+          lists[k].emplace_back(near, static_cast<int>(gi));
         }
       }
     }
     f.box_offset.assign(nt + 1, 0);
     for (int k = 0; k < nt; ++k) {
+      std::sort(lists[k].begin(), lists[k].end());
       f.box_offset[k + 1] = f.box_offset[k] + static_cast<int>(lists[k].size());
-      f.boxes.insert(f.boxes.end(), lists[k].begin(), lists[k].end());
+      for (const auto& e : lists[k]) {
+        f.boxes.push_back(e.second);
+        f.box_near.push_back(e.first);
+      }
     }
     f.box_origin.resize(world.boxes.size());
     for (size_t i = 0; i < world.boxes.size(); ++i) {
@@ -368,31 +379,6 @@ struct Renderer::Impl {
       const double dx = cw.x() - b.center.x(), dy = cw.y() - b.center.y();
       f.box_origin[i] = {static_cast<float>(b.c * dx + b.s * dy),
                          static_cast<float>(-b.s * dx + b.c * dy), f.cz, 0.0f};
-    }
-    // Glare: lamps mirrored in the floor, seen within a few spreads of the specular direction.
-    if (indoor && glare_gain > 0) {
-      const float spread = static_cast<float>(world.scenario.lighting.glare_width);
-      std::vector<std::vector<int>> ll(nt);
-      for (size_t li = 0; li < world.lamps.size(); ++li) {
-        const Lamp& l = world.lamps[li];
-        const V3 m(static_cast<float>(l.position.x() - cw.x()),
-                   static_cast<float>(l.position.y() - cw.y()),
-                   static_cast<float>(-l.position.z() - t.origin.z()));
-        const V3 mw = m.normalized();
-        f.lamp_dir.push_back(mw);
-        const V3 mv(f.c * mw.x() + f.s * mw.y(), -f.s * mw.x() + f.c * mw.y(), mw.z());
-        for (int k = 0; k < nt; ++k) {
-          if (t.tile_cos[k] > 1.5f) continue;
-          if (t.tile_dir[k].dot(mv) >= std::cos(std::min(3.1f, t.tile_ang[k] + 4 * spread))) {
-            ll[k].push_back(static_cast<int>(li));
-          }
-        }
-      }
-      f.lamp_offset.assign(nt + 1, 0);
-      for (int k = 0; k < nt; ++k) {
-        f.lamp_offset[k + 1] = f.lamp_offset[k] + static_cast<int>(ll[k].size());
-        f.lamps.insert(f.lamps.end(), ll[k].begin(), ll[k].end());
-      }
     }
     return f;
   }
@@ -402,6 +388,7 @@ struct Renderer::Impl {
     h.t = tmax;
     for (int q = f.box_offset[tile]; q < f.box_offset[tile + 1]; ++q) {
       // Bounding sphere first: most groups are missed or lie beyond the ground hit.
+      if (f.box_near[q] > h.t) break;  // the rest are farther than the hit so far
       const GroupSphere& gs = spheres_[f.boxes[q]];
       const float ox = gs.x - f.cx, oy = gs.y - f.cy, oz = gs.z - f.cz;
       const float bd = ox * d.x() + oy * d.y() + oz * d.z();
@@ -566,7 +553,7 @@ struct Renderer::Impl {
            (beam ? 0.6f : 1.0f);
   }
 
-  V3 shade_ground(const CameraFrame& f, const CameraTable& t, const PixelRay& r, int tile,
+  V3 shade_ground(const CameraFrame& f, const CameraTable& t, const PixelRay& r,
                   const V3& d, float tg) const {
     const float gx = f.cx + tg * d.x(), gy = f.cy + tg * d.y();
     // Ground footprint of the pixel: derivatives of the hit point along columns and rows.
@@ -607,15 +594,33 @@ struct Renderer::Impl {
       }
     }
     V3 col = albedo * irr;
-    if (indoor && glare_gain > 0 && !f.lamp_offset.empty()) {
-      const float spread = static_cast<float>(world.scenario.lighting.glare_width);
-      const float inv2 = 1.0f / (spread * spread);
-      float gsum = 0;
-      for (int q = f.lamp_offset[tile]; q < f.lamp_offset[tile + 1]; ++q) {
-        const float cd = d.dot(f.lamp_dir[f.lamps[q]]);
-        if (cd > 0.9f) gsum += std::exp((cd - 1.0f) * 2.0f * inv2 * 0.5f);
-      }
-      col += V3(1.0f, 0.97f, 0.9f) * (gsum * glare_gain);
+    if (indoor && glare_gain > 0) {
+      // Glossy floor: follow the mirrored ray up to the lamp plane and see how much of a lamp
+      // panel it covers, blurred by the floor's roughness over the reflected path. The spot
+      // moves with the viewpoint, as in the paper's indoor failure case.
+      const LightingSpec& L = world.scenario.lighting;
+      const float up = static_cast<float>(L.ceiling_height) / -d.z();
+      const float qx = gx + d.x() * up, qy = gy + d.y() * up;
+      const float sx = static_cast<float>(L.light_spacing.x()), sy = static_cast<float>(L.light_spacing.y());
+      const float fx = (qx - static_cast<float>(world.scenario.extent[0])) / sx - 0.5f;
+      const float fy = (qy - static_cast<float>(world.scenario.extent[1])) / sy - 0.5f;
+      const float rx = fx - std::round(fx), ry = fy - std::round(fy);
+      const float lx = rx * sx, ly = ry * sy;
+      const float hx = static_cast<float>(L.light_size.x() / 2), hy = static_cast<float>(L.light_size.y() / 2);
+      const int ix = static_cast<int>(std::round(fx)), iy = static_cast<int>(std::round(fy));
+      const Eigen::Vector4d& e = world.scenario.extent;
+      const float inside = ix >= 0 && iy >= 0 && e[0] + (ix + 0.5) * sx < e[2] &&
+                                   e[1] + (iy + 0.5) * sy < e[3]
+                               ? 1.0f
+                               : 0.0f;
+      const float blur = static_cast<float>(L.glare_width) * up + fp;
+      float g = slab_cover(lx, blur, -hx, hx) * slab_cover(ly, blur, -hy, hy);
+      // A wider, fainter sheen around each reflection.
+      const float wide = 4 * blur;
+      g += 0.25f * slab_cover(lx, wide, -hx, hx) * slab_cover(ly, wide, -hy, hy);
+      // Reflections strengthen towards grazing angles.
+      const float fres = 0.35f + 0.65f * std::pow(1.0f + d.z(), 3.0f);
+      col += V3(1.0f, 0.97f, 0.9f) * (g * glare_gain * fres * inside * 2.5f);
     }
     (void)t;
     return col;
@@ -635,7 +640,7 @@ struct Renderer::Impl {
     const V3 o(f.cx, f.cy, f.cz);
     if (h.box >= 0) return shade_box(h, o, d);
     if (tg < kFar) {
-      V3 c = shade_ground(f, t, r, tile, d, tg);
+      V3 c = shade_ground(f, t, r, d, tg);
       if (!indoor && tg > 40.0f * scale) {
         const float k = std::min(1.0f, (tg - 40.0f * scale) / (200.0f * scale));
         c += (sky(V3(d.x(), d.y(), 0.001f)) * 0.6f - c) * k;
@@ -657,9 +662,9 @@ struct Renderer::Impl {
   void render(const std::vector<geometry::SE2>& poses, int frame, std::vector<cv::Mat>* images) {
     const int nc = static_cast<int>(cams.size());
     std::vector<std::vector<CameraFrame>> frames(nc);
-    for (int c = 0; c < nc; ++c) {
+    tbb::parallel_for(0, nc, [&](int c) {
       for (const auto& p : poses) frames[c].push_back(prepare(cams[c], p));
-    }
+    });
     images->resize(nc);
     std::vector<int> row_start(nc + 1, 0);
     for (int c = 0; c < nc; ++c) {

@@ -133,6 +133,31 @@ TEST(Scenario, ShippedScenariosAreComplete) {
   }
 }
 
+// The scripted drive of `valet sim render`: one lap of the route without touching anything.
+void drive_lap(const Scenario& s, const camera::Rig& rig) {
+  const World w = build_world(s);
+  SimVehicle car(rig.vehicle, limits_for(rig.vehicle),
+                 geometry::SE2(s.start.x(), s.start.y(), s.start.z()), w.obstacles());
+  const double wb = rig.vehicle.wheelbase;
+  RouteFollower f(s.route.waypoints, s.route.lookahead > 0 ? s.route.lookahead
+                                                           : 1.5 * wb + 0.5 * s.car_size.y(),
+                  s.route.speed);
+  for (int i = 0; i < 20000 && f.progress() < f.loop_length(); ++i) {
+    car.send(f.command(car.pose(), wb, car.limits().max_steer, car.time()));
+    car.step(0.1);
+    ASSERT_FALSE(car.state().fault) << s.name << " at " << car.pose().x() << ", " << car.pose().y();
+  }
+  EXPECT_GE(f.progress(), f.loop_length()) << s.name;
+}
+
+TEST(Scenario, ShippedRoutesDriveWithoutCollision) {
+  for (const char* name : {"rideon-indoor", "rideon-outdoor", "passenger-lot"}) {
+    const Scenario s =
+        load_scenario(std::string(VALET_SOURCE_DIR "/scenarios/") + name + ".yaml");
+    drive_lap(s, camera::load_rig(std::string(VALET_SOURCE_DIR "/scenarios/") + s.rig));
+  }
+}
+
 TEST(Generate, CoversKindsBayTypesAndOccupancy) {
   const camera::Rig rig = camera::load_rig(VALET_SOURCE_DIR "/data/rigs/rideon.yaml");
   std::set<std::string> types, materials, lights;
@@ -151,6 +176,7 @@ TEST(Generate, CoversKindsBayTypesAndOccupancy) {
       SimVehicle car(rig.vehicle, limits_for(rig.vehicle),
                      geometry::SE2(s.start.x(), s.start.y(), s.start.z()), w.obstacles());
       EXPECT_FALSE(car.collides(car.pose())) << kind << " " << seed;
+      drive_lap(back, rig);
     }
   }
   EXPECT_EQ(types.size(), 3u);

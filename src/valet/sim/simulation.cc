@@ -92,6 +92,48 @@ DriveResult render_recording(const World& world, const camera::Rig& rig,
   return result;
 }
 
+cv::Mat contact_sheet(const std::vector<std::filesystem::path>& recordings, int per_recording,
+                      int thumb_width) {
+  std::vector<cv::Mat> rows;
+  for (const auto& dir : recordings) {
+    const io::RecordingReader rec(dir);
+    const std::string name =
+        rec.world() && !rec.world()->scenario.empty() ? rec.world()->scenario : dir.filename().string();
+    const int n = rec.frame_count();
+    if (n == 0) throw InputError(dir.string() + ": no frames");
+    const int k = std::max(1, std::min(per_recording, n));
+    for (int j = 0; j < k; ++j) {
+      const int i = k == 1 ? 0 : static_cast<int>(std::lround(j * (n - 1) / double(k - 1)));
+      const io::FrameSet fs = rec.frame(i);
+      std::vector<cv::Mat> thumbs;
+      for (const auto& cam : rec.camera_names()) {
+        const cv::Mat& img = fs.images.at(cam);
+        cv::Mat t;
+        cv::resize(img, t, cv::Size(thumb_width, thumb_width * img.rows / img.cols), 0, 0,
+                   cv::INTER_AREA);
+        cv::putText(t, cam, {6, 18}, cv::FONT_HERSHEY_SIMPLEX, 0.5, cv::Scalar(255, 255, 255), 1,
+                    cv::LINE_AA);
+        thumbs.push_back(t);
+      }
+      cv::Mat row;
+      cv::hconcat(thumbs, row);
+      cv::Mat label(22, row.cols, CV_8UC3, cv::Scalar(40, 40, 40));
+      cv::putText(label, fmt::format("{}  frame {}  t = {:.1f} s", name, fs.index, fs.timestamp),
+                  {6, 16}, cv::FONT_HERSHEY_SIMPLEX, 0.5, cv::Scalar(230, 230, 230), 1, cv::LINE_AA);
+      cv::vconcat(label, row, row);
+      rows.push_back(row);
+    }
+  }
+  int w = 0;
+  for (const auto& r : rows) w = std::max(w, r.cols);
+  for (auto& r : rows) {
+    if (r.cols < w) cv::copyMakeBorder(r, r, 0, 0, 0, w - r.cols, cv::BORDER_CONSTANT);
+  }
+  cv::Mat sheet;
+  cv::vconcat(rows, sheet);
+  return sheet;
+}
+
 cv::Mat draw_map(const World& world, double ppm) {
   const Scenario& s = world.scenario;
   const double m = 0.05 * std::max(s.extent[2] - s.extent[0], s.extent[3] - s.extent[1]);

@@ -2,6 +2,7 @@
 // Scripted ground-truth drives that write recordings, and the top-view map of a lot.
 #include <cstdint>
 #include <filesystem>
+#include <vector>
 
 #include <opencv2/core.hpp>
 
@@ -30,6 +31,11 @@ struct DriveResult {
 // (docs/recording-format.md). Progress goes through valet::Progress.
 DriveResult render_recording(const World& world, const camera::Rig& rig,
                              const std::filesystem::path& out, const DriveOptions& options);
+
+// A contact sheet: `per_recording` evenly spaced frame sets of each recording, one row each
+// with its cameras side by side at `thumb_width` pixels, labelled.
+cv::Mat contact_sheet(const std::vector<std::filesystem::path>& recordings, int per_recording,
+                      int thumb_width = 320);
 
 // Top view: floor, bays (occupied ones shaded), arrows, scale line, objects, route, start.
 cv::Mat draw_map(const World& world, double pixels_per_metre = 0);
