@@ -35,6 +35,11 @@ void print_report(const calib::ImportReport& report, const std::string& out) {
                           "{:.3f} px up to {:.1f} deg",
                           c.fit_rms_px, c.fit_max_px, c.fit_max_angle_deg);
     }
+    if (c.file_inverse_max_px >= 0) {
+      line += fmt::format("  (the file's own inverse polynomial, not used, departs from the refit "
+                          "by up to {:.2f} px)",
+                          c.file_inverse_max_px);
+    }
     fmt::print("{}\n", line);
   }
   for (const auto& n : report.notes) fmt::print("note: {}\n", n);
@@ -77,17 +82,19 @@ void run_calibrate(const CalibrateArgs& a) {
   const calib::IntrinsicModel model = calib::parse_intrinsic_model(a.model);
   const calib::ImageCalibration cal = calib::calibrate_images(a.images, board, model, a.max_fov);
   const auto& r = cal.result;
-  for (std::size_t i = 0; i < cal.used.size(); ++i) {
-    spdlog::debug("{}: rms {:.3f} px", cal.used[i], r.view_rms_px[i]);
+  for (std::size_t i = 0; i < r.view_sources.size(); ++i) {
+    spdlog::debug("{}: rms {:.3f} px", r.view_sources[i], r.view_rms_px[i]);
   }
   calib::CameraFileInfo info;
   info.rms_px = r.rms_px;
-  info.views = static_cast<int>(cal.used.size());
+  info.views = static_cast<int>(r.view_sources.size());
   info.board = fmt::format("{}x{} inner corners, {} m squares", board.cols, board.rows, board.square);
   calib::save_camera(*r.camera, a.out, info);
   fmt::print("{} calibration from {} of {} images: RMS reprojection error {:.3f} px\n",
-             r.camera->model_name(), cal.used.size(), cal.used.size() + cal.skipped.size(),
+             r.camera->model_name(), r.view_sources.size(), cal.used.size() + cal.skipped.size(),
              r.rms_px);
+  if (!cal.skipped.empty()) fmt::print("  {} images without the whole board\n", cal.skipped.size());
+  if (!r.rejected.empty()) fmt::print("  {} views dropped as outliers\n", r.rejected.size());
   for (const auto& [k, v] : r.camera->parameters()) fmt::print("  {} = {:.6g}\n", k, v);
   fmt::print("corners seen up to {:.1f} deg from the axis; model valid to {:.1f} deg full field\n",
              r.max_observed_angle_deg, r.camera->fov_deg());

@@ -350,6 +350,29 @@ OCamCalibFile ocamcalib_of(const camera::OCamCamera& cam) {
   return f;
 }
 
+namespace {
+
+// The file's world2cam polynomial (in OCamCalib's elevation angle θ - π/2) against our refit.
+double file_inverse_error(const OCamCalibFile& f, const camera::OCamCamera& cam) {
+  if (f.inv_poly.empty()) return -1;
+  const auto& p = cam.params();
+  Eigen::Matrix2d A;
+  A << p.c, p.d, p.e, 1;
+  const double gain = Eigen::JacobiSVD<Eigen::Matrix2d>(A).singularValues()(0);
+  double worst = 0;
+  constexpr int kSamples = 500;
+  for (int i = 0; i < kSamples; ++i) {
+    const double theta = cam.max_angle() * i / (kSamples - 1);
+    double ours = 0, theirs = 0, tp = 1, ep = 1;
+    for (double a : p.inv_poly) ours += a * tp, tp *= theta;
+    for (double a : f.inv_poly) theirs += a * ep, ep *= theta - M_PI / 2;
+    worst = std::max(worst, std::abs(ours - theirs) * gain);
+  }
+  return worst;
+}
+
+}  // namespace
+
 camera::Rig import_ocam_rig(const std::map<std::string, std::filesystem::path>& files,
                             const camera::Rig* extrinsics, ImportReport* report) {
   const auto ordered = ordered_files(files);
@@ -379,13 +402,15 @@ camera::Rig import_ocam_rig(const std::map<std::string, std::filesystem::path>& 
     } else {
       cam.T_vehicle_camera = nominal_pose(name, rig.vehicle);
     }
-    rig.cameras.push_back(std::move(cam));
     if (report) {
       CameraImportReport r;
       r.name = name;
       r.source = path.string();
+      r.file_inverse_max_px =
+          file_inverse_error(f, dynamic_cast<const camera::OCamCamera&>(*cam.model));
       report->cameras.push_back(r);
     }
+    rig.cameras.push_back(std::move(cam));
   }
   return rig;
 }

@@ -32,6 +32,9 @@ struct CameraImportReport {
   double fit_rms_px = 0;
   double fit_max_px = 0;
   double fit_max_angle_deg = 0;  // the polynomial was fitted over [0, this]
+  // ocam: worst disagreement (px) of the file's own inverse polynomial with the refitted one,
+  // over the model's field of view (< 0: not measured). Large values mean a loose file fit.
+  double file_inverse_max_px = -1;
 };
 
 struct ImportReport {

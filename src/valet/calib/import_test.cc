@@ -304,6 +304,18 @@ TEST(OCamCalib, RigWithAndWithoutExtrinsics) {
   calib::ImportReport report;
   const camera::Rig nominal = calib::import_ocam_rig(files, nullptr, &report);
   EXPECT_FALSE(report.notes.empty());
+  // The sample's made-up inverse polynomial is flagged; a consistent one (as ocamcalib_of
+  // writes) agrees with the refit.
+  ASSERT_EQ(report.cameras.size(), 4u);
+  EXPECT_GT(report.cameras[0].file_inverse_max_px, 5.0);
+  write(files["front"], calib::ocamcalib_to_text(calib::ocamcalib_of(
+                            *calib::ocam_camera(sample_ocam_file()))));
+  calib::ImportReport report2;
+  calib::import_ocam_rig(files, nullptr, &report2);
+  EXPECT_EQ(report2.cameras[0].name, "front");
+  EXPECT_LT(report2.cameras[0].file_inverse_max_px, 0.05);
+  std::printf("ocam file inverse polynomial vs refit: made-up %.1f px, consistent %.4f px\n",
+              report.cameras[0].file_inverse_max_px, report2.cameras[0].file_inverse_max_px);
   EXPECT_GT(axis_in_vehicle(nominal.camera("front")).x(), 0.5);
   EXPECT_GT(axis_in_vehicle(nominal.camera("left")).y(), 0.3);
   const camera::Rig sample = calib::import_surround_sample(kSample);

@@ -410,9 +410,10 @@ IntrinsicModel parse_intrinsic_model(const std::string& name) {
 
 // ---- calibration ----------------------------------------------------------------------------
 
-CalibrationResult calibrate_intrinsics(const std::vector<BoardView>& views, const Board& board,
-                                       int width, int height, IntrinsicModel model,
-                                       double max_fov_deg) {
+namespace {
+
+CalibrationResult calibrate_once(const std::vector<BoardView>& views, const Board& board,
+                                 int width, int height, IntrinsicModel model, double max_fov_deg) {
   if (views.size() < 3) {
     throw InputError("need at least 3 views with the whole board, got " +
                      std::to_string(views.size()));
@@ -504,9 +505,41 @@ CalibrationResult calibrate_intrinsics(const std::vector<BoardView>& views, cons
       ++count;
     }
     result.view_rms_px.push_back(std::sqrt(view2 / X.size()));
+    result.view_sources.push_back(views[j].source);
   }
   result.rms_px = std::sqrt(sum2 / count);
   return result;
+}
+
+}  // namespace
+
+CalibrationResult calibrate_intrinsics(const std::vector<BoardView>& views, const Board& board,
+                                       int width, int height, IntrinsicModel model,
+                                       double max_fov_deg) {
+  CalibrationResult first = calibrate_once(views, board, width, height, model, max_fov_deg);
+  std::vector<double> sorted = first.view_rms_px;
+  std::sort(sorted.begin(), sorted.end());
+  const double limit = std::max(1.0, 5.0 * sorted[sorted.size() / 2]);
+  std::vector<BoardView> kept;
+  std::vector<std::string> rejected;
+  for (std::size_t j = 0; j < views.size(); ++j) {
+    if (first.view_rms_px[j] > limit) {
+      rejected.push_back(views[j].source);
+      spdlog::warn("{}: reprojection RMS {:.2f} px (limit {:.2f}): dropped as a misdetection",
+                   views[j].source, first.view_rms_px[j], limit);
+    } else {
+      kept.push_back(views[j]);
+    }
+  }
+  if (rejected.empty()) return first;
+  if (kept.size() < 3 || 3 * kept.size() < 2 * views.size()) {
+    spdlog::warn("too many views ({} of {}) look like outliers: keeping all", rejected.size(),
+                 views.size());
+    return first;
+  }
+  CalibrationResult again = calibrate_once(kept, board, width, height, model, max_fov_deg);
+  again.rejected = std::move(rejected);
+  return again;
 }
 
 ImageCalibration calibrate_images(const std::filesystem::path& dir, const Board& board,

@@ -43,15 +43,19 @@ struct BoardView {
 
 struct CalibrationResult {
   std::shared_ptr<camera::CameraModel> camera;
-  double rms_px = 0;                     // over all corners of all views
-  std::vector<double> view_rms_px;       // per view, same order as the input
-  std::vector<geometry::SE3> T_camera_board;
-  double max_observed_angle_deg = 0;     // largest angle from the axis any corner was seen at
+  double rms_px = 0;                       // over all corners of the kept views
+  std::vector<std::string> view_sources;   // the kept views, in input order
+  std::vector<double> view_rms_px;         // per kept view
+  std::vector<geometry::SE3> T_camera_board;  // per kept view
+  std::vector<std::string> rejected;       // views dropped as outliers
+  double max_observed_angle_deg = 0;       // largest angle from the axis any corner was seen at
 };
 
 // Calibrates from at least 3 views. max_fov_deg 0: Kannala-Brandt up to the image corners (or
-// where its polynomial folds), OCam the model's default bounds. Throws InputError when the
-// views cannot be calibrated (too few, degenerate).
+// where its polynomial folds), OCam the model's default bounds. Views whose RMS error exceeds
+// max(1 px, 5x the median) (a misdetected board) are dropped once and the calibration rerun,
+// as long as two thirds of the views remain. Throws InputError when the views cannot be
+// calibrated (too few, degenerate).
 CalibrationResult calibrate_intrinsics(const std::vector<BoardView>& views, const Board& board,
                                        int width, int height, IntrinsicModel model,
                                        double max_fov_deg = 0);
@@ -60,7 +64,8 @@ CalibrationResult calibrate_intrinsics(const std::vector<BoardView>& views, cons
 // with a progress bar, images without a full board skipped with a warning.
 struct ImageCalibration {
   CalibrationResult result;
-  std::vector<std::string> used, skipped;
+  std::vector<std::string> used;     // images where the whole board was found
+  std::vector<std::string> skipped;  // the others
 };
 ImageCalibration calibrate_images(const std::filesystem::path& dir, const Board& board,
                                   IntrinsicModel model, double max_fov_deg = 0);

@@ -232,8 +232,15 @@ TEST(Intrinsics, OCamFromRenderedImages) {
   tp.e = -0.0009;
   const camera::OCamCamera truth(kWidth, kHeight, tp, 0);
   const Rendered r = render_views(truth, 11);
-  const std::vector<calib::BoardView> views = detect_all(r);
+  std::vector<calib::BoardView> views = detect_all(r);
   EXPECT_GE(views.size(), 15u);
+  // A misdetected board (corners off by a few pixels) must be dropped, not bend the model.
+  calib::BoardView bad = views[3];
+  bad.source = "misdetected";
+  std::mt19937 rng(5);
+  std::uniform_real_distribution<double> jitter(-4.0, 4.0);
+  for (auto& c : bad.corners) c += Eigen::Vector2d(jitter(rng), jitter(rng));
+  views.push_back(bad);
   const calib::CalibrationResult res =
       calib::calibrate_intrinsics(views, kBoard, kWidth, kHeight, calib::IntrinsicModel::kOCam);
   const auto* oc = dynamic_cast<const camera::OCamCamera*>(res.camera.get());
@@ -256,6 +263,9 @@ TEST(Intrinsics, OCamFromRenderedImages) {
               res.rms_px, views.size(), p.poly[0], tp.poly[0], p.cx, tp.cx, p.cy, tp.cy, p.c, p.d,
               p.e, res.max_observed_angle_deg, bearing_err,
               std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
+  ASSERT_EQ(res.rejected.size(), 1u);
+  EXPECT_EQ(res.rejected[0], "misdetected");
+  EXPECT_EQ(res.view_sources.size(), views.size() - 1);
   EXPECT_LT(res.rms_px, 0.2);
   EXPECT_NEAR(p.poly[0], tp.poly[0], 0.01 * std::abs(tp.poly[0]));
   EXPECT_NEAR(p.cx, tp.cx, 1.0);
