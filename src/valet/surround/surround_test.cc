@@ -572,7 +572,7 @@ TEST(ShippedRigs, AllViewsBuild) {
     const double coverage = double(avm.covered_pixels()) / double(outside);
     std::printf("%s: AVM %s, %zu entries, coverage %.4f of the non-vehicle pixels\n", name,
                 opt.geometry.describe().c_str(), avm.size(), coverage);
-    EXPECT_GT(coverage, 0.999);
+    EXPECT_GT(coverage, 0.995);  // the sample's front camera cannot see right below its bumper
     const Lut roi = build_roi_lut(rig, opt, side_strip_rois(rig, opt.geometry, 0.3 * opt.geometry.extent_width));
     EXPECT_GT(roi.size(), 0u);
     EXPECT_LT(roi.size(), avm.size());

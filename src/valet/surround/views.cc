@@ -96,12 +96,56 @@ AvmSampler::AvmSampler(const camera::Rig& rig, const AvmOptions& opt) : opt_(opt
                                            : Eigen::Vector2d::Zero());
   }
   const camera::VehicleGeometry& v = rig.vehicle;
+  for (const camera::RigCamera* c : cams_) cam_pos_.push_back(c->T_vehicle_camera.translation());
+  if (opt.body_occlusion && v.length > 0.0 && v.width > 0.0) {
+    double zmin = 1e9;
+    for (const auto& p : cam_pos_) zmin = std::min(zmin, p.z());
+    const Eigen::Vector3d lo(-v.rear_overhang, -0.5 * v.width, opt.body_bottom_m);
+    const Eigen::Vector3d hi(v.wheelbase + v.front_overhang, 0.5 * v.width, 0.9 * zmin);
+    for (const auto& p : cam_pos_) {
+      // Pull the box face nearest the camera in behind it, so the camera sits on the outside.
+      Eigen::Vector3d l = lo, h = hi;
+      const double d[4] = {std::abs(p.x() - l.x()), std::abs(h.x() - p.x()),
+                           std::abs(p.y() - l.y()), std::abs(h.y() - p.y())};
+      const int k = int(std::min_element(d, d + 4) - d);
+      constexpr double kGap = 0.02;
+      if (k == 0) l.x() = std::max(l.x(), p.x() + kGap);
+      if (k == 1) h.x() = std::min(h.x(), p.x() - kGap);
+      if (k == 2) l.y() = std::max(l.y(), p.y() + kGap);
+      if (k == 3) h.y() = std::min(h.y(), p.y() - kGap);
+      const bool usable = h.z() > l.z() && h.x() > l.x() && h.y() > l.y();
+      body_lo_.push_back(usable ? l : Eigen::Vector3d::Constant(1.0));
+      body_hi_.push_back(usable ? h : Eigen::Vector3d::Constant(-1.0));  // empty box
+    }
+  }
   if (opt.mask_vehicle && v.length > 0.0 && v.width > 0.0) {
     const double m = opt.mask_margin;
     const double x0 = -v.rear_overhang - m, x1 = v.wheelbase + v.front_overhang + m;
     const double y = 0.5 * v.width + m;
     footprint_ = {{x1, y}, {x0, y}, {x0, -y}, {x1, -y}};
   }
+}
+
+bool AvmSampler::hidden_by_body(std::size_t k, const Eigen::Vector2d& g) const {
+  if (body_lo_.empty()) return false;
+  // Slab test of the segment camera → ground point against the box.
+  const Eigen::Vector3d& a = cam_pos_[k];
+  const Eigen::Vector3d d = Eigen::Vector3d(g.x(), g.y(), 0.0) - a;
+  const Eigen::Vector3d& lo = body_lo_[k];
+  const Eigen::Vector3d& hi = body_hi_[k];
+  double t0 = 0.0, t1 = 1.0;
+  for (int i = 0; i < 3; ++i) {
+    if (std::abs(d[i]) < 1e-12) {
+      if (a[i] < lo[i] || a[i] > hi[i]) return false;
+      continue;
+    }
+    double ta = (lo[i] - a[i]) / d[i], tb = (hi[i] - a[i]) / d[i];
+    if (ta > tb) std::swap(ta, tb);
+    t0 = std::max(t0, ta);
+    t1 = std::min(t1, tb);
+    if (t0 > t1) return false;
+  }
+  return true;
 }
 
 bool AvmSampler::masked(const Eigen::Vector2d& g) const {
@@ -133,7 +177,7 @@ int AvmSampler::sample(const Eigen::Vector2d& g,
   for (std::size_t k = 0; k < cams_.size() && n < kMaxCams; ++k) {
     const camera::RigCamera& c = *cams_[k];
     const auto bearing = ground_bearing(c, opt_.mapping, g);
-    if (!bearing) continue;
+    if (!bearing || hidden_by_body(k, g)) continue;
     const camera::CameraModel& m = *c.model;
     const double theta = camera::angle_from_axis(*bearing);
     if (theta >= m.max_angle()) continue;

@@ -55,6 +55,12 @@ struct AvmOptions {
   // border), so coverage holes never show as hard edges.
   double edge_fade_deg = 8.0;
   double edge_fade_px = 16.0;
+  // The vehicle's own body hides ground beside it from some cameras (e.g. the front camera's
+  // view past the front corners along the flanks). Modelled as a box over the footprint from
+  // body_bottom_m up to 90 % of the lowest camera's height, each camera just outside it; ground
+  // a camera sees only through the box comes from another camera.
+  bool body_occlusion = true;
+  double body_bottom_m = 0.10;
   // Only these cameras (empty: all the rig's cameras).
   std::vector<std::string> cameras;
 };
@@ -88,6 +94,9 @@ class AvmSampler {
   std::vector<const camera::RigCamera*> cams_;
   std::vector<Eigen::Vector2d> cam_xy_, cam_heading_;
   std::vector<Eigen::Vector2d> footprint_;  // grown by the margin, counter-clockwise
+  std::vector<Eigen::Vector3d> cam_pos_;
+  std::vector<Eigen::Vector3d> body_lo_, body_hi_;  // per camera; empty: no occlusion
+  bool hidden_by_body(std::size_t k, const Eigen::Vector2d& ground_xy) const;
 };
 
 Lut build_avm_lut(const camera::Rig& rig, const AvmOptions& opt);
