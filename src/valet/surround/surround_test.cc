@@ -224,6 +224,23 @@ TEST(Avm, BuildsFromSyntheticRigWithMaskAndSeams) {
   EXPECT_EQ(cams_at(10u * 600u + 10u).size(), 2u);
 }
 
+TEST(Avm, BodyHidesGroundBehindIt) {
+  const Rig rig = synthetic_rig(640, 480);
+  AvmOptions opt;
+  opt.geometry = default_avm_geometry(rig);
+  opt.cameras = {"front"};
+  std::array<AvmSample, kMaxContributors> s;
+  // Beside the front wheel, 0.7 m out: inside the front camera's field of view (86° off axis),
+  // but the camera (at the bumper, 0.6 m up) would look across the car's front corner.
+  const Eigen::Vector2d flank(3.6, 1.6);
+  EXPECT_EQ(AvmSampler(rig, opt).sample(flank, &s), 0);
+  opt.body_occlusion = false;
+  EXPECT_EQ(AvmSampler(rig, opt).sample(flank, &s), 1);
+  // Straight ahead is never hidden.
+  opt.body_occlusion = true;
+  EXPECT_EQ(AvmSampler(rig, opt).sample({5.0, 0.5}, &s), 1);
+}
+
 // The accuracy test: ground points of known position land within 0.5 px of their expected AVM
 // pixel, (a) in the table's stored mapping and (b) end to end, in an AVM image made from rendered
 // camera images.
