@@ -26,19 +26,22 @@ void print_report(const calib::ImportReport& report, const std::string& out) {
   for (const auto& c : report.cameras) {
     std::string line = fmt::format("camera {:<6} from {}", c.name, c.source);
     if (c.ground_points > 0) {
-      line += fmt::format("  rigid pose vs homography over the cloth: median {:.2f} px, max {:.2f} "
-                          "px ({} points, 1 cm/px)",
-                          c.ground_median_px, c.ground_max_px, c.ground_points);
+      line += fmt::format(
+          "  rigid pose vs homography over the cloth: median {:.2f} px, max {:.2f} "
+          "px ({} points, 1 cm/px)",
+          c.ground_median_px, c.ground_max_px, c.ground_points);
     }
     if (c.fit_max_angle_deg > 0) {
-      line += fmt::format("  Kannala-Brandt fit of the radial polynomial: rms {:.3f} px, max "
-                          "{:.3f} px up to {:.1f} deg",
-                          c.fit_rms_px, c.fit_max_px, c.fit_max_angle_deg);
+      line += fmt::format(
+          "  Kannala-Brandt fit of the radial polynomial: rms {:.3f} px, max "
+          "{:.3f} px up to {:.1f} deg",
+          c.fit_rms_px, c.fit_max_px, c.fit_max_angle_deg);
     }
     if (c.file_inverse_max_px >= 0) {
-      line += fmt::format("  (the file's own inverse polynomial, not used, departs from the refit "
-                          "by up to {:.2f} px)",
-                          c.file_inverse_max_px);
+      line += fmt::format(
+          "  (the file's own inverse polynomial, not used, departs from the refit "
+          "by up to {:.2f} px)",
+          c.file_inverse_max_px);
     }
     fmt::print("{}\n", line);
   }
@@ -63,7 +66,8 @@ void run_import(const ImportArgs& a) {
   } else if (a.format == "woodscape") {
     rig = calib::import_woodscape_rig(files, other ? &*other : nullptr, &report);
   } else {
-    throw InputError("--format: expected surround-sample, ocam or woodscape, got '" + a.format + "'");
+    throw InputError("--format: expected surround-sample, ocam or woodscape, got '" + a.format +
+                     "'");
   }
   if (!a.name.empty()) rig.name = a.name;
   camera::save_rig(rig, a.out);
@@ -88,7 +92,8 @@ void run_calibrate(const CalibrateArgs& a) {
   calib::CameraFileInfo info;
   info.rms_px = r.rms_px;
   info.views = static_cast<int>(r.view_sources.size());
-  info.board = fmt::format("{}x{} inner corners, {} m squares", board.cols, board.rows, board.square);
+  info.board =
+      fmt::format("{}x{} inner corners, {} m squares", board.cols, board.rows, board.square);
   calib::save_camera(*r.camera, a.out, info);
   fmt::print("{} calibration from {} of {} images: RMS reprojection error {:.3f} px\n",
              r.camera->model_name(), r.view_sources.size(), cal.used.size() + cal.skipped.size(),

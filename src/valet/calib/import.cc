@@ -21,7 +21,8 @@ constexpr std::uintmax_t kMaxFileBytes = 1 << 20;
 
 std::string read_text(const std::filesystem::path& path) {
   std::error_code ec;
-  if (!std::filesystem::is_regular_file(path, ec)) throw InputError(path.string() + ": no such file");
+  if (!std::filesystem::is_regular_file(path, ec))
+    throw InputError(path.string() + ": no such file");
   const auto size = std::filesystem::file_size(path, ec);
   if (ec || size > kMaxFileBytes) {
     throw InputError(path.string() + ": unreadable or larger than 1 MiB");
@@ -73,7 +74,8 @@ std::vector<std::pair<std::string, std::filesystem::path>> ordered_files(
   std::vector<std::pair<std::string, std::filesystem::path>> out;
   for (const auto& name : camera::required_cameras()) {
     auto it = files.find(name);
-    if (it == files.end()) throw InputError("--" + name + ": missing (a rig needs all four cameras)");
+    if (it == files.end())
+      throw InputError("--" + name + ": missing (a rig needs all four cameras)");
     out.emplace_back(*it);
   }
   for (const auto& [name, path] : files) {
@@ -112,7 +114,8 @@ std::vector<double> json_numbers(const nlohmann::json& obj, const std::string& k
   }
   std::vector<double> out;
   for (std::size_t i = 0; i < n; ++i) {
-    if (!v[i].is_number()) throw InputError(name + "[" + std::to_string(i) + "]: expected a number");
+    if (!v[i].is_number())
+      throw InputError(name + "[" + std::to_string(i) + "]: expected a number");
     out.push_back(v[i].get<double>());
     if (!std::isfinite(out.back())) throw InputError(name + ": not a finite number");
   }
@@ -125,8 +128,7 @@ std::vector<double> json_numbers(const nlohmann::json& obj, const std::string& k
 
 std::string format_px(double v) { return fmt::format("{:.2f}", v); }
 
-double kb_max_fov_deg(const camera::KannalaBrandtParams& p, int width, int height,
-                      double cap_deg) {
+double kb_max_fov_deg(const camera::KannalaBrandtParams& p, int width, int height, double cap_deg) {
   // Distorted normalized radius of the image corner farthest from the centre.
   double rd_corner = 0;
   for (double u : {-0.5, width - 0.5}) {
@@ -226,7 +228,8 @@ OCamCalibFile parse_ocamcalib(const std::string& text, const std::string& source
     lines.push_back(words);
   }
   if (lines.size() < 5) {
-    throw InputError(source + ": " + kLines[lines.size()] + ": missing (expected 5 data lines: "
+    throw InputError(source + ": " + kLines[lines.size()] +
+                     ": missing (expected 5 data lines: "
                      "poly, inverse poly, centre, affine, image size)");
   }
   OCamCalibFile f;
@@ -234,7 +237,8 @@ OCamCalibFile parse_ocamcalib(const std::string& text, const std::string& source
     const std::string where = source + ": " + kLines[i];
     const auto& w = lines[i];
     const double n = parse_number(w[0], where + " length");
-    if (n != std::floor(n) || n < 1 || n > 64) throw InputError(where + ": bad length '" + w[0] + "'");
+    if (n != std::floor(n) || n < 1 || n > 64)
+      throw InputError(where + ": bad length '" + w[0] + "'");
     if (w.size() != static_cast<std::size_t>(n) + 1) {
       throw InputError(where + ": length says " + w[0] + " coefficients, line has " +
                        std::to_string(w.size() - 1));
@@ -274,7 +278,8 @@ OCamCalibFile parse_ocamcalib(const std::string& text, const std::string& source
   f.width = static_cast<int>(size[1]);
   if (f.poly.size() < 2) throw InputError(source + ": poly: needs at least 2 coefficients");
   if (!(f.poly[0] < 0)) {
-    throw InputError(source + ": poly[0]: must be negative (OCamCalib's z points away from the scene)");
+    throw InputError(source +
+                     ": poly[0]: must be negative (OCamCalib's z points away from the scene)");
   }
   if (std::abs(f.c - f.d * f.e) < 1e-9) throw InputError(source + ": affine: singular matrix");
   return f;
@@ -379,10 +384,10 @@ camera::Rig import_ocam_rig(const std::map<std::string, std::filesystem::path>& 
   camera::Rig rig;
   rig.name = "ocam-import";
   rig.vehicle = extrinsics ? extrinsics->vehicle : assumed_vehicle();
-  rig.description = extrinsics ? "OCamCalib intrinsics with extrinsics of rig '" +
-                                     extrinsics->name + "'"
-                               : "OCamCalib intrinsics; extrinsics and vehicle are PLACEHOLDERS "
-                                 "(nominal mounting of a generic car)";
+  rig.description = extrinsics
+                        ? "OCamCalib intrinsics with extrinsics of rig '" + extrinsics->name + "'"
+                        : "OCamCalib intrinsics; extrinsics and vehicle are PLACEHOLDERS "
+                          "(nominal mounting of a generic car)";
   if (!extrinsics && report) {
     report->notes.push_back("no --extrinsics: camera poses are nominal placeholders");
   }
@@ -397,7 +402,8 @@ camera::Rig import_ocam_rig(const std::map<std::string, std::filesystem::path>& 
     }
     if (extrinsics) {
       const camera::RigCamera* other = extrinsics->find(name);
-      if (!other) throw InputError("--extrinsics: rig '" + extrinsics->name + "' has no camera " + name);
+      if (!other)
+        throw InputError("--extrinsics: rig '" + extrinsics->name + "' has no camera " + name);
       cam.T_vehicle_camera = other->T_vehicle_camera;
     } else {
       cam.T_vehicle_camera = nominal_pose(name, rig.vehicle);
@@ -497,8 +503,8 @@ std::unique_ptr<camera::KannalaBrandtCamera> woodscape_to_kb(const WoodScapeCali
     rho.push_back(rho_ws(theta.back()));
   }
   const std::vector<double> fit = fit_kb_radial(theta, rho, /*minimax=*/true);
-  camera::KannalaBrandtParams p{fit[0], fit[0] * w.aspect_ratio, cx, cy,
-                                fit[1], fit[2],                 fit[3], fit[4]};
+  camera::KannalaBrandtParams p{fit[0], fit[0] * w.aspect_ratio, cx, cy, fit[1], fit[2], fit[3],
+                                fit[4]};
   const double fov = 2.0 * tmax * 180.0 / M_PI;
   auto cam = std::make_unique<camera::KannalaBrandtCamera>(w.width, w.height, p, fov);
   // Fit error as image displacement (the larger of the two axis scalings).
@@ -539,9 +545,10 @@ camera::Rig import_woodscape_rig(const std::map<std::string, std::filesystem::pa
     cam.model = woodscape_to_kb(w, &r);
     cam.T_vehicle_camera = w.T_vehicle_camera;
     rig.cameras.push_back(std::move(cam));
-    spdlog::debug("woodscape {} ({}): Kannala-Brandt fit rms {:.3f} px, max {:.3f} px up to {:.1f} "
-                  "deg",
-                  name, w.name, r.fit_rms_px, r.fit_max_px, r.fit_max_angle_deg);
+    spdlog::debug(
+        "woodscape {} ({}): Kannala-Brandt fit rms {:.3f} px, max {:.3f} px up to {:.1f} "
+        "deg",
+        name, w.name, r.fit_rms_px, r.fit_max_px, r.fit_max_angle_deg);
     if (report) report->cameras.push_back(r);
   }
   return rig;

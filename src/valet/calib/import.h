@@ -68,8 +68,7 @@ struct SurroundSampleLayout {
 // vehicle-frame ground point (x, y, 1) in metres to a 3-vector that is, up to a positive scale,
 // the camera-frame position of that point as the homography sees it (scaled to agree with the
 // rigid pose, so ≈ metres); project that vector with the camera model to get its pixel.
-camera::Rig import_surround_sample(const std::filesystem::path& dir,
-                                   ImportReport* report = nullptr,
+camera::Rig import_surround_sample(const std::filesystem::path& dir, ImportReport* report = nullptr,
                                    const SurroundSampleLayout& layout = {});
 
 // ---- (b) OCamCalib ------------------------------------------------------------------------

@@ -2,6 +2,7 @@
 
 #include <gtest/gtest.h>
 
+#include <unistd.h>
 #include <Eigen/Dense>
 #include <cmath>
 #include <filesystem>
@@ -9,7 +10,6 @@
 #include <random>
 #include <regex>
 #include <sstream>
-#include <unistd.h>
 
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
@@ -25,8 +25,8 @@ namespace {
 const fs::path kSample = fs::path(VALET_SHARED_DIR) / "data/surround-view-sample";
 
 fs::path temp_dir(const std::string& name) {
-  const fs::path d = fs::temp_directory_path() / ("valet_calib_" + name + "_" +
-                                                  std::to_string(::getpid()));
+  const fs::path d =
+      fs::temp_directory_path() / ("valet_calib_" + name + "_" + std::to_string(::getpid()));
   fs::remove_all(d);
   fs::create_directories(d);
   return d;
@@ -105,8 +105,9 @@ TEST(SurroundSample, PosesArePlausibleAndReproduceTheHomographies) {
     EXPECT_GT(r.ground_points, 1000);
     EXPECT_LT(r.ground_median_px, 2.0);
     EXPECT_LT(r.ground_max_px, 6.0);
-    std::printf("surround-sample %-5s rigid vs homography: median %.2f px, max %.2f px (%d points)\n",
-                r.name.c_str(), r.ground_median_px, r.ground_max_px, r.ground_points);
+    std::printf(
+        "surround-sample %-5s rigid vs homography: median %.2f px, max %.2f px (%d points)\n",
+        r.name.c_str(), r.ground_median_px, r.ground_max_px, r.ground_points);
   }
 }
 
@@ -147,8 +148,9 @@ TEST(SurroundSample, SavedRigMatchesTheShippedFileAndLoads) {
   if (fs::exists(shipped)) {
     const camera::Rig s = camera::load_rig(shipped);
     for (const auto& c : rig.cameras) {
-      EXPECT_LT((s.camera(c.name).T_vehicle_camera.translation() -
-                 c.T_vehicle_camera.translation()).norm(), 1e-6)
+      EXPECT_LT((s.camera(c.name).T_vehicle_camera.translation() - c.T_vehicle_camera.translation())
+                    .norm(),
+                1e-6)
           << "data/rigs/surround-sample.yaml is stale: re-run valet rig import";
     }
   }
@@ -170,8 +172,8 @@ TEST(SurroundSample, BadInputsNameTheFileAndField) {
   write(d / "left.yaml", std::regex_replace(left, std::regex("project_matrix"), "projectmatrix"));
   expect_input_error([&] { calib::import_surround_sample(d); }, {"left.yaml", "project_matrix"});
 
-  write(d / "left.yaml", std::regex_replace(left, std::regex("rows: 4\n   cols: 1"),
-                                            "rows: 2\n   cols: 1"));
+  write(d / "left.yaml",
+        std::regex_replace(left, std::regex("rows: 4\n   cols: 1"), "rows: 2\n   cols: 1"));
   expect_input_error([&] { calib::import_surround_sample(d); }, {"left.yaml", "dist_coeffs"});
 
   write(d / "left.yaml", "%YAML:1.0\n---\ncamera_matrix: [ garbage\n");
@@ -232,8 +234,8 @@ calib::OCamCalibFile sample_ocam_file() {
   calib::OCamCalibFile f;
   f.poly = {-1.85e2, 0.0, 1.9e-3, -2.4e-6, 1.1e-8};
   f.inv_poly = {260.1, 140.7, -10.6, 20.9, 9.4};  // not used by the import (refitted)
-  f.xc = 241.3;  // row
-  f.yc = 322.7;  // column
+  f.xc = 241.3;                                   // row
+  f.yc = 322.7;                                   // column
   f.c = 1.0004;
   f.d = 0.0012;
   f.e = -0.0009;
@@ -308,8 +310,8 @@ TEST(OCamCalib, RigWithAndWithoutExtrinsics) {
   // writes) agrees with the refit.
   ASSERT_EQ(report.cameras.size(), 4u);
   EXPECT_GT(report.cameras[0].file_inverse_max_px, 5.0);
-  write(files["front"], calib::ocamcalib_to_text(calib::ocamcalib_of(
-                            *calib::ocam_camera(sample_ocam_file()))));
+  write(files["front"],
+        calib::ocamcalib_to_text(calib::ocamcalib_of(*calib::ocam_camera(sample_ocam_file()))));
   calib::ImportReport report2;
   calib::import_ocam_rig(files, nullptr, &report2);
   EXPECT_EQ(report2.cameras[0].name, "front");
@@ -321,7 +323,9 @@ TEST(OCamCalib, RigWithAndWithoutExtrinsics) {
   const camera::Rig sample = calib::import_surround_sample(kSample);
   const camera::Rig rig = calib::import_ocam_rig(files, &sample);
   EXPECT_LT((rig.camera("rear").T_vehicle_camera.translation() -
-             sample.camera("rear").T_vehicle_camera.translation()).norm(), 1e-12);
+             sample.camera("rear").T_vehicle_camera.translation())
+                .norm(),
+            1e-12);
   // The rig is valid: it saves and loads.
   camera::save_rig(rig, d / "rig.yaml");
   EXPECT_EQ(camera::load_rig(d / "rig.yaml").camera("front").model->model_name(), "ocam");
@@ -335,16 +339,21 @@ TEST(OCamCalib, BadInputsNameTheFileAndField) {
                      {"/nonexistent/calib_results.txt"});
   const std::string good = calib::ocamcalib_to_text(sample_ocam_file());
   expect_input_error(
-      [&] { calib::parse_ocamcalib(std::regex_replace(good, std::regex("-1.85"), "-1.x5"), "a.txt"); },
+      [&] {
+        calib::parse_ocamcalib(std::regex_replace(good, std::regex("-1.85"), "-1.x5"), "a.txt");
+      },
       {"a.txt", "poly"});
   expect_input_error(
-      [&] { calib::parse_ocamcalib(std::regex_replace(good, std::regex("\n5 "), "\n6 "), "b.txt"); },
+      [&] {
+        calib::parse_ocamcalib(std::regex_replace(good, std::regex("\n5 "), "\n6 "), "b.txt");
+      },
       {"b.txt", "poly", "length"});
+  expect_input_error([&] { calib::parse_ocamcalib(good.substr(0, good.find("#affine")), "c.txt"); },
+                     {"c.txt", "affine", "missing"});
   expect_input_error(
-      [&] { calib::parse_ocamcalib(good.substr(0, good.find("#affine")), "c.txt"); },
-      {"c.txt", "affine", "missing"});
-  expect_input_error(
-      [&] { calib::parse_ocamcalib(std::regex_replace(good, std::regex("480 640"), "480 nan"), "d.txt"); },
+      [&] {
+        calib::parse_ocamcalib(std::regex_replace(good, std::regex("480 640"), "480 nan"), "d.txt");
+      },
       {"d.txt", "size"});
 }
 
@@ -369,7 +378,8 @@ Eigen::Vector2d woodscape_project(const calib::WoodScapeCalib& w, const Eigen::V
   const double theta = std::atan2(chi, p.z());
   const double rho = theta * (w.k[0] + theta * (w.k[1] + theta * (w.k[2] + theta * w.k[3])));
   const double up = chi > 0 ? rho * p.x() / chi : 0, vp = chi > 0 ? rho * p.y() / chi : 0;
-  return {up + w.cx_offset + w.width / 2.0 - 0.5, vp * w.aspect_ratio + w.cy_offset + w.height / 2.0 - 0.5};
+  return {up + w.cx_offset + w.width / 2.0 - 0.5,
+          vp * w.aspect_ratio + w.cy_offset + w.height / 2.0 - 0.5};
 }
 
 }  // namespace
@@ -388,7 +398,8 @@ TEST(WoodScape, FittedKannalaBrandtReproducesTheRadialPolynomial) {
   for (double th_deg = 0; th_deg <= r.fit_max_angle_deg - 0.5; th_deg += 5) {
     for (double az = 0; az < 2 * M_PI; az += 0.7) {
       const double th = th_deg * M_PI / 180;
-      const Eigen::Vector3d p(std::sin(th) * std::cos(az), std::sin(th) * std::sin(az), std::cos(th));
+      const Eigen::Vector3d p(std::sin(th) * std::cos(az), std::sin(th) * std::sin(az),
+                              std::cos(th));
       Eigen::Vector2d px;
       cam->project(p, &px);
       worst = std::max(worst, (px - woodscape_project(w, p)).norm());
@@ -418,17 +429,28 @@ TEST(WoodScape, RigAndBadInputs) {
   const std::string good = kWoodScapeFront;
   expect_input_error([&] { calib::read_woodscape(d / "missing.json"); }, {"missing.json"});
   expect_input_error(
-      [&] { calib::parse_woodscape(std::regex_replace(good, std::regex("\"k3\": 48.275, "), ""), "f.json"); },
+      [&] {
+        calib::parse_woodscape(std::regex_replace(good, std::regex("\"k3\": 48.275, "), ""),
+                               "f.json");
+      },
       {"f.json", "intrinsic.k3", "missing"});
   expect_input_error(
-      [&] { calib::parse_woodscape(std::regex_replace(good, std::regex("339.749"), "\"abc\""), "g.json"); },
+      [&] {
+        calib::parse_woodscape(std::regex_replace(good, std::regex("339.749"), "\"abc\""),
+                               "g.json");
+      },
       {"g.json", "intrinsic.k1"});
   expect_input_error(
-      [&] { calib::parse_woodscape(std::regex_replace(good, std::regex("3.7484, "), ""), "h.json"); },
+      [&] {
+        calib::parse_woodscape(std::regex_replace(good, std::regex("3.7484, "), ""), "h.json");
+      },
       {"h.json", "extrinsic.translation"});
   expect_input_error([&] { calib::parse_woodscape("{ not json", "i.json"); }, {"i.json", "JSON"});
   expect_input_error(
-      [&] { calib::parse_woodscape(std::regex_replace(good, std::regex("radial_poly"), "mei"), "j.json"); },
+      [&] {
+        calib::parse_woodscape(std::regex_replace(good, std::regex("radial_poly"), "mei"),
+                               "j.json");
+      },
       {"j.json", "intrinsic.model"});
   fs::remove_all(d);
 }
@@ -486,8 +508,10 @@ TEST(SurroundSample, BirdsEyeViewMatchesTheReferenceImage) {
       return sab / std::sqrt(saa * sbb);
     };
     const double c_h = corr(h, r), c_g = corr(g, r);
-    std::printf("surround-sample %-5s bird's-eye vs reference image: correlation %.3f through the "
-                "homography, %.3f through the rigid pose\n", name, c_h, c_g);
+    std::printf(
+        "surround-sample %-5s bird's-eye vs reference image: correlation %.3f through the "
+        "homography, %.3f through the rigid pose\n",
+        name, c_h, c_g);
     EXPECT_GT(c_h, 0.9);
     EXPECT_GT(c_g, 0.88);
   }

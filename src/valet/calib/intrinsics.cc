@@ -113,8 +113,8 @@ std::vector<RadialPart> radial_candidates(const std::vector<Eigen::Vector3d>& X,
 // Rows of the second linear step for one view: unknowns β0, β2, β3, β4 (w in powers of ρ/ρs)
 // then that view's t3 at column `t3_col`.
 void depth_rows(const std::vector<Eigen::Vector3d>& X, const std::vector<Eigen::Vector2d>& uv,
-                const RadialPart& p, double rho_scale, int t3_col, std::vector<Eigen::VectorXd>* rows,
-                std::vector<double>* rhs, int ncols) {
+                const RadialPart& p, double rho_scale, int t3_col,
+                std::vector<Eigen::VectorXd>* rows, std::vector<double>* rhs, int ncols) {
   for (std::size_t i = 0; i < X.size(); ++i) {
     const double u = uv[i].x(), v = uv[i].y();
     const double rn = uv[i].norm() / rho_scale;
@@ -159,7 +159,8 @@ LinearInit linear_init(const std::vector<BoardView>& views, const std::vector<Ei
   std::vector<std::vector<Eigen::Vector2d>> centred(views.size());
   std::vector<RadialPart> chosen;
   for (std::size_t j = 0; j < views.size(); ++j) {
-    for (const auto& c : views[j].corners) centred[j].push_back(c - Eigen::Vector2d(init.cx, init.cy));
+    for (const auto& c : views[j].corners)
+      centred[j].push_back(c - Eigen::Vector2d(init.cx, init.cy));
     // Pick the sign choice whose own polynomial puts the board in front and fits best.
     double best = std::numeric_limits<double>::infinity();
     RadialPart pick;
@@ -197,7 +198,8 @@ LinearInit linear_init(const std::vector<BoardView>& views, const std::vector<Ei
     Eigen::Matrix3d R = svd.matrixU() * svd.matrixV().transpose();
     if (R.determinant() < 0) R = -R;
     double t3 = x(4 + j);
-    if (!(t3 > 0)) throw InputError(views[j].source + ": board behind the camera after initialisation");
+    if (!(t3 > 0))
+      throw InputError(views[j].source + ": board behind the camera after initialisation");
     init.poses.push_back(Pose::of(R, Eigen::Vector3d(chosen[j].t1, chosen[j].t2, t3)));
   }
   return init;
@@ -390,8 +392,10 @@ std::optional<std::vector<Eigen::Vector2d>> detect_board(const cv::Mat& image, c
   for (int r = 0; r < board.rows; ++r) {
     for (int c = 0; c < board.cols; ++c) {
       const cv::Point2f& p = corners[r * board.cols + c];
-      if (c + 1 < board.cols) spacing = std::min(spacing, cv::norm(p - corners[r * board.cols + c + 1]));
-      if (r + 1 < board.rows) spacing = std::min(spacing, cv::norm(p - corners[(r + 1) * board.cols + c]));
+      if (c + 1 < board.cols)
+        spacing = std::min(spacing, cv::norm(p - corners[r * board.cols + c + 1]));
+      if (r + 1 < board.rows)
+        spacing = std::min(spacing, cv::norm(p - corners[(r + 1) * board.cols + c]));
     }
   }
   const int half = std::clamp(static_cast<int>(0.35 * spacing), 2, 10);
@@ -412,8 +416,8 @@ IntrinsicModel parse_intrinsic_model(const std::string& name) {
 
 namespace {
 
-CalibrationResult calibrate_once(const std::vector<BoardView>& views, const Board& board,
-                                 int width, int height, IntrinsicModel model, double max_fov_deg) {
+CalibrationResult calibrate_once(const std::vector<BoardView>& views, const Board& board, int width,
+                                 int height, IntrinsicModel model, double max_fov_deg) {
   if (views.size() < 3) {
     throw InputError("need at least 3 views with the whole board, got " +
                      std::to_string(views.size()));
@@ -464,10 +468,9 @@ CalibrationResult calibrate_once(const std::vector<BoardView>& views, const Boar
     ceres::Problem problem;
     for (std::size_t j = 0; j < views.size(); ++j) {
       for (std::size_t i = 0; i < X.size(); ++i) {
-        problem.AddResidualBlock(
-            new ceres::AutoDiffCostFunction<OcamResidual, 2, kOcamParams, 6>(
-                new OcamResidual(X[i], views[j].corners[i], rho_scale)),
-            nullptr, q, poses[j].v);
+        problem.AddResidualBlock(new ceres::AutoDiffCostFunction<OcamResidual, 2, kOcamParams, 6>(
+                                     new OcamResidual(X[i], views[j].corners[i], rho_scale)),
+                                 nullptr, q, poses[j].v);
       }
     }
     solve(&problem, "ocam calibration");
@@ -545,14 +548,15 @@ CalibrationResult calibrate_intrinsics(const std::vector<BoardView>& views, cons
 ImageCalibration calibrate_images(const std::filesystem::path& dir, const Board& board,
                                   IntrinsicModel model, double max_fov_deg) {
   std::error_code ec;
-  if (!std::filesystem::is_directory(dir, ec)) throw InputError(dir.string() + ": no such directory");
+  if (!std::filesystem::is_directory(dir, ec))
+    throw InputError(dir.string() + ": no such directory");
   std::vector<std::filesystem::path> files;
   for (const auto& e : std::filesystem::directory_iterator(dir)) {
     std::string ext = e.path().extension().string();
-    std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char c) { return std::tolower(c); });
-    if (e.is_regular_file() &&
-        (ext == ".png" || ext == ".jpg" || ext == ".jpeg" || ext == ".bmp" || ext == ".tif" ||
-         ext == ".tiff")) {
+    std::transform(ext.begin(), ext.end(), ext.begin(),
+                   [](unsigned char c) { return std::tolower(c); });
+    if (e.is_regular_file() && (ext == ".png" || ext == ".jpg" || ext == ".jpeg" || ext == ".bmp" ||
+                                ext == ".tif" || ext == ".tiff")) {
       files.push_back(e.path());
     }
   }

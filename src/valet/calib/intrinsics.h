@@ -37,18 +37,18 @@ enum class IntrinsicModel { kKannalaBrandt, kOCam };
 IntrinsicModel parse_intrinsic_model(const std::string& name);
 
 struct BoardView {
-  std::string source;                  // image file, for messages
+  std::string source;                    // image file, for messages
   std::vector<Eigen::Vector2d> corners;  // Board::points() order
 };
 
 struct CalibrationResult {
   std::shared_ptr<camera::CameraModel> camera;
-  double rms_px = 0;                       // over all corners of the kept views
-  std::vector<std::string> view_sources;   // the kept views, in input order
-  std::vector<double> view_rms_px;         // per kept view
+  double rms_px = 0;                          // over all corners of the kept views
+  std::vector<std::string> view_sources;      // the kept views, in input order
+  std::vector<double> view_rms_px;            // per kept view
   std::vector<geometry::SE3> T_camera_board;  // per kept view
-  std::vector<std::string> rejected;       // views dropped as outliers
-  double max_observed_angle_deg = 0;       // largest angle from the axis any corner was seen at
+  std::vector<std::string> rejected;          // views dropped as outliers
+  double max_observed_angle_deg = 0;          // largest angle from the axis any corner was seen at
 };
 
 // Calibrates from at least 3 views. max_fov_deg 0: Kannala-Brandt up to the image corners (or

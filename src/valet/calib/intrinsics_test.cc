@@ -53,7 +53,8 @@ SampleRays sample_rays(const camera::CameraModel& cam) {
 // inner-corner grid, a one-square white margin, mid-grey beyond.
 double board_shade(double x, double y) {
   const double q = kBoard.square;
-  const int i = static_cast<int>(std::floor(x / q)) + 1, j = static_cast<int>(std::floor(y / q)) + 1;
+  const int i = static_cast<int>(std::floor(x / q)) + 1,
+            j = static_cast<int>(std::floor(y / q)) + 1;
   if (i >= 0 && i <= kBoard.cols && j >= 0 && j <= kBoard.rows) return (i + j) % 2 ? 230 : 25;
   if (i >= -1 && i <= kBoard.cols + 1 && j >= -1 && j <= kBoard.rows + 1) return 230;
   return 110;
@@ -157,7 +158,8 @@ double worst_bearing_error(const camera::CameraModel& a, const camera::CameraMod
   for (double deg = 0; deg <= max_deg + 1e-9; deg += max_deg / 6) {
     for (double az = 0; az < 2 * M_PI; az += M_PI / 6) {
       const double th = deg * M_PI / 180;
-      const Eigen::Vector3d p(std::sin(th) * std::cos(az), std::sin(th) * std::sin(az), std::cos(th));
+      const Eigen::Vector3d p(std::sin(th) * std::cos(az), std::sin(th) * std::sin(az),
+                              std::cos(th));
       Eigen::Vector2d pa, pb;
       a.project(p, &pa);
       b.project(Rz * p, &pb);
@@ -180,7 +182,8 @@ std::vector<calib::BoardView> detect_all(const Rendered& r) {
 
 TEST(Intrinsics, KannalaBrandtFromRenderedImages) {
   const auto t0 = std::chrono::steady_clock::now();
-  const camera::KannalaBrandtParams truth_p{190.0, 188.5, 323.4, 236.8, 0.03, -0.01, 0.002, -0.0003};
+  const camera::KannalaBrandtParams truth_p{190.0, 188.5, 323.4, 236.8,
+                                            0.03,  -0.01, 0.002, -0.0003};
   const camera::KannalaBrandtCamera truth(kWidth, kHeight, truth_p, 200);
   const Rendered r = render_views(truth, 7);
   // Through the files, as the command does.
@@ -197,14 +200,17 @@ TEST(Intrinsics, KannalaBrandtFromRenderedImages) {
   const auto* kb = dynamic_cast<const camera::KannalaBrandtCamera*>(res.camera.get());
   ASSERT_NE(kb, nullptr);
   const auto& p = kb->params();
-  const double bearing_err = worst_bearing_error(truth, *kb, std::min(75.0, res.max_observed_angle_deg));
-  std::printf("kb: rms %.3f px over %zu views; fx %.3f (%.3f) fy %.3f (%.3f) cx %.3f (%.3f) "
-              "cy %.3f (%.3f); seen to %.1f deg; worst bearing error %.3f px; %.1f s\n",
-              res.rms_px, cal.used.size(), p.fx, truth_p.fx, p.fy, truth_p.fy, p.cx, truth_p.cx,
-              p.cy, truth_p.cy, res.max_observed_angle_deg, bearing_err,
-              std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
+  const double bearing_err =
+      worst_bearing_error(truth, *kb, std::min(75.0, res.max_observed_angle_deg));
+  std::printf(
+      "kb: rms %.3f px over %zu views; fx %.3f (%.3f) fy %.3f (%.3f) cx %.3f (%.3f) "
+      "cy %.3f (%.3f); seen to %.1f deg; worst bearing error %.3f px; %.1f s\n",
+      res.rms_px, cal.used.size(), p.fx, truth_p.fx, p.fy, truth_p.fy, p.cx, truth_p.cx, p.cy,
+      truth_p.cy, res.max_observed_angle_deg, bearing_err,
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
   std::printf("kb: k1 %.5f (%.5f) k2 %.5f (%.5f) k3 %.5f (%.5f) k4 %.5f (%.5f), max_fov %.1f deg\n",
-              p.k1, truth_p.k1, p.k2, truth_p.k2, p.k3, truth_p.k3, p.k4, truth_p.k4, kb->fov_deg());
+              p.k1, truth_p.k1, p.k2, truth_p.k2, p.k3, truth_p.k3, p.k4, truth_p.k4,
+              kb->fov_deg());
   EXPECT_LT(res.rms_px, 0.2);
   EXPECT_NEAR(p.fx, truth_p.fx, 0.005 * truth_p.fx);
   EXPECT_NEAR(p.fy, truth_p.fy, 0.005 * truth_p.fy);
@@ -258,11 +264,12 @@ TEST(Intrinsics, OCamFromRenderedImages) {
     }
   }
   EXPECT_LT(std::abs(best_roll), 0.005);
-  std::printf("ocam: rms %.3f px over %zu views; a0 %.3f (%.3f) cx %.3f (%.3f) cy %.3f (%.3f) "
-              "c %.5f d %.5f e %.5f; seen to %.1f deg; worst bearing error %.3f px; %.1f s\n",
-              res.rms_px, views.size(), p.poly[0], tp.poly[0], p.cx, tp.cx, p.cy, tp.cy, p.c, p.d,
-              p.e, res.max_observed_angle_deg, bearing_err,
-              std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
+  std::printf(
+      "ocam: rms %.3f px over %zu views; a0 %.3f (%.3f) cx %.3f (%.3f) cy %.3f (%.3f) "
+      "c %.5f d %.5f e %.5f; seen to %.1f deg; worst bearing error %.3f px; %.1f s\n",
+      res.rms_px, views.size(), p.poly[0], tp.poly[0], p.cx, tp.cx, p.cy, tp.cy, p.c, p.d, p.e,
+      res.max_observed_angle_deg, bearing_err,
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
   ASSERT_EQ(res.rejected.size(), 1u);
   EXPECT_EQ(res.rejected[0], "misdetected");
   EXPECT_EQ(res.view_sources.size(), views.size() - 1);
@@ -280,9 +287,9 @@ TEST(Intrinsics, BadArguments) {
   EXPECT_THROW(calib::parse_board("9x6", -1), InputError);
   EXPECT_EQ(calib::parse_board("9x6", 0.03).points().size(), 54u);
   EXPECT_THROW(calib::parse_intrinsic_model("mei"), InputError);
-  EXPECT_THROW(calib::calibrate_images("/nonexistent/valet/images", kBoard,
-                                       calib::IntrinsicModel::kOCam),
-               InputError);
+  EXPECT_THROW(
+      calib::calibrate_images("/nonexistent/valet/images", kBoard, calib::IntrinsicModel::kOCam),
+      InputError);
   EXPECT_THROW(calib::calibrate_intrinsics({}, kBoard, kWidth, kHeight,
                                            calib::IntrinsicModel::kKannalaBrandt),
                InputError);

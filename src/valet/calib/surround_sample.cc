@@ -200,8 +200,10 @@ camera::Rig import_surround_sample(const std::filesystem::path& dir, ImportRepor
 
   const Eigen::Matrix3d M = layout.vehicle_to_bev();
   const Eigen::Matrix3d M_inv = M.inverse();
-  const std::pair<const char*, const char*> files[] = {
-      {"front", "front.yaml"}, {"rear", "back.yaml"}, {"left", "left.yaml"}, {"right", "right.yaml"}};
+  const std::pair<const char*, const char*> files[] = {{"front", "front.yaml"},
+                                                       {"rear", "back.yaml"},
+                                                       {"left", "left.yaml"},
+                                                       {"right", "right.yaml"}};
   for (const auto& [name, file] : files) {
     const SampleFile s = read_sample_file(dir / file);
     const double max_fov = kb_max_fov_deg(s.kb, s.width, s.height);
@@ -236,10 +238,9 @@ camera::Rig import_surround_sample(const std::filesystem::path& dir, ImportRepor
     ceres::RotationMatrixToAngleAxis(ceres::ColumnMajorAdapter3x3(std::as_const(R).data()), aa);
     ceres::Problem problem;
     for (std::size_t i = 0; i < ground.size(); ++i) {
-      problem.AddResidualBlock(
-          new ceres::AutoDiffCostFunction<RigidVsHomography, 2, 3, 3>(
-              new RigidVsHomography(ground[i], bev[i], bev_from_camera)),
-          nullptr, aa, tt);
+      problem.AddResidualBlock(new ceres::AutoDiffCostFunction<RigidVsHomography, 2, 3, 3>(
+                                   new RigidVsHomography(ground[i], bev[i], bev_from_camera)),
+                               nullptr, aa, tt);
     }
     ceres::Solver::Options opts;
     opts.linear_solver_type = ceres::DENSE_QR;
@@ -275,9 +276,10 @@ camera::Rig import_surround_sample(const std::filesystem::path& dir, ImportRepor
         " px max (1 cm/px).";
     rig.cameras.push_back(std::move(cam));
 
-    spdlog::debug("surround-sample {}: {} cloth points, rigid vs homography median {:.2f} px, "
-                  "max {:.2f} px ({} iterations)",
-                  name, err.size(), err[err.size() / 2], err.back(), summary.iterations.size());
+    spdlog::debug(
+        "surround-sample {}: {} cloth points, rigid vs homography median {:.2f} px, "
+        "max {:.2f} px ({} iterations)",
+        name, err.size(), err[err.size() / 2], err.back(), summary.iterations.size());
     if (report) {
       CameraImportReport r;
       r.name = name;
