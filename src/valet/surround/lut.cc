@@ -534,6 +534,8 @@ void Lut::apply_impl(std::span<const cv::Mat> sources, cv::Mat* out,
               std::uint32_t(std::lround(g * 256.0))};
   }
 
+  // The output is addressed as one block too; a view into a larger image gets its own buffer.
+  if (!out->isContinuous()) out->release();
   out->create(header_.height, header_.width, CV_8UC(C));
   if (opt.clear) {
     // Only the uncovered pixels; every covered one is written below.

@@ -335,6 +335,17 @@ TEST(Avm, ApplyThreadsGrayColorAndConstantImages) {
   par.parallel = true;
   const cv::Mat s1 = lut.apply(noise), s2 = lut.apply(noise, par);
   EXPECT_EQ(cv::norm(s1, s2, cv::NORM_INF), 0.0);
+  // Non-continuous inputs (views into larger images) and outputs give the same result.
+  std::vector<cv::Mat> views;
+  for (const auto& m : noise) {
+    cv::Mat big(m.rows + 4, m.cols + 8, m.type(), cv::Scalar::all(7));
+    m.copyTo(big(cv::Rect(3, 2, m.cols, m.rows)));
+    views.push_back(big(cv::Rect(3, 2, m.cols, m.rows)));
+  }
+  cv::Mat canvas(s1.rows + 2, s1.cols + 2, s1.type(), cv::Scalar::all(0));
+  cv::Mat s3 = canvas(cv::Rect(1, 1, s1.cols, s1.rows));
+  lut.apply(views, &s3);
+  EXPECT_EQ(cv::norm(s1, s3, cv::NORM_INF), 0.0);
   std::vector<cv::Mat> gray(4);
   for (int c = 0; c < 4; ++c) cv::extractChannel(noise[std::size_t(c)], gray[std::size_t(c)], 1);
   cv::Mat g1 = lut.apply(gray), s1g;
