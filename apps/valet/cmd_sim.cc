@@ -36,6 +36,7 @@ struct RenderArgs {
   double laps = 1.0;
   uint64_t seed = 1;
   bool clean = false;
+  int stride = 1;
 };
 
 struct MapArgs {
@@ -70,6 +71,8 @@ void register_sim(CLI::App& app) {
   render->add_option("--frames", ra->frames, "number of frames (default: until the laps are done)");
   render->add_option("--laps", ra->laps, "loops of the route")->capture_default_str();
   render->add_option("--seed", ra->seed, "sensor-noise seed")->capture_default_str();
+  render->add_option("--stride", ra->stride, "write every n-th frame only (quick previews)")
+      ->capture_default_str();
   render->add_flag("--clean", ra->clean, "no sensor noise, vignetting or per-camera gains");
   render->callback([ra]() {
     const sim::Scenario s = sim::load_scenario(ra->scenario);
@@ -80,9 +83,11 @@ void register_sim(CLI::App& app) {
     opt.laps = ra->laps;
     opt.seed = ra->seed;
     opt.sensor_effects = !ra->clean;
+    opt.stride = ra->stride;
     const sim::DriveResult r = sim::render_recording(world, rig, ra->out, opt);
-    spdlog::info("wrote {} frames ({:.1f} m driven) to {}; rendering {:.1f} frame sets/s", r.frames,
-                 r.distance, ra->out, r.render_seconds > 0 ? r.frames / r.render_seconds : 0.0);
+    const int written = (r.frames + opt.stride - 1) / opt.stride;
+    spdlog::info("wrote {} frames ({:.1f} m driven) to {}; rendering {:.1f} frame sets/s", written,
+                 r.distance, ra->out, r.render_seconds > 0 ? written / r.render_seconds : 0.0);
     if (r.collided) {
       throw InputError(ra->scenario + ": route: the scripted drive collided after " +
                        std::to_string(r.frames) + " frames");

@@ -52,9 +52,11 @@ Scenario generate_scenario(uint64_t seed, const std::string& kind, const camera:
     s.lighting.kind = "indoor";
     s.lighting.ambient = uni(0.3, 0.5);
     s.lighting.sun = 0;
-    s.lighting.ceiling_height = std::max(2.6 * k, 1.0) + uni(0, 0.4) * k;
-    s.lighting.light_spacing = Eigen::Vector2d(uni(5, 8), uni(5, 8)) * k;
-    s.lighting.light_size = Eigen::Vector2d(1.2, 0.25) * k;
+    // The building is full size even when the markings are scaled to a small vehicle, as in
+    // the paper's experiments.
+    s.lighting.ceiling_height = uni(2.6, 3.4);
+    s.lighting.light_spacing = Eigen::Vector2d(uni(3.5, 7), uni(3.5, 7));
+    s.lighting.light_size = Eigen::Vector2d(1.2, 0.25);
     s.lighting.light = uni(0.6, 1.2);
     s.lighting.glare = uni(0.3, 1.5);
     s.lighting.glare_width = uni(0.03, 0.1);
@@ -135,10 +137,11 @@ Scenario generate_scenario(uint64_t seed, const std::string& kind, const camera:
     arrow.paint = s.default_paint;
     arrow.paint.gap = 0;
     s.arrows.push_back(arrow);
-    if ((b - a).norm() > 4 * alen && U(rng) < 0.6) {
+    const double leg = (b - a).norm();
+    if (leg > 2 * (a2 + 2 * alen) + alen && U(rng) < 0.6) {
       ArrowSpec st = arrow;
       st.direction = "straight";
-      st.position = (a + b) / 2;
+      st.position = a + d * (a2 + 1.5 * alen);
       s.arrows.push_back(st);
     }
   }
@@ -170,7 +173,7 @@ Scenario generate_scenario(uint64_t seed, const std::string& kind, const camera:
   }
 
   // Structure: walls and pillars indoors, curbs and lamp posts outdoors; posters and signs.
-  const double wall_h = indoor ? s.lighting.ceiling_height : 2.0 * k;
+  const double wall_h = indoor ? s.lighting.ceiling_height : 2.0;
   const Eigen::Vector2d c0(0, 0), c1(X, 0), c2(X, Y), c3(0, Y);
   const Eigen::Vector2d corners[] = {c0, c1, c2, c3};
   const Color wall_color = indoor ? Color(uni(0.55, 0.75), uni(0.55, 0.72), uni(0.5, 0.7))
@@ -181,51 +184,51 @@ Scenario generate_scenario(uint64_t seed, const std::string& kind, const camera:
       w.from = corners[i];
       w.to = corners[(i + 1) % 4];
       w.height = wall_h;
-      w.thickness = 0.25 * k;
+      w.thickness = 0.25;
       w.color = wall_color;
       s.walls.push_back(w);
     } else {
       CurbSpec c;
       c.from = corners[i];
       c.to = corners[(i + 1) % 4];
-      c.height = 0.15 * k;
-      c.width = 0.2 * k;
+      c.height = 0.15;
+      c.width = 0.2;
       s.curbs.push_back(c);
     }
   }
   if (!indoor && U(rng) < 0.7) {
     // A building wall along the north edge behind the lot.
     WallSpec w;
-    w.from = Eigen::Vector2d(-2 * k, Y + 1.5 * k);
-    w.to = Eigen::Vector2d(X + 2 * k, Y + 1.5 * k);
-    w.height = uni(3, 8) * k;
-    w.thickness = 0.4 * k;
+    w.from = Eigen::Vector2d(X + 2, Y + 1.5);
+    w.to = Eigen::Vector2d(-2, Y + 1.5);
+    w.height = uni(3, 8);
+    w.thickness = 0.4;
     w.color = Color(uni(0.5, 0.8), uni(0.45, 0.7), uni(0.4, 0.6));
     s.walls.push_back(w);
   }
   // Pillars (indoors) or lamp posts (outdoors) on the island's back line every few bays.
   const double py = 2 * bd + aisle;
-  const double psize = (indoor ? 0.5 : 0.2) * k;
+  const double psize = indoor ? uni(0.4, 0.6) : 0.2;
   for (double x = aisle + 2 * bw; x < X - aisle - bw; x += 3 * bw) {
     PillarSpec p;
     p.center = Eigen::Vector2d(x, py);
     p.size = Eigen::Vector2d(psize, psize);
-    p.height = indoor ? s.lighting.ceiling_height : 4.0 * k;
+    p.height = indoor ? s.lighting.ceiling_height : 4.0;
     p.color = indoor ? Color(0.72, 0.7, 0.66) : Color(0.45, 0.46, 0.48);
     s.pillars.push_back(p);
   }
   int pseed = 0;
   for (size_t w = 0; w < s.walls.size(); ++w) {
     const double len = (s.walls[w].to - s.walls[w].from).norm();
-    const int face = (indoor || w >= 4) ? (indoor ? 0 : 1) : 0;
-    for (double at = uni(1, 3) * k; at < len - 1.0 * k; at += uni(2.5, 5.0) * k) {
+    const int face = 0;  // walls run counter-clockwise or face the lot: the left side
+    for (double at = uni(1, 3); at < len - 1.0; at += uni(2.5, 5.0)) {
       PosterSpec p;
       p.on = "wall";
       p.index = static_cast<int>(w);
       p.at = at;
       p.face = face;
-      p.size = Eigen::Vector2d(uni(0.6, 1.4), uni(0.7, 1.2)) * k;
-      p.z = std::min(wall_h - p.size.y() / 2 - 0.05 * k, uni(1.0, 1.8) * k);
+      p.size = Eigen::Vector2d(uni(0.6, 1.4), uni(0.7, 1.2));
+      p.z = std::min(wall_h - p.size.y() / 2 - 0.05, uni(1.0, 1.8));
       p.kind = U(rng) < 0.3 ? "sign" : "poster";
       p.seed = pseed++;
       s.posters.push_back(p);
@@ -237,7 +240,7 @@ Scenario generate_scenario(uint64_t seed, const std::string& kind, const camera:
     p.index = static_cast<int>(i);
     p.face = pick(4);
     p.size = Eigen::Vector2d(psize * 0.9, psize * (indoor ? 1.2 : 1.5));
-    p.z = (indoor ? 1.5 : 2.5) * k;
+    p.z = indoor ? 1.5 : 2.5;
     p.kind = "sign";
     p.seed = pseed++;
     s.posters.push_back(p);

@@ -70,6 +70,12 @@ DriveResult render_recording(const World& world, const camera::Rig& rig,
       result.collided = true;
       break;
     }
+    if (i % std::max(1, options.stride) != 0) {
+      result.frames = i + 1;
+      progress.tick();
+      if (options.frames <= 0 && follower.progress() >= goal) break;
+      continue;
+    }
     const auto t0 = std::chrono::steady_clock::now();
     if (blur > 1 && i > 0) {
       const double span = std::min(1.0, s.effects.exposure_time / dt);

@@ -17,6 +17,7 @@ struct DriveOptions {
   double laps = 1.0;    // loops of the route
   uint64_t seed = 1;    // sensor noise and per-camera gains
   bool sensor_effects = true;
+  int stride = 1;       // record every stride-th camera frame (previews of long drives)
 };
 
 struct DriveResult {
