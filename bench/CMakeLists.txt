@@ -8,3 +8,8 @@ add_executable(bench_surround bench_surround.cc)
 target_link_libraries(bench_surround PRIVATE valet_surround opencv_calib3d benchmark::benchmark)
 target_compile_options(bench_surround PRIVATE ${VALET_WARNINGS})
 target_compile_definitions(bench_surround PRIVATE VALET_SOURCE_DIR="${VALET_SOURCE_DIR}")
+
+add_executable(bench_slam bench_slam.cc)
+target_link_libraries(bench_slam PRIVATE valet_slam benchmark::benchmark)
+target_compile_options(bench_slam PRIVATE ${VALET_WARNINGS})
+target_compile_definitions(bench_slam PRIVATE VALET_SOURCE_DIR="${VALET_SOURCE_DIR}")

@@ -15,5 +15,6 @@ void register_detect(CLI::App& app);      // cmd_detect.cc: `valet detect slots|
 void register_eval_slots(CLI::App& app);  // cmd_detect.cc: `valet eval slots|arrows`
 
 void register_motion(CLI::App& app);  // cmd_motion.cc: `valet motion eval`, `valet sim park|follow`
+void register_slam(CLI::App& app);    // cmd_slam.cc: `valet slam`, `valet eval traj`
 
 }  // namespace valet::cli

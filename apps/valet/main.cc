@@ -31,6 +31,7 @@ int main(int argc, char** argv) {
   valet::cli::register_calibrate(app);
   valet::cli::register_detect(app);
   valet::cli::register_eval_slots(app);
+  valet::cli::register_slam(app);
 
   try {
     app.parse(argc, argv);

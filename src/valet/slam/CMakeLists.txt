@@ -7,9 +7,9 @@ endif()
 
 valet_library(slam
   SOURCES image_geometry.cc features.cc place_recognition.cc map.cc solvers.cc optimizer.cc
-          matcher.cc system.cc trajectory_eval.cc synthetic.cc
+          matcher.cc system.cc trajectory_eval.cc synthetic.cc map_io.cc scale.cc outputs.cc
   DEPS valet_geometry valet_camera valet_common opencv_core opencv_imgproc opencv_features2d
-       Ceres::ceres Eigen3::Eigen ${OPENGV_LIBRARY})
+       Ceres::ceres Eigen3::Eigen nlohmann_json::nlohmann_json ${OPENGV_LIBRARY})
 target_include_directories(valet_slam SYSTEM PRIVATE ${OPENGV_INCLUDE_DIR})
 
 valet_test(slam_test
@@ -19,3 +19,13 @@ valet_test(slam_test
 valet_test(slam_system_test
   SOURCES system_test.cc
   DEPS valet_slam)
+
+valet_test(slam_map_io_test
+  SOURCES map_io_test.cc
+  DEPS valet_slam)
+
+if(TARGET valet_surround)
+  valet_test(slam_cubemap_test
+    SOURCES cubemap_consistency_test.cc
+    DEPS valet_slam valet_surround)
+endif()

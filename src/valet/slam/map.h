@@ -3,6 +3,7 @@
 // covisibility graph with a spanning tree and loop edges. Map frame: the first keyframe's camera
 // frame (OpenCV axes); unknown scale until a scale is applied. References between keyframes and
 // points are ids, so culling can never leave a dangling pointer.
+#include <algorithm>
 #include <cstdint>
 #include <map>
 #include <memory>
@@ -92,6 +93,11 @@ class Map {
   // For loading: ids are taken as given and the counters moved past them.
   KeyFrame* insert_keyframe(std::unique_ptr<KeyFrame> kf);
   MapPoint* insert_point(std::unique_ptr<MapPoint> p);
+  // Counters never move backwards (ids stay unique across save and load).
+  void set_next_ids(int64_t kf, int64_t pt) {
+    next_kf_ = std::max(next_kf_, kf);
+    next_pt_ = std::max(next_pt_, pt);
+  }
 
   // Applies a similarity to the whole map (e.g. metric scale): points p → S p, poses follow.
   void transform(const Sim3& S);

@@ -116,8 +116,11 @@ int bundle_adjust(Map& map, const std::set<int64_t>& moving, const std::set<int6
       problem.SetParameterBlockConstant(P.t);
     }
   }
+  // Dense Schur while the reduced camera system is small (local BA): no sparse bookkeeping.
+  ceres::Solver::Options so = solver_options(opt.iterations, true);
+  if (poses.size() <= 60) so.linear_solver_type = ceres::DENSE_SCHUR;
   ceres::Solver::Summary summary;
-  ceres::Solve(solver_options(opt.iterations, true), &problem, &summary);
+  ceres::Solve(so, &problem, &summary);
 
   for (int64_t id : moving) {
     if (!map.keyframe(id)->fixed) map.keyframe(id)->T_cw = poses.at(id).pose();
@@ -220,7 +223,7 @@ int optimize_pose(const std::vector<PoseObservation>& obs, SE3* T_cw, std::vecto
 int local_bundle_adjustment(Map& map, int64_t kf_id, const BaOptions& opt) {
   if (map.keyframe(kf_id) == nullptr) return 0;
   std::set<int64_t> moving{kf_id};
-  for (int64_t c : map.covisible(kf_id)) moving.insert(c);
+  for (int64_t c : map.covisible(kf_id, opt.max_local_keyframes)) moving.insert(c);
   std::set<int64_t> points;
   for (int64_t id : moving) {
     for (int64_t pid : map.keyframe(id)->points) {

@@ -38,7 +38,8 @@ struct BaOptions {
   int iterations = 10;
   double sigma_pixel_angle = 0.004;  // angle of one level-0 pixel, rad
   std::vector<double> level_scale{1.0};  // pyramid scale per level
-  int max_fixed_keyframes = 30;
+  int max_local_keyframes = 15;  // the strongest covisible keyframes move in local BA
+  int max_fixed_keyframes = 10;
 };
 
 // Local bundle adjustment around keyframe `kf`: it and its covisible keyframes move, the other

@@ -63,6 +63,7 @@ FrameResult Slam::track(Features features, double timestamp, int index) {
     if (state_ == TrackState::kTracking) {
       r.T_cw = f.T_cw;
       r.new_keyframe = ref_kf_;
+      r.reference_keyframe = ref_kf_;
       r.tracked = map_.tracked_points(ref_kf_, 1);
       last_ = std::move(f);
     }
@@ -119,6 +120,7 @@ FrameResult Slam::track(Features features, double timestamp, int index) {
     }
   }
   r.T_cw = f.T_cw;
+  r.reference_keyframe = ref_kf_;
   last_ = std::move(f);
   return r;
 }
@@ -329,7 +331,7 @@ int Slam::track_local_map(Frame& f) {
 
 bool Slam::need_keyframe(const Frame& f) const {
   const int gap = f.index - last_kf_frame_;
-  if (gap < 1 || f.index - last_reloc_frame_ < 3) return false;
+  if (gap < opt_.min_keyframe_gap || f.index - last_reloc_frame_ < 3) return false;
   int tracked = 0;
   for (int64_t p : f.points) tracked += p != kNone;
   const int ref = map_.tracked_points(ref_kf_, map_.num_keyframes() > 2 ? 3 : 2);
@@ -493,17 +495,34 @@ void Slam::fuse_neighbours(int64_t kf_id) {
 }
 
 void Slam::cull_keyframes(int64_t kf_id) {
+  // A keyframe is redundant when three other keyframes nearby see 90 % of its points. "Nearby"
+  // (within keyframe_cull_distance of its median scene depth) keeps keyframes spread along the
+  // path even where a wide lens sees the same points from far away: the car follows them.
   const int64_t first = map_.keyframes().begin()->first;
   for (int64_t nb : map_.covisible(kf_id)) {
     if (nb == first || nb == kf_id) continue;
     const KeyFrame* k = map_.keyframe(nb);
     if (k == nullptr || !k->loop_edges.empty()) continue;
+    std::vector<double> depth;
+    for (int64_t pid : k->points) {
+      if (const MapPoint* p = map_.point(pid)) depth.push_back((k->T_cw * p->position).norm());
+    }
+    if (depth.empty()) continue;
+    std::nth_element(depth.begin(), depth.begin() + depth.size() / 2, depth.end());
+    const double radius = opt_.keyframe_cull_distance * depth[depth.size() / 2];
+    const Eigen::Vector3d c = k->center();
     int total = 0, redundant = 0;
     for (int64_t pid : k->points) {
       const MapPoint* p = map_.point(pid);
       if (p == nullptr) continue;
       ++total;
-      if (p->observations.size() > 3) ++redundant;  // three others see it too
+      int near = 0;
+      for (const auto& [o, idx] : p->observations) {
+        if (o == nb) continue;
+        const KeyFrame* ok = map_.keyframe(o);
+        if (ok != nullptr && (ok->center() - c).norm() < radius && ++near >= 3) break;
+      }
+      if (near >= 3) ++redundant;
     }
     if (total > 0 && redundant > 0.9 * total) {
       places_.remove(nb);

@@ -37,12 +37,14 @@ struct SlamOptions {
   int min_relocalized = 40;
   // Keyframe when the tracked points fall below this fraction of the reference keyframe's, or
   // after max_keyframe_gap frames.
-  double keyframe_ratio = 0.9;
+  double keyframe_ratio = 0.8;
+  int min_keyframe_gap = 2;
   int max_keyframe_gap = 20;
   int max_local_keyframes = 40;
+  double keyframe_cull_distance = 0.15;  // of the median scene depth, see cull_keyframes()
   int triangulation_neighbours = 10;
   double min_parallax_deg = 0.8;
-  int local_ba_iterations = 8;
+  int local_ba_iterations = 5;
   bool loop_closing = true;
   int loop_min_gap = 25;       // loop candidates must be this many keyframe ids older
   int loop_min_inliers = 40;
@@ -62,6 +64,7 @@ struct FrameResult {
   int tracked = 0;     // inlier map points
   bool relocalized = false;
   int64_t new_keyframe = kNone;
+  int64_t reference_keyframe = kNone;  // the frame's pose is kept relative to it
   bool loop_closed = false;
 };
 

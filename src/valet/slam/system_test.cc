@@ -22,13 +22,14 @@ struct DriveLog {
   bool initialized = false;
 };
 
-constexpr double kRadius = 6.0, kHeight = 0.4, kPitch = 25.0 * M_PI / 180.0, kStep = 0.15;
+constexpr double kRadius = 10.0, kHeight = 0.4, kPitch = 25.0 * M_PI / 180.0, kStep = 0.25;
 
 DriveLog drive(Slam& slam, const SyntheticWorld& world, int frames, uint32_t seed, int first = 0,
           double s0 = 0.0, int blackout_begin = -1, int blackout_end = -1) {
   DriveLog run;
   std::mt19937 rng(seed);
   ObserveOptions oo;
+  oo.max_range = 8.0;
   for (int i = first; i < first + frames; ++i) {
     const double s = s0 + kStep * (i - first);
     const SE3 T_wc = ring_camera_pose(kRadius, kHeight, kPitch, s);
@@ -57,7 +58,7 @@ DriveLog drive(Slam& slam, const SyntheticWorld& world, int frames, uint32_t see
 std::shared_ptr<const ImageGeometry> cubemap() { return std::make_shared<CubemapGeometry>(256); }
 
 TEST(SlamSystem, TwoLapsOfARingLotTrackLoopAndStayAccurate) {
-  const SyntheticWorld world = make_ring_world(3.0, 9.0, 5000, 3000, 11);
+  const SyntheticWorld world = make_ring_world(7.0, 13.0, 3000, 2000, 11);
   SlamOptions opt;
   Slam slam(cubemap(), opt);
   const int lap = static_cast<int>(std::round(2 * M_PI * kRadius / kStep));
@@ -65,9 +66,10 @@ TEST(SlamSystem, TwoLapsOfARingLotTrackLoopAndStayAccurate) {
   ASSERT_TRUE(run.initialized);
   EXPECT_EQ(run.lost_after_init, 0);
   ASSERT_FALSE(slam.loops().empty());
-  // The first loop closes at the first revisit of the start (within a few metres of driving).
-  EXPECT_GE(slam.loops().front().frame_index, lap - 5);
-  EXPECT_LE(slam.loops().front().frame_index, lap + 30);
+  // The first loop closes when the start area comes back into view (the lens sees ~8 m ahead),
+  // before the first lap is complete.
+  EXPECT_GE(slam.loops().front().frame_index, lap * 3 / 4);
+  EXPECT_LE(slam.loops().front().frame_index, lap + 10);
   // Keyframe ids are unique and in creation order of frames.
   int last_frame = -1;
   for (const auto& [id, kf] : slam.map().keyframes()) {
@@ -80,7 +82,7 @@ TEST(SlamSystem, TwoLapsOfARingLotTrackLoopAndStayAccurate) {
 }
 
 TEST(SlamSystem, RelocalizesAfterABlackout) {
-  const SyntheticWorld world = make_ring_world(3.0, 9.0, 5000, 3000, 12);
+  const SyntheticWorld world = make_ring_world(7.0, 13.0, 3000, 2000, 12);
   Slam slam(cubemap());
   // 2 s without images at 10 Hz while driving on.
   const DriveLog run = drive(slam, world, 160, 6, 0, 0.0, 100, 120);
