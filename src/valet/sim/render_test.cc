@@ -1,10 +1,13 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <filesystem>
 #include <functional>
 #include <opencv2/imgproc.hpp>
 
 #include "valet/camera/rig.h"
+#include "valet/io/recording.h"
+#include "valet/sim/simulation.h"
 #include "valet/sim/renderer.h"
 #include "valet/sim/scenario.h"
 #include "valet/sim/world.h"
@@ -161,6 +164,60 @@ TEST(Render, FisheyeImageCircleAndContent) {
     EXPECT_GT(mean_in[1], 30.0);
     EXPECT_GT(std_in[1], 15.0);
   }
+}
+
+TEST(Render, MotionBlurAveragesPoses) {
+  const Scenario s = parse_scenario(kPlain, "plain");
+  const World world = build_world(s);
+  RenderOptions opt;
+  opt.sensor_effects = false;
+  Renderer r(world, rideon(), opt);
+  const geometry::SE2 a(s.start.x(), s.start.y(), 0), b(s.start.x() + 0.2, s.start.y(), 0);
+  const geometry::SE2 m(a.x() + 0.1, a.y(), 0);
+  std::vector<cv::Mat> ia, im, ib, blurred;
+  r.render(a, 0, &ia);
+  r.render(m, 0, &im);
+  r.render(b, 0, &ib);
+  r.render(std::vector<geometry::SE2>{a, m, b}, 0, &blurred);
+  // Averaged in linear light before the (monotonic) tone curve: every blurred pixel lies
+  // between the darkest and the brightest of the three sharp renders, and somewhere differs.
+  for (size_t k = 0; k < blurred.size(); ++k) {
+    cv::Mat lo = cv::min(cv::min(ia[k], im[k]), ib[k]), hi = cv::max(cv::max(ia[k], im[k]), ib[k]);
+    cv::Mat below, above;
+    cv::subtract(lo, blurred[k], below);  // saturates at 0
+    cv::subtract(blurred[k], hi, above);
+    double b1, b2;
+    cv::minMaxLoc(below.reshape(1), nullptr, &b1);
+    cv::minMaxLoc(above.reshape(1), nullptr, &b2);
+    EXPECT_LE(b1, 1.0);
+    EXPECT_LE(b2, 1.0);
+    EXPECT_GT(cv::norm(blurred[k], ia[k], cv::NORM_L1), 0.0);
+  }
+}
+
+TEST(Simulation, RecordingHasFramesPosesAndWorld) {
+  namespace fs = std::filesystem;
+  const Scenario s = parse_scenario(kPlain, "plain");
+  const World world = build_world(s);
+  const camera::Rig rig = rideon();
+  const fs::path dir = fs::temp_directory_path() / "valet_sim_test_recording";
+  fs::remove_all(dir);
+  DriveOptions opt;
+  opt.frames = 4;
+  const DriveResult res = render_recording(world, rig, dir, opt);
+  EXPECT_EQ(res.frames, 4);
+  EXPECT_FALSE(res.collided);
+  const io::RecordingReader rec(dir);
+  ASSERT_EQ(rec.frame_count(), 4);
+  ASSERT_TRUE(rec.has_ground_truth());
+  ASSERT_TRUE(rec.world().has_value());
+  EXPECT_EQ(rec.world()->bays.size(), world.gt.bays.size());
+  EXPECT_NEAR(rec.trajectory()[0].pose.translation().x(), s.start.x(), 1e-9);
+  EXPECT_GT(rec.trajectory()[3].pose.translation().x(), s.start.x());  // it drove forward
+  EXPECT_NEAR(rec.entry(1).timestamp - rec.entry(0).timestamp, 1.0 / s.frame_rate, 1e-9);
+  const io::FrameSet f = rec.frame(3);
+  EXPECT_EQ(f.images.at("front").cols, rig.camera("front").model->width());
+  fs::remove_all(dir);
 }
 
 }  // namespace

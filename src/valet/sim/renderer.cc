@@ -619,7 +619,8 @@ struct Renderer::Impl {
       const float wide = 4 * blur;
       g += 0.25f * slab_cover(lx, wide, -hx, hx) * slab_cover(ly, wide, -hy, hy);
       // Reflections strengthen towards grazing angles.
-      const float fres = 0.35f + 0.65f * std::pow(1.0f + d.z(), 3.0f);
+      const float gz = 1.0f + d.z();
+      const float fres = 0.35f + 0.65f * gz * gz * gz;
       col += V3(1.0f, 0.97f, 0.9f) * (g * glare_gain * fres * inside * 2.5f);
     }
     (void)t;
