@@ -379,9 +379,13 @@ std::optional<std::vector<Eigen::Vector2d>> detect_board(const cv::Mat& image, c
   }
   if (gray.depth() != CV_8U) gray.convertTo(gray, CV_8U);
   std::vector<cv::Point2f> corners;
-  const bool found = cv::findChessboardCornersSB(
-      gray, cv::Size(board.cols, board.rows), corners,
-      cv::CALIB_CB_NORMALIZE_IMAGE | cv::CALIB_CB_EXHAUSTIVE | cv::CALIB_CB_ACCURACY);
+  // The exhaustive search is several times slower: only when the quick one fails.
+  const int flags = cv::CALIB_CB_NORMALIZE_IMAGE | cv::CALIB_CB_ACCURACY;
+  bool found = cv::findChessboardCornersSB(gray, cv::Size(board.cols, board.rows), corners, flags);
+  if (!found) {
+    found = cv::findChessboardCornersSB(gray, cv::Size(board.cols, board.rows), corners,
+                                        flags | cv::CALIB_CB_EXHAUSTIVE);
+  }
   if (!found || corners.size() != static_cast<std::size_t>(board.cols * board.rows)) {
     return std::nullopt;
   }

@@ -264,6 +264,12 @@ TEST(Intrinsics, OCamFromRenderedImages) {
     }
   }
   EXPECT_LT(std::abs(best_roll), 0.005);
+  const fs::path file = fs::temp_directory_path() / ("valet_ocam_" + std::to_string(::getpid()));
+  calib::save_camera(*oc, file);
+  const auto back = calib::load_camera(file);
+  EXPECT_EQ(back->model_name(), "ocam");
+  EXPECT_LT(worst_bearing_error(*back, *oc, 80), 1e-9);
+  fs::remove(file);
   std::printf(
       "ocam: rms %.3f px over %zu views; a0 %.3f (%.3f) cx %.3f (%.3f) cy %.3f (%.3f) "
       "c %.5f d %.5f e %.5f; seen to %.1f deg; worst bearing error %.3f px; %.1f s\n",
