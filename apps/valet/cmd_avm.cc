@@ -5,6 +5,7 @@
 
 #include <cstdio>
 #include <filesystem>
+#include <functional>
 #include <map>
 #include <memory>
 #include <optional>
@@ -69,7 +70,17 @@ surround::GroundMapping ground_mapping(const AvmArgs& a, const camera::Rig& rig)
   return all ? surround::GroundMapping::kHomography : surround::GroundMapping::kRigidPose;
 }
 
-surround::Lut build_lut(const AvmArgs& a, const camera::Rig& rig) {
+// What the command line asks for: the view's kind and description (to check a loaded table
+// against) and how to build it.
+struct ViewPlan {
+  surround::ViewKind kind = surround::ViewKind::kAvm;
+  std::string description;
+  std::vector<cv::Rect> rois;
+  std::function<surround::Lut()> build;
+};
+
+ViewPlan plan_view(const AvmArgs& a, const camera::Rig& rig) {
+  ViewPlan p;
   if (a.view == "avm") {
     surround::AvmOptions opt;
     opt.geometry = surround::default_avm_geometry(rig);
@@ -92,39 +103,44 @@ surround::Lut build_lut(const AvmArgs& a, const camera::Rig& rig) {
     opt.mapping = ground_mapping(a, rig);
     for (const auto& n : camera::required_cameras()) opt.cameras.push_back(n);
     if (a.roi_strips > 0.0) {
-      return surround::build_roi_lut(rig, opt,
-                                     surround::side_strip_rois(rig, opt.geometry, a.roi_strips));
+      p.kind = surround::ViewKind::kRoi;
+      p.rois = surround::side_strip_rois(rig, opt.geometry, a.roi_strips);
+      p.build = [&rig, opt, rois = p.rois]() { return surround::build_roi_lut(rig, opt, rois); };
+    } else {
+      p.build = [&rig, opt]() { return surround::build_avm_lut(rig, opt); };
     }
-    return surround::build_avm_lut(rig, opt);
+    p.description = surround::describe_avm(opt, p.kind);
+  } else if (a.view == "cubemap") {
+    p.kind = surround::ViewKind::kCubemap;
+    p.description = surround::describe_cubemap(a.camera, a.face);
+    p.build = [&rig, a]() { return surround::build_cubemap_lut(rig, a.camera, a.face); };
+  } else {
+    const auto [w, h] = parse_pair(a.size, 'x', "--size");
+    const auto view = surround::PerspectiveView::from_fov(int(w), int(h), a.fov);
+    p.kind = surround::ViewKind::kPerspective;
+    p.description = surround::describe_perspective(a.camera, view);
+    p.build = [&rig, a, view]() { return surround::build_perspective_lut(rig, a.camera, view); };
   }
-  if (a.view == "cubemap") return surround::build_cubemap_lut(rig, a.camera, a.face);
-  const auto [w, h] = parse_pair(a.size, 'x', "--size");
-  return surround::build_perspective_lut(
-      rig, a.camera, surround::PerspectiveView::from_fov(int(w), int(h), a.fov));
+  return p;
 }
 
-surround::ViewKind expected_kind(const AvmArgs& a) {
-  if (a.view == "cubemap") return surround::ViewKind::kCubemap;
-  if (a.view == "perspective") return surround::ViewKind::kPerspective;
-  return a.roi_strips > 0.0 ? surround::ViewKind::kRoi : surround::ViewKind::kAvm;
-}
-
-// Loads --lut when the file exists (and checks it against the rig), else builds the table and
-// saves it there.
+// Loads --lut when the file exists (and checks it against the rig and the view asked for), else
+// builds the table and saves it there.
 surround::Lut get_lut(const AvmArgs& a, const camera::Rig& rig) {
+  const ViewPlan plan = plan_view(a, rig);
   if (!a.lut.empty() && fs::exists(a.lut)) {
     surround::Lut lut = surround::Lut::load(a.lut);
     lut.check_rig(rig, a.lut);
-    if (lut.header().kind != expected_kind(a)) {
-      throw InputError(fmt::format("{}: table is a {} view, not {}; use another --lut file",
-                                   a.lut, surround::view_kind_name(lut.header().kind),
-                                   surround::view_kind_name(expected_kind(a))));
+    const auto& h = lut.header();
+    if (h.kind != plan.kind || h.description != plan.description || h.rois != plan.rois) {
+      throw InputError(fmt::format("{}: table holds '{}', not the '{}' asked for; use another "
+                                   "--lut file or delete it",
+                                   a.lut, h.description, plan.description));
     }
-    std::fprintf(stderr, "valet avm: loaded %s (%s)\n", a.lut.c_str(),
-                 lut.header().description.c_str());
+    std::fprintf(stderr, "valet avm: loaded %s (%s)\n", a.lut.c_str(), h.description.c_str());
     return lut;
   }
-  surround::Lut lut = build_lut(a, rig);
+  surround::Lut lut = plan.build();
   if (!a.lut.empty()) {
     lut.save(a.lut);
     std::fprintf(stderr, "valet avm: saved %s (%s)\n", a.lut.c_str(),

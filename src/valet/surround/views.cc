@@ -221,6 +221,29 @@ int AvmSampler::sample(const Eigen::Vector2d& g,
 // ---------------------------------------------------------------------------------------------
 // Table builders
 
+std::string describe_avm(const AvmOptions& opt, ViewKind kind) {
+  std::string d = std::string(kind == ViewKind::kRoi ? "roi of avm " : "avm ") +
+                  opt.geometry.describe() +
+                  (opt.mapping == GroundMapping::kHomography ? ", ground by homography"
+                                                             : ", ground by rigid pose");
+  if (!opt.body_occlusion) d += ", no body occlusion";
+  return d;
+}
+
+std::string describe_cubemap(const std::string& camera, int face_size) {
+  return "cubemap of " + camera + ", face " + std::to_string(face_size) + " px";
+}
+
+std::string describe_perspective(const std::string& camera, const PerspectiveView& view) {
+  const Eigen::Matrix3d& K = view.K;
+  const bool rotated = !view.R_camera_view.isIdentity(1e-12);
+  char desc[200];
+  std::snprintf(desc, sizeof desc, "perspective of %s, %dx%d, K [%.2f %.2f %.2f %.2f]%s",
+                camera.c_str(), view.width, view.height, K(0, 0), K(1, 1), K(0, 2), K(1, 2),
+                rotated ? ", rotated" : "");
+  return desc;
+}
+
 namespace {
 
 // Runs row(y, &samples) for every target row in parallel and concatenates in row order.
@@ -247,10 +270,7 @@ LutHeader avm_header(const camera::Rig& rig, const AvmOptions& opt, const AvmSam
     throw InputError("avm: image size " + std::to_string(h.width) + "x" +
                      std::to_string(h.height) + " out of range (check --extent and --ppm)");
   }
-  h.description = std::string(kind == ViewKind::kRoi ? "roi of avm " : "avm ") +
-                  opt.geometry.describe() +
-                  (opt.mapping == GroundMapping::kHomography ? ", ground by homography"
-                                                             : ", ground by rigid pose");
+  h.description = describe_avm(opt, kind);
   for (const camera::RigCamera* c : s.cameras()) {
     h.sources.push_back({c->name, c->model->width(), c->model->height()});
   }
@@ -443,7 +463,7 @@ Lut build_cubemap_lut(const camera::Rig& rig, const std::string& camera, int fac
   const Cubemap cube(face_size);
   return build_camera_view(
       rig, camera, ViewKind::kCubemap, cube.width(), cube.height(),
-      "cubemap of " + camera + ", face " + std::to_string(face_size) + " px",
+      describe_cubemap(camera, face_size),
       [&](int x, int y, Eigen::Vector3d* b) { return cube.pixel_to_bearing({x, y}, b); });
 }
 
@@ -469,10 +489,8 @@ Lut build_perspective_lut(const camera::Rig& rig, const std::string& camera,
     throw InputError("perspective: bad size");
   }
   const Eigen::Matrix3d M = view.R_camera_view * view.K.inverse();
-  char desc[160];
-  std::snprintf(desc, sizeof desc, "perspective of %s, %dx%d, f %.1f px", camera.c_str(),
-                view.width, view.height, view.K(0, 0));
-  return build_camera_view(rig, camera, ViewKind::kPerspective, view.width, view.height, desc,
+  return build_camera_view(rig, camera, ViewKind::kPerspective, view.width, view.height,
+                           describe_perspective(camera, view),
                            [&](int x, int y, Eigen::Vector3d* b) {
                              *b = M * Eigen::Vector3d(x, y, 1.0);
                              return true;

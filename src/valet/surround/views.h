@@ -99,6 +99,10 @@ class AvmSampler {
   bool hidden_by_body(std::size_t k, const Eigen::Vector2d& ground_xy) const;
 };
 
+// The description (LutHeader::description) a table built with these parameters carries, so a
+// loaded table can be checked against what is asked for.
+std::string describe_avm(const AvmOptions& opt, ViewKind kind = ViewKind::kAvm);
+
 Lut build_avm_lut(const camera::Rig& rig, const AvmOptions& opt);
 // Only the pixels inside `rois` (AVM pixel rectangles, clipped to the image); the output of
 // apply() is still the full AVM image size with the ROI pixels filled.
@@ -147,6 +151,7 @@ class Cubemap {
 };
 
 Lut build_cubemap_lut(const camera::Rig& rig, const std::string& camera, int face_size);
+std::string describe_cubemap(const std::string& camera, int face_size);
 
 // A virtual pinhole camera looking through one rig camera: K, size and its rotation.
 struct PerspectiveView {
@@ -159,5 +164,6 @@ struct PerspectiveView {
 
 Lut build_perspective_lut(const camera::Rig& rig, const std::string& camera,
                           const PerspectiveView& view);
+std::string describe_perspective(const std::string& camera, const PerspectiveView& view);
 
 }  // namespace valet::surround
