@@ -4,6 +4,7 @@
 
 #include <unistd.h>
 #include <Eigen/Dense>
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
@@ -479,10 +480,15 @@ TEST(SurroundSample, BirdsEyeViewMatchesTheReferenceImage) {
     if (std::string(name) == "rear") v0 = 1110, v1 = 1300;
     if (std::string(name) == "left") u0 = 300, u1 = 480, v0 = 560, v1 = 1040;
     if (std::string(name) == "right") u0 = 735, u1 = 900, v0 = 560, v1 = 1040;
-    std::vector<double> r, h, g;
+    std::vector<double> r, h, g, disp;
+    const Eigen::Matrix3d G_inv = cam.ground_homography->inverse();
     for (double v = v0; v < v1; v += 2) {
       for (double u = u0; u < u1; u += 2) {
         const Eigen::Vector2d ground = (M_inv * Eigen::Vector3d(u, v, 1)).hnormalized();
+        // Rigid vs homography displacement (reference px), as the import measures it.
+        const Eigen::Vector3d seen = T_cv * Eigen::Vector3d(ground.x(), ground.y(), 0);
+        const Eigen::Vector2d back = (G_inv * seen).hnormalized();
+        disp.push_back(layout.px_per_m * (back - ground).norm());
         Eigen::Vector2d ph, pr;
         if (!cam.model->project(*cam.ground_homography * ground.homogeneous(), &ph)) continue;
         if (!cam.model->project(T_cv * Eigen::Vector3d(ground.x(), ground.y(), 0), &pr)) continue;
@@ -508,6 +514,12 @@ TEST(SurroundSample, BirdsEyeViewMatchesTheReferenceImage) {
       return sab / std::sqrt(saa * sbb);
     };
     const double c_h = corr(h, r), c_g = corr(g, r);
+    std::sort(disp.begin(), disp.end());
+    std::printf(
+        "surround-sample %-5s exclusive part: rigid vs homography median %.2f px, max %.2f "
+        "px\n",
+        name, disp[disp.size() / 2], disp.back());
+    EXPECT_LT(disp.back(), 6.0);
     std::printf(
         "surround-sample %-5s bird's-eye vs reference image: correlation %.3f through the "
         "homography, %.3f through the rigid pose\n",
