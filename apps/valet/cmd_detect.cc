@@ -174,13 +174,16 @@ void run_detect_slots(const SlotArgs& a) {
   }
   io::RecordingReader rec(a.recording);
   const AvmSource avm = make_avm(rec);
+  // The lot is scaled to the rig's vehicle.
+  const pc::SlotDetector rec_det(
+      pc::scaled_slot_options(rec.rig().vehicle.length, rec.rig().vehicle.width, opt), &db);
   fs::create_directories(a.out);
   Progress prog("detect slots", rec.frame_count());
   int total = 0;
   for (int i = 0; i < rec.frame_count(); ++i) {
     const io::FrameSet fr = rec.frame(i);
     const cv::Mat img = avm.render(fr);
-    const auto d = det.detect(img, avm.frame);
+    const auto d = rec_det.detect(img, avm.frame);
     nlohmann::json j = pc::slots_to_json(d, avm.frame);
     j["frame"] = fr.index;
     j["timestamp"] = fr.timestamp;
@@ -195,7 +198,7 @@ void run_detect_slots(const SlotArgs& a) {
 }
 
 struct ArrowArgs {
-  std::string recording, camera = "front", json;
+  std::string recording, camera = "front", json, draw, view = "top";
   int frames = 10, suspend = 30;
   double hfov = 100;
 };
@@ -205,8 +208,24 @@ struct ArrowArgs {
 // recording has it, else for `suspend` frames after each command) reading is suspended.
 nlohmann::json run_arrows(const ArrowArgs& a) {
   io::RecordingReader rec(a.recording);
-  const auto view = surround::PerspectiveView::from_fov(640, 480, a.hfov);
-  const surround::Lut lut = surround::build_perspective_lut(rec.rig(), a.camera, view);
+  surround::Lut lut;
+  const bool top = a.view == "top";
+  if (top) {
+    // A bird's-eye view of the floor ahead from the front camera alone, sized to the vehicle:
+    // arrows keep their true shape there, which the head-edge rule relies on.
+    const auto& v = rec.rig().vehicle;
+    surround::AvmOptions o;
+    o.cameras = {a.camera};
+    o.mask_vehicle = false;
+    const double L = v.length > 0 ? v.length : 4.8;
+    o.geometry.extent_width = o.geometry.extent_height = 2.5 * L;
+    o.geometry.ppm = 480.0 / (2.5 * L);
+    o.geometry.center = {v.wheelbase + v.front_overhang + 0.15 * L + 1.25 * L, 0.0};
+    lut = surround::build_avm_lut(rec.rig(), o);
+  } else {
+    const auto view = surround::PerspectiveView::from_fov(640, 480, a.hfov);
+    lut = surround::build_perspective_lut(rec.rig(), a.camera, view);
+  }
   const pc::ArrowDetector det;
   pc::ArrowCommandFilter filter(a.frames);
   nlohmann::json frames = nlohmann::json::array(), commands = nlohmann::json::array();
@@ -224,10 +243,22 @@ nlohmann::json run_arrows(const ArrowArgs& a) {
       src.push_back(it->second);
     }
     const cv::Mat img = lut.apply(src);
-    // Floor arrows lie in the lower half of the forward view.
-    cv::Mat roi(img.size(), CV_8U, cv::Scalar(0));
-    roi(cv::Rect(0, img.rows / 2, img.cols, img.rows - img.rows / 2)).setTo(255);
+    // Floor arrows lie in the lower half of the perspective view; the top view is all floor
+    // (minus what the camera does not see).
+    cv::Mat roi(img.size(), CV_8U, cv::Scalar(top ? 255 : 0));
+    if (!top) roi(cv::Rect(0, img.rows / 2, img.cols, img.rows - img.rows / 2)).setTo(255);
     const auto arrows = det.detect(img, roi);
+    if (!a.draw.empty()) {
+      cv::Mat vis = img.clone();
+      for (const auto& ar : arrows) {
+        cv::polylines(vis, ar.contour, true, {0, 220, 0}, 2);
+        cv::putText(vis, pc::arrow_direction_name(ar.direction),
+                    cv::Point2d(ar.center.x(), ar.center.y()), cv::FONT_HERSHEY_SIMPLEX, 0.7,
+                    {0, 0, 255}, 2);
+      }
+      fs::create_directories(a.draw);
+      cv::imwrite((fs::path(a.draw) / (frame_name(fr.index) + ".png")).string(), vis);
+    }
     bool turning = suspend_left > 0;
     if (rec.has_ground_truth() && i > 0) {
       const auto& p0 = rec.trajectory()[i - 1];
@@ -410,7 +441,11 @@ void register_detect(CLI::App& app) {
   CLI::App* arrows = detect->add_subcommand("arrows", "floor arrows on the front view");
   arrows->add_option("--recording", aa->recording, "recording folder")->required();
   arrows->add_option("--camera", aa->camera, "camera for the front view")->capture_default_str();
+  arrows->add_option("--view", aa->view, "top (bird's-eye of the floor ahead) or perspective")
+      ->check(CLI::IsMember({"top", "perspective"}))
+      ->capture_default_str();
   arrows->add_option("--json", aa->json, "output JSON (default: standard output)");
+  arrows->add_option("--draw", aa->draw, "folder for the front views with the arrows drawn");
   arrows->add_option("--frames", aa->frames, "consecutive frames to confirm a command")
       ->capture_default_str();
   arrows->add_option("--suspend", aa->suspend,

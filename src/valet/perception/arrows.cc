@@ -5,7 +5,6 @@
 
 #include <opencv2/imgproc.hpp>
 
-#include "valet/geometry/fit.h"
 
 namespace valet::perception {
 
@@ -56,95 +55,79 @@ std::vector<Arrow> ArrowDetector::detect(const cv::Mat& image, const cv::Mat& ro
     cv::convexHull(c, hull);
     const double solidity = area / std::max(1.0, cv::contourArea(hull));
     if (solidity < opt_.min_solidity || solidity > opt_.max_solidity) continue;
-    // Main axis from the region's second moments.
+    // The head's tip: on the simplified outline, the convex corner whose two edges (the head's
+    // two edges) are both long and of similar length, farthest from the blob's centre. This
+    // holds for straight and for bent (turn) arrows alike.
+    const double perim = cv::arcLength(c, true);
+    std::vector<cv::Point> poly;
+    cv::approxPolyDP(c, poly, 0.02 * perim, true);
+    const int n = static_cast<int>(poly.size());
+    if (n < 5 || n > 14) continue;
     const cv::Moments m = cv::moments(c);
     if (m.m00 <= 0) continue;
     const Eigen::Vector2d ctr(m.m10 / m.m00, m.m01 / m.m00);
-    const double th = 0.5 * std::atan2(2 * m.mu11, m.mu20 - m.mu02);
-    Eigen::Vector2d ax(std::cos(th), std::sin(th));
-    Eigen::Vector2d nx(-ax.y(), ax.x());
-    // Width profile along the axis from the filled region.
-    cv::Mat blob(gray.size(), CV_8U, cv::Scalar(0));
-    cv::drawContours(blob, std::vector<std::vector<cv::Point>>{c}, 0, cv::Scalar(255), cv::FILLED);
-    const cv::Rect box = cv::boundingRect(c);
-    double tmin = 1e9, tmax = -1e9;
-    std::vector<Eigen::Vector2d> pix;
-    for (int y = box.y; y < box.y + box.height; ++y) {
-      const unsigned char* row = blob.ptr<unsigned char>(y);
-      for (int x = box.x; x < box.x + box.width; ++x) {
-        if (!row[x]) continue;
-        const Eigen::Vector2d p(x - ctr.x(), y - ctr.y());
-        pix.emplace_back(ax.dot(p), nx.dot(p));
-        tmin = std::min(tmin, pix.back().x());
-        tmax = std::max(tmax, pix.back().x());
+    const double orient = cv::contourArea(poly, true) > 0 ? 1.0 : -1.0;
+    const cv::RotatedRect rr = cv::minAreaRect(c);
+    const double extent = std::max(rr.size.width, rr.size.height);
+    if (extent / std::max(1.0f, std::min(rr.size.width, rr.size.height)) < opt_.min_elongation &&
+        n < 8) {
+      continue;  // a compact blob with a simple outline: not an arrow
+    }
+    int tip = -1;
+    double best = -1;
+    auto P = [&](int i) {
+      const cv::Point& q = poly[((i % n) + n) % n];
+      return Eigen::Vector2d(q.x, q.y);
+    };
+    for (int i = 0; i < n; ++i) {
+      const Eigen::Vector2d v = P(i), e1 = P(i - 1) - v, e2 = P(i + 1) - v;
+      const double l1 = e1.norm(), l2 = e2.norm();
+      if (l1 < 0.15 * extent || l2 < 0.15 * extent) continue;
+      if (std::min(l1, l2) / std::max(l1, l2) < 0.55) continue;
+      // Convex corner (same turning sense as the outline) with an acute-ish angle.
+      const double cr = (P(i) - P(i - 1)).x() * (P(i + 1) - P(i)).y() -
+                        (P(i) - P(i - 1)).y() * (P(i + 1) - P(i)).x();
+      if (cr * orient <= 0) continue;
+      const double ang = std::acos(std::clamp(e1.dot(e2) / (l1 * l2), -1.0, 1.0)) * 180 / M_PI;
+      if (ang < 25 || ang > 110) continue;
+      const double d = (v - ctr).norm();
+      if (d > best) {
+        best = d;
+        tip = i;
       }
     }
-    const double len = tmax - tmin;
-    if (len < 8) continue;
-    const int nb = 20;
-    std::vector<double> lo(nb, 1e9), hi(nb, -1e9);
-    for (const auto& p : pix) {
-      const int b = std::clamp(static_cast<int>((p.x() - tmin) / len * nb), 0, nb - 1);
-      lo[b] = std::min(lo[b], p.y());
-      hi[b] = std::max(hi[b], p.y());
-    }
-    std::vector<double> w(nb, 0);
-    for (int b = 0; b < nb; ++b) w[b] = hi[b] >= lo[b] ? hi[b] - lo[b] + 1 : 0;
-    std::vector<double> sorted_w = w;
-    std::sort(sorted_w.begin(), sorted_w.end());
-    const double shaft = std::max(1.0, sorted_w[nb / 3]);  // typical (narrow) width
-    const double wmax = sorted_w.back();
-    if (len / std::max(1.0, wmax) < opt_.min_elongation * 0.5) continue;
-    if (wmax / shaft < opt_.min_head_ratio) continue;
-    const int arg = static_cast<int>(std::max_element(w.begin(), w.end()) - w.begin());
-    // The head is the end on the side of the widest part; the tip lies beyond it.
-    const bool head_positive = arg >= nb / 2;
-    if (!head_positive) {
-      ax = -ax;
-      nx = -nx;
-    }
-    if (len / shaft < opt_.min_elongation) continue;
+    if (tip < 0) continue;
+    const Eigen::Vector2d t = P(tip), b1 = P(tip - 1), b2 = P(tip + 1);
+    const Eigen::Vector2d dir = (t - 0.5 * (b1 + b2)).normalized();
+    // The head must stick out of the blob: the tip is farther from the centre than its base.
+    if ((t - ctr).norm() < (0.5 * (b1 + b2) - ctr).norm()) continue;
 
     Arrow a;
     a.center = ctr;
-    a.pointing = ax;
-    a.length = len;
+    a.pointing = dir;
+    a.length = extent;
     a.contour = c;
-    // The paper's rule on the head's two edges: contour points of the head part (beyond the
-    // widest section), away from the shaft, split by the side of the axis they are on.
-    std::vector<Eigen::Vector2d> e1, e2;
-    const double t_head = head_positive ? tmin + (arg + 0.5) * len / nb
-                                        : -(tmin + (arg + 0.5) * len / nb);
-    for (const auto& q : c) {
-      const Eigen::Vector2d p(q.x - ctr.x(), q.y - ctr.y());
-      const double t = ax.dot(p), s = nx.dot(p);
-      if (t < t_head || std::abs(s) < 0.6 * shaft) continue;
-      // Leave out the tip itself and the base corners (ambiguous sides).
-      if (t > t_head + 0.9 * (std::abs(head_positive ? tmax : tmin) - t_head)) continue;
-      (s > 0 ? e1 : e2).emplace_back(q.x, q.y);
-    }
-    const auto f1 = geometry::fit_line(e1), f2 = geometry::fit_line(e2);
-    if (e1.size() < 4 || e2.size() < 4 || !f1 || !f2) continue;
-    // Gradient with y up: -dy/dx in image coordinates.
-    auto grad = [](const geometry::Line2& l) {
-      return std::abs(l.direction.x()) < 1e-9 ? 1e9 : -l.direction.y() / l.direction.x();
+    // The paper's rule on the head's two edges (gradient with y up: -dy/dx in the image).
+    auto grad = [](const Eigen::Vector2d& p, const Eigen::Vector2d& q) {
+      const double dx = q.x() - p.x();
+      return std::abs(dx) < 1e-9 ? 1e9 : -(q.y() - p.y()) / dx;
     };
-    const double g1 = grad(*f1), g2 = grad(*f2);
-    const geometry::Line2& pos = g1 > g2 ? *f1 : *f2;
-    const geometry::Line2& neg = g1 > g2 ? *f2 : *f1;
-    a.pos_edge_y = pos.point.y();
-    a.neg_edge_y = neg.point.y();
-    const double up_angle = std::acos(std::clamp(-ax.y(), -1.0, 1.0)) * 180.0 / M_PI;
+    const double g1 = grad(t, b1), g2 = grad(t, b2);
+    const Eigen::Vector2d c1 = 0.5 * (t + b1), c2 = 0.5 * (t + b2);
+    a.pos_edge_y = g1 > g2 ? c1.y() : c2.y();
+    a.neg_edge_y = g1 > g2 ? c2.y() : c1.y();
+    const double up_angle = std::acos(std::clamp(-dir.y(), -1.0, 1.0)) * 180.0 / M_PI;
     if (up_angle < opt_.straight_half_angle_deg) {
       a.direction = ArrowDirection::kStraight;
-    } else {
-      if (std::abs(ax.x()) < std::sin(opt_.straight_half_angle_deg * M_PI / 180.0)) continue;
+    } else if (up_angle < 180.0 - opt_.straight_half_angle_deg) {
       const bool edge_left = a.pos_edge_y < a.neg_edge_y;  // image y down: smaller is above
-      const bool axis_left = ax.x() < 0;
+      const bool axis_left = dir.x() < 0;
       if (edge_left != axis_left) continue;  // the two cues disagree: no reading
       a.direction = edge_left ? ArrowDirection::kLeft : ArrowDirection::kRight;
+    } else {
+      continue;  // pointing back at the vehicle: not for this lane
     }
-    a.score = std::clamp(0.5 * (wmax / shaft - 1.0) + 0.5 * (1.0 - solidity), 0.0, 1.0);
+    a.score = std::clamp(1.0 - solidity, 0.0, 1.0);
     out.push_back(a);
   }
   std::sort(out.begin(), out.end(), [](const Arrow& x, const Arrow& y) {

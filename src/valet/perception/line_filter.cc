@@ -18,24 +18,29 @@ struct Extremum {
 
 // Fills r for one scan line using prefix sums; invalid samples poison every window touching
 // them, so the vehicle mask's border never reads as a line edge.
-template <typename T>
-void response_row(const T* s, const unsigned char* valid, int n, int w, float* r,
-                  std::vector<double>& sum, std::vector<int>& bad) {
+void response_row(const unsigned char* s, const unsigned char* valid, int n, int w, float* r,
+                  std::vector<int>& sum, std::vector<int>& bad) {
   sum.resize(n + 1);
-  bad.resize(n + 1);
-  sum[0] = 0.0;
-  bad[0] = 0;
-  for (int i = 0; i < n; ++i) {
-    sum[i + 1] = sum[i] + s[i];
-    bad[i + 1] = bad[i] + ((valid && !valid[i]) ? 1 : 0);
+  sum[0] = 0;
+  for (int i = 0; i < n; ++i) sum[i + 1] = sum[i] + s[i];
+  bool any_bad = false;
+  if (valid) {
+    for (int i = 0; i < n && !any_bad; ++i) any_bad = !valid[i];
   }
-  const double inv = 1.0 / w;
-  for (int x = 0; x < n; ++x) {
-    if (x - w < 0 || x + w > n || bad[x + w] - bad[x - w] > 0) {
-      r[x] = 0.f;
-      continue;
+  const float inv = 1.0f / w;
+  const int lo = std::min(w, n), hi = std::max(lo, n - w + 1);
+  std::fill(r, r + lo, 0.f);
+  std::fill(r + hi, r + n, 0.f);
+  for (int x = lo; x < hi; ++x) {
+    r[x] = static_cast<float>(sum[x + w] - 2 * sum[x] + sum[x - w]) * inv;
+  }
+  if (any_bad) {
+    bad.resize(n + 1);
+    bad[0] = 0;
+    for (int i = 0; i < n; ++i) bad[i + 1] = bad[i] + (valid[i] ? 0 : 1);
+    for (int x = lo; x < hi; ++x) {
+      if (bad[x + w] - bad[x - w] > 0) r[x] = 0.f;
     }
-    r[x] = static_cast<float>((sum[x + w] - 2.0 * sum[x] + sum[x - w]) * inv);
   }
 }
 
@@ -98,18 +103,31 @@ void pair_extrema(const std::vector<Extremum>& ext, const LineFilterOptions& opt
 // tile: a multiple of the robust noise level (MAD) of the response over a subsample of the
 // tile, so it follows glare and shadow across the image. Row buffers only: no image-sized
 // temporaries.
-double scan(const cv::Mat& img, const cv::Mat& mask, const LineFilterOptions& opt,
+double scan(const cv::Mat& image, const cv::Mat& mask_image, const LineFilterOptions& opt,
             bool transposed, std::vector<LinePoint>& out) {
-  const int rows = img.rows, cols = img.cols;
+  // Scan line y: image row y, or image column y gathered into a buffer (no transposed copy).
+  const int rows = transposed ? image.cols : image.rows;
+  const int cols = transposed ? image.rows : image.cols;
+  std::vector<unsigned char> lbuf(cols), mbuf(cols);
+  auto line = [&](int y) -> const unsigned char* {
+    if (!transposed) return image.ptr<unsigned char>(y);
+    for (int x = 0; x < cols; ++x) lbuf[x] = image.at<unsigned char>(x, y);
+    return lbuf.data();
+  };
+  auto mline = [&](int y) -> const unsigned char* {
+    if (mask_image.empty()) return nullptr;
+    if (!transposed) return mask_image.ptr<unsigned char>(y);
+    for (int x = 0; x < cols; ++x) mbuf[x] = mask_image.at<unsigned char>(x, y);
+    return mbuf.data();
+  };
   const int tile = std::max(32, std::min(rows, cols) / 4);
   const int tx_n = (cols + tile - 1) / tile, ty_n = (rows + tile - 1) / tile;
   std::vector<float> r(cols), thr(cols);
-  std::vector<double> sum;
-  std::vector<int> bad;
+  std::vector<int> sum, bad;
   std::vector<std::vector<float>> samples(tx_n * ty_n);
-  for (int y = 0; y < rows; y += 3) {
-    response_row(img.ptr<unsigned char>(y), mask.empty() ? nullptr : mask.ptr<unsigned char>(y),
-                 cols, opt.window, r.data(), sum, bad);
+  const int step = std::max(1, opt.step);
+  for (int y = 0; y < rows; y += 3 * step) {
+    response_row(line(y), mline(y), cols, opt.window, r.data(), sum, bad);
     for (int x = 0; x < cols; x += 2) {
       if (r[x] != 0.f) samples[(y / tile) * tx_n + x / tile].push_back(std::abs(r[x]));
     }
@@ -127,10 +145,12 @@ double scan(const cv::Mat& img, const cv::Mat& mask, const LineFilterOptions& op
   }
   std::vector<Extremum> ext;
   std::vector<ScanHit> hits;
-  for (int y = 0; y < rows; ++y) {
-    response_row(img.ptr<unsigned char>(y), mask.empty() ? nullptr : mask.ptr<unsigned char>(y),
-                 cols, opt.window, r.data(), sum, bad);
-    for (int x = 0; x < cols; ++x) thr[x] = tile_thr[(y / tile) * tx_n + x / tile];
+  for (int y = 0; y < rows; y += step) {
+    response_row(line(y), mline(y), cols, opt.window, r.data(), sum, bad);
+    for (int t = 0; t < tx_n; ++t) {
+      const float v = tile_thr[(y / tile) * tx_n + t];
+      std::fill(thr.begin() + t * tile, thr.begin() + std::min(cols, (t + 1) * tile), v);
+    }
     find_extrema(r.data(), thr.data(), cols, ext);
     pair_extrema(ext, opt, hits);
     for (const ScanHit& h : hits) {
@@ -156,10 +176,18 @@ double scan(const cv::Mat& img, const cv::Mat& mask, const LineFilterOptions& op
 
 std::vector<float> line_filter_response(const float* signal, const unsigned char* valid, int n,
                                         int window) {
-  std::vector<float> r(n);
-  std::vector<double> sum;
-  std::vector<int> bad;
-  response_row(signal, valid, n, window, r.data(), sum, bad);
+  // The float version of response_row, for tests and 1-D use.
+  std::vector<float> r(n, 0.f);
+  std::vector<double> sum(n + 1, 0.0);
+  std::vector<int> bad(n + 1, 0);
+  for (int i = 0; i < n; ++i) {
+    sum[i + 1] = sum[i] + signal[i];
+    bad[i + 1] = bad[i] + ((valid && !valid[i]) ? 1 : 0);
+  }
+  for (int x = window; x + window <= n; ++x) {
+    if (bad[x + window] - bad[x - window] > 0) continue;
+    r[x] = static_cast<float>((sum[x + window] - 2.0 * sum[x] + sum[x - window]) / window);
+  }
   return r;
 }
 
@@ -180,10 +208,7 @@ LineFilterResult detect_line_points(const cv::Mat& gray, const cv::Mat& roi_mask
   LineFilterResult res;
   res.points.reserve(8192);
   res.threshold_rows = scan(gray, roi_mask, opt, false, res.points);
-  cv::Mat gt, mt;
-  cv::transpose(gray, gt);
-  if (!roi_mask.empty()) cv::transpose(roi_mask, mt);
-  res.threshold_cols = scan(gt, mt, opt, true, res.points);
+  res.threshold_cols = scan(gray, roi_mask, opt, true, res.points);
   return res;
 }
 

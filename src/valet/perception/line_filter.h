@@ -22,6 +22,7 @@ struct LineFilterOptions {
   double max_width = 24.0;    // px
   double min_contrast = 5.0;  // grey levels: the absolute floor of the threshold
   double noise_k = 1.5;       // threshold = max(min_contrast, noise_k * robust sigma of r)
+  int step = 1;               // scan every step-th row (column): speed for dense images
   double max_asymmetry = 8.0; // max(|peak|, |valley|) / min(...) above this: an edge, not a line
 };
 

@@ -181,6 +181,20 @@ cv::Mat slot_roi_mask(const cv::Size& size, const cv::Rect& vehicle, double stri
   return roi;
 }
 
+SlotDetectorOptions scaled_slot_options(double vehicle_length_m, double vehicle_width_m,
+                                        SlotDetectorOptions o) {
+  const double kl = vehicle_length_m / 4.8, kw = vehicle_width_m / 1.8;
+  for (double* v : {&o.line_width_m, &o.min_line_width_m, &o.max_line_width_m, &o.min_segment_m,
+                    &o.junction_tolerance_m, &o.min_parallel_length_m, &o.max_parallel_length_m,
+                    &o.perpendicular_depth_m}) {
+    *v *= kl;
+  }
+  for (double* v : {&o.min_bay_width_m, &o.max_bay_width_m, &o.parallel_depth_m}) *v *= kw;
+  o.roi_strip_m *= kl;
+  o.lot_scale *= kl;
+  return o;
+}
+
 SlotDetector::SlotDetector(SlotDetectorOptions opt, const TemplateDatabase* db)
     : opt_(std::move(opt)), db_(db) {
   if (!db_ && opt_.use_templates) own_db_ = TemplateDatabase::generate();
@@ -196,6 +210,8 @@ SlotDetection SlotDetector::detect(const cv::Mat& image, const AvmFrame& frame) 
     gray = image;
   }
   const double ppm = frame.px_per_m;
+  // Pixels per full-size-lot metre, for the fixed tolerances below.
+  const double lot_ppm = ppm * opt_.lot_scale;
   Px px{opt_.junction_tolerance_m * ppm,     opt_.min_bay_width_m * ppm,
         opt_.max_bay_width_m * ppm,          opt_.min_parallel_length_m * ppm,
         opt_.max_parallel_length_m * ppm,    opt_.perpendicular_depth_m * ppm,
@@ -204,8 +220,8 @@ SlotDetection SlotDetector::detect(const cv::Mat& image, const AvmFrame& frame) 
   // ROI: the requested region minus pixels no camera saw (black), grown a little so their
   // border is never read as a painted edge.
   cv::Mat roi = slot_roi_mask(gray.size(), opt_.vehicle_mask, opt_.roi_strip_m * ppm);
-  {
-    cv::Mat dark = gray <= 2;
+  cv::Mat dark = gray <= 2;
+  if (cv::countNonZero(dark) > 0) {
     cv::Mat open;
     cv::morphologyEx(dark, open, cv::MORPH_OPEN, cv::getStructuringElement(cv::MORPH_RECT, {5, 5}));
     cv::dilate(open, open, cv::getStructuringElement(cv::MORPH_RECT, {5, 5}));
@@ -216,10 +232,13 @@ SlotDetection SlotDetector::detect(const cv::Mat& image, const AvmFrame& frame) 
   fo.window = std::max(3, static_cast<int>(std::lround(opt_.line_width_m * ppm)));
   fo.min_width = std::max(2.0, opt_.min_line_width_m * ppm);
   fo.max_width = opt_.max_line_width_m * ppm;
+  fo.step = std::max(1, opt_.scan_step);
   const LineFilterResult lf = detect_line_points(gray, roi, fo);
   LineFitOptions fit = opt_.fit;
+  fit.max_gap = opt_.fit.max_gap * fo.step;
+  fit.min_points = std::max(6, opt_.fit.min_points / fo.step);
   fit.min_length = opt_.min_segment_m * ppm;
-  fit.merge_gap = 1.5 * ppm;
+  fit.merge_gap = 1.5 * lot_ppm;
 
   SlotDetection det;
   det.line_points = static_cast<int>(lf.points.size());
@@ -270,7 +289,7 @@ SlotDetection SlotDetector::detect(const cv::Mat& image, const AvmFrame& frame) 
       // Parallel bays are shallow: a separating line much longer than their depth means a row
       // of perpendicular bays whose middle junction was missed.
       const double longest = std::max(segs[a.split].length, segs[b.split].length);
-      if (square && D >= px.min_par && D <= px.max_par && longest < px.depth_par + 0.8 * ppm) {
+      if (square && D >= px.min_par && D <= px.max_par && longest < px.depth_par + 0.8 * lot_ppm) {
         type = SlotType::kParallel;
       } else if (across >= px.min_w && across <= px.max_w) {
         type = square ? SlotType::kPerpendicular : SlotType::kAngled;
@@ -291,24 +310,6 @@ SlotDetection SlotDetector::detect(const cv::Mat& image, const AvmFrame& frame) 
       if (between) continue;
       hyps.push_back({i, j, type, D, theta});
     }
-  }
-
-  // The detected line segments drawn as the target image for template matching.
-  cv::Mat line_img(gray.size(), CV_8U, cv::Scalar(0));
-  for (const auto& sg : segs) {
-    const int th = std::max(2, static_cast<int>(std::lround(sg.width)));
-    cv::line(line_img, cv::Point2d(sg.p0.x(), sg.p0.y()), cv::Point2d(sg.p1.x(), sg.p1.y()),
-             cv::Scalar(255), th, cv::LINE_AA);
-  }
-  cv::Mat grad;
-  {
-    cv::Mat gx, gy;
-    cv::Sobel(gray, gx, CV_16S, 1, 0);
-    cv::Sobel(gray, gy, CV_16S, 0, 1);
-    cv::Mat ax, ay;
-    cv::convertScaleAbs(gx, ax);
-    cv::convertScaleAbs(gy, ay);
-    cv::addWeighted(ax, 0.5, ay, 0.5, 0, grad);
   }
 
   std::vector<Slot> slots;
@@ -345,7 +346,7 @@ SlotDetection SlotDetector::detect(const cv::Mat& image, const AvmFrame& frame) 
       };
       const Vector2d fa = far_end(a), fb = far_end(b);
       const double dfa = n.dot(fa - a.px), dfb = n.dot(fb - a.px);
-      if (inside(roi, fa, 6) && inside(roi, fb, 6) && std::abs(dfa - dfb) < 0.5 * ppm &&
+      if (inside(roi, fa, 6) && inside(roi, fb, 6) && std::abs(dfa - dfb) < 0.5 * lot_ppm &&
           0.5 * (dfa + dfb) > 0.6 * nominal && 0.5 * (dfa + dfb) < 1.4 * nominal) {
         depth = 0.5 * (dfa + dfb);
       }
@@ -374,9 +375,36 @@ SlotDetection SlotDetector::detect(const cv::Mat& image, const AvmFrame& frame) 
                          0.5 * su * eu + 0.5 * sv * n;
       cv::Mat M = (cv::Mat_<double>(2, 3) << su * eu.x(), sv * n.x(), o.x(), su * eu.y(),
                    sv * n.y(), o.y());
+      // The detected line segments drawn straight into the patch frame (8x supersampled): the
+      // target image of the template matching.
+      cv::Mat Minv;
+      cv::invertAffineTransform(M, Minv);
+      const int ss = 8;
+      cv::Mat big(kPatch * ss, kPatch * ss, CV_8U, cv::Scalar(0));
+      auto to_big = [&](const Vector2d& p) {
+        const double c = Minv.at<double>(0, 0) * p.x() + Minv.at<double>(0, 1) * p.y() +
+                         Minv.at<double>(0, 2);
+        const double r = Minv.at<double>(1, 0) * p.x() + Minv.at<double>(1, 1) * p.y() +
+                         Minv.at<double>(1, 2);
+        return cv::Point2d((c + 0.5) * ss, (r + 0.5) * ss);
+      };
+      for (const auto& sg : segs) {
+        const Vector2d hw = 0.5 * std::max(2.0, sg.width) * sg.normal();
+        const Vector2d he = 0.5 * std::max(2.0, sg.width) * sg.dir;
+        std::vector<cv::Point> q;
+        const std::array<Vector2d, 4> corners = {Vector2d(sg.p0 - he + hw),
+                                                 Vector2d(sg.p1 + he + hw),
+                                                 Vector2d(sg.p1 + he - hw),
+                                                 Vector2d(sg.p0 - he - hw)};
+        for (const Vector2d& c : corners) {
+          const cv::Point2d b2 = to_big(c);
+          // Far-off corners are clamped; fillConvexPoly clips the rest.
+          q.emplace_back(cvRound(std::clamp(b2.x, -1e5, 1e5)), cvRound(std::clamp(b2.y, -1e5, 1e5)));
+        }
+        cv::fillConvexPoly(big, q, cv::Scalar(255));
+      }
       cv::Mat patch, pmask;
-      cv::warpAffine(line_img, patch, M, {kPatch, kPatch}, cv::INTER_AREA | cv::WARP_INVERSE_MAP,
-                     cv::BORDER_CONSTANT, 0);
+      cv::resize(big, patch, cv::Size(kPatch, kPatch), 0, 0, cv::INTER_AREA);
       cv::warpAffine(roi, pmask, M, {kPatch, kPatch}, cv::INTER_NEAREST | cv::WARP_INVERSE_MAP,
                      cv::BORDER_CONSTANT, 0);
       cv::Mat pf;
@@ -402,14 +430,14 @@ SlotDetection SlotDetector::detect(const cv::Mat& image, const AvmFrame& frame) 
     // aisle just outside it. Anything not clearly empty, including bays the cameras cannot see
     // (vehicle mask, image border), is reported occupied.
     {
-      const double vis = std::min(depth, 3.0 * ppm);
+      const double vis = std::min(depth, 3.0 * lot_ppm);
       auto bay_pt = [&](double u, double v) { return a.px + u * h.D * eu + v * s * vis / std::sin(h.theta); };
       std::vector<cv::Point> inner = {
           cv::Point2d(bay_pt(0.15, 0.1).x(), bay_pt(0.15, 0.1).y()),
           cv::Point2d(bay_pt(0.85, 0.1).x(), bay_pt(0.85, 0.1).y()),
           cv::Point2d(bay_pt(0.85, 0.95).x(), bay_pt(0.85, 0.95).y()),
           cv::Point2d(bay_pt(0.15, 0.95).x(), bay_pt(0.15, 0.95).y())};
-      const double fl = 0.6 * ppm / vis;
+      const double fl = 0.6 * lot_ppm / vis;
       std::vector<cv::Point> floor = {
           cv::Point2d(bay_pt(0.1, -fl).x(), bay_pt(0.1, -fl).y()),
           cv::Point2d(bay_pt(0.9, -fl).x(), bay_pt(0.9, -fl).y()),
@@ -426,7 +454,14 @@ SlotDetection SlotDetector::detect(const cv::Mat& image, const AvmFrame& frame) 
         cv::Mat m_in(box.size(), CV_8U, cv::Scalar(0)), m_fl(box.size(), CV_8U, cv::Scalar(0));
         cv::fillConvexPoly(m_in, inner, cv::Scalar(255));
         cv::fillConvexPoly(m_fl, floor, cv::Scalar(255));
-        const cv::Mat g = gray(box), gr = grad(box), rb = roi(box);
+        const cv::Mat g = gray(box), rb = roi(box);
+        // Gradient magnitude of this box only (cheaper than the whole image).
+        cv::Mat gx, gy, ax, ay, gr;
+        cv::Sobel(g, gx, CV_16S, 1, 0);
+        cv::Sobel(g, gy, CV_16S, 0, 1);
+        cv::convertScaleAbs(gx, ax);
+        cv::convertScaleAbs(gy, ay);
+        cv::addWeighted(ax, 0.5, ay, 0.5, 0, gr);
         const double area = std::max(1, cv::countNonZero(m_in));
         const cv::Mat vin = m_in & rb;
         const cv::Mat vfl = m_fl & rb;

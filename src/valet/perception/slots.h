@@ -63,6 +63,7 @@ struct SlotDetectorOptions {
   double perpendicular_depth_m = 5.0, parallel_depth_m = 2.4;  // when no base line is seen
   double min_split_angle_deg = 30;  // split lines meet the entrance at least this steeply
   double junction_tolerance_m = 0.35;  // split-line end to entrance-line distance
+  int scan_step = 2;               // line filter on every 2nd row/column (speed)
   double min_score = 0.45;         // template score to accept a slot
   bool use_templates = true;
   // Vehicle footprint in the AVM (px), masked out; empty: none.
@@ -72,7 +73,15 @@ struct SlotDetectorOptions {
   // Occupancy.
   double occupied_edge_density = 0.10;  // fraction of strong-gradient pixels inside the bay
   double occupied_edge_ratio = 2.5;     // ... relative to the floor just outside it
+  // Size of the lot relative to a full-size one (scaled_slot_options sets it).
+  double lot_scale = 1.0;
 };
+
+// The metric options scaled to a vehicle: the defaults are for a full-size car (PS2.0's,
+// 4.8 m x 1.8 m); a smaller vehicle (the ride-on car) parks in a lot scaled to it, so bay sizes
+// follow its width and length and painted lines its length.
+SlotDetectorOptions scaled_slot_options(double vehicle_length_m, double vehicle_width_m,
+                                        SlotDetectorOptions base = {});
 
 class SlotDetector {
  public:

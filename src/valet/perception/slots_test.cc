@@ -123,7 +123,7 @@ TEST_F(SyntheticSlots, ParallelBays) {
 
 TEST_F(SyntheticSlots, AngledBays) {
   Scene s = floor_scene(4);
-  bay_row(s, {190, 30}, {0, 1}, {-1, 0}, 3, 3.0, 2.6, 60, false);
+  bay_row(s, {190, 20}, {0, 1}, {-1, 0}, 3, 2.8, 2.6, 60, false);
   const auto d = SlotDetector(opt()).detect(s.img, frame);
   expect_found(s, d, "angled");
   for (const auto& sl : d.slots) EXPECT_EQ(sl.type, SlotType::kAngled);

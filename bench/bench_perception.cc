@@ -1,0 +1,71 @@
+// Perception speed on one core: slot detection on a 600 x 600 AVM (real PS2.0 images when the
+// shared data is present, else a synthetic lot) and the line filter alone.
+#include <benchmark/benchmark.h>
+
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include <opencv2/core/utility.hpp>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include "valet/perception/slots.h"
+
+namespace {
+
+using valet::perception::AvmFrame;
+
+std::vector<cv::Mat> avm_images() {
+  std::vector<cv::Mat> out;
+  const std::filesystem::path dir = std::string(VALET_SHARED_DIR) + "/data/ps2-dev";
+  if (std::filesystem::exists(dir)) {
+    for (const auto& e : std::filesystem::directory_iterator(dir)) {
+      if (e.path().extension() == ".jpg") out.push_back(cv::imread(e.path().string()));
+    }
+  }
+  if (out.empty()) {
+    cv::Mat img(600, 600, CV_8UC3, cv::Scalar::all(110));
+    cv::randn(img, cv::Scalar::all(110), cv::Scalar::all(6));
+    for (int i = 0; i < 4; ++i) {
+      cv::line(img, {60, 40 + 156 * i}, {200, 40 + 156 * i}, cv::Scalar::all(220), 9);
+    }
+    cv::line(img, {200, 0}, {200, 600}, cv::Scalar::all(220), 9);
+    cv::rectangle(img, cv::Rect(250, 180, 100, 240), cv::Scalar::all(0), cv::FILLED);
+    out.push_back(img);
+  }
+  return out;
+}
+
+void BM_DetectSlots(benchmark::State& state) {
+  cv::setNumThreads(1);  // one core, as budgeted
+  const auto images = avm_images();
+  const valet::perception::SlotDetector det;
+  AvmFrame f;
+  size_t i = 0;
+  for (auto _ : state) {
+    auto d = det.detect(images[i++ % images.size()], f);
+    benchmark::DoNotOptimize(d);
+  }
+  state.SetLabel(std::to_string(images.size()) + " AVM images 600x600");
+}
+BENCHMARK(BM_DetectSlots)->Unit(benchmark::kMillisecond)->MeasureProcessCPUTime();
+
+void BM_LineFilter(benchmark::State& state) {
+  cv::setNumThreads(1);
+  const auto images = avm_images();
+  std::vector<cv::Mat> gray(images.size());
+  for (size_t k = 0; k < images.size(); ++k) cv::cvtColor(images[k], gray[k], cv::COLOR_BGR2GRAY);
+  valet::perception::LineFilterOptions opt;
+  opt.window = 9;
+  size_t i = 0;
+  for (auto _ : state) {
+    auto r = valet::perception::detect_line_points(gray[i++ % gray.size()], cv::Mat(), opt);
+    benchmark::DoNotOptimize(r);
+  }
+}
+BENCHMARK(BM_LineFilter)->Unit(benchmark::kMillisecond)->MeasureProcessCPUTime();
+
+}  // namespace
+
+BENCHMARK_MAIN();
