@@ -13,3 +13,9 @@ add_executable(bench_slam bench_slam.cc)
 target_link_libraries(bench_slam PRIVATE valet_slam benchmark::benchmark)
 target_compile_options(bench_slam PRIVATE ${VALET_WARNINGS})
 target_compile_definitions(bench_slam PRIVATE VALET_SOURCE_DIR="${VALET_SOURCE_DIR}")
+
+add_executable(bench_perception bench_perception.cc)
+target_link_libraries(bench_perception PRIVATE valet_perception opencv_imgcodecs benchmark::benchmark)
+target_compile_options(bench_perception PRIVATE ${VALET_WARNINGS})
+target_compile_definitions(bench_perception PRIVATE VALET_SOURCE_DIR="${VALET_SOURCE_DIR}"
+                                                    VALET_SHARED_DIR="${VALET_SHARED_DIR}")
