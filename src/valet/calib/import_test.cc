@@ -177,6 +177,13 @@ TEST(SurroundSample, BadInputsNameTheFileAndField) {
         std::regex_replace(left, std::regex("rows: 4\n   cols: 1"), "rows: 2\n   cols: 1"));
   expect_input_error([&] { calib::import_surround_sample(d); }, {"left.yaml", "dist_coeffs"});
 
+  // A homography that maps the ground upside down (rows flipped) is no camera above the ground.
+  const std::string flipped = std::regex_replace(
+      left, std::regex("data: \\[ -1\\.5134401274988541e\\+01"), "data: [ 1.5134401274988541e+01");
+  ASSERT_NE(flipped, left);
+  write(d / "left.yaml", flipped);
+  expect_input_error([&] { calib::import_surround_sample(d); }, {"left.yaml", "project_matrix"});
+
   write(d / "left.yaml", "%YAML:1.0\n---\ncamera_matrix: [ garbage\n");
   expect_input_error([&] { calib::import_surround_sample(d); }, {"left.yaml"});
   fs::remove_all(d);

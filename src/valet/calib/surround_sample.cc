@@ -63,7 +63,7 @@ SampleFile read_sample_file(const std::filesystem::path& path) {
   cv::FileStorage fs;
   try {
     if (!fs.open(file, cv::FileStorage::READ)) throw InputError(file + ": cannot be read");
-  } catch (const cv::Exception& e) {
+  } catch (const cv::Exception&) {
     throw InputError(file + ": not a valid OpenCV FileStorage file");
   }
   SampleFile s;
@@ -260,10 +260,20 @@ camera::Rig import_surround_sample(const std::filesystem::path& dir, ImportRepor
     }
     std::sort(err.begin(), err.end());
 
+    // A homography no camera above the ground can explain must not become a silently wrong rig.
+    const geometry::SE3 T_vehicle_camera = geometry::SE3(R, t).inverse();
+    if (!(T_vehicle_camera.translation().z() > 0.05) || !(err[err.size() / 2] < 25.0)) {
+      throw InputError(s.path +
+                       ": project_matrix: not the bird's-eye homography of a camera above "
+                       "the ground (rigid fit: height " +
+                       format_px(T_vehicle_camera.translation().z()) + " m, median error " +
+                       format_px(err[err.size() / 2]) + " px)");
+    }
+
     camera::RigCamera cam;
     cam.name = name;
     cam.model = model;
-    cam.T_vehicle_camera = geometry::SE3(R, t).inverse();
+    cam.T_vehicle_camera = T_vehicle_camera;
     // Store G scaled to best agree with the rigid [r1 r2 t], so it reads as metres.
     Eigen::Matrix3d A;
     A << R.col(0), R.col(1), t;
