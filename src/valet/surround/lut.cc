@@ -390,16 +390,25 @@ inline std::uint8_t q22_to_u8(std::uint32_t v) {
 }
 
 #if defined(__SSE2__)
-// BGR solo pixel without gain: rounded and packed in SIMD; returns B | G << 8 | R << 16.
-inline std::uint32_t bgr_packed(const Source& s, std::uint32_t src, std::uint32_t top,
-                                std::uint32_t bottom) {
-  const std::uint8_t* p = s.base + std::size_t(src) * 3;
-  __m128i r = _mm_add_epi32(bgr_row(p, top), bgr_row(p + s.stride, bottom));
+// Q14 BGR sum of the 2 x 2 taps at p (lanes 0..2).
+inline __m128i bgr_sum(const std::uint8_t* p, std::size_t stride, std::uint32_t top,
+                       std::uint32_t bottom) {
+  return _mm_add_epi32(bgr_row(p, top), bgr_row(p + stride, bottom));
+}
+// Rounded and saturated to bytes: B | G << 8 | R << 16.
+inline std::uint32_t pack_q14(__m128i r) {
   r = _mm_srli_epi32(_mm_add_epi32(r, _mm_set1_epi32(1 << (kWeightBits - 1))), kWeightBits);
   r = _mm_packs_epi32(r, r);
   return std::uint32_t(_mm_cvtsi128_si32(_mm_packus_epi16(r, r)));
 }
 #endif
+
+// A pair of Q14 weights times a Q8 gain. Stays within pmaddwd's signed 16 bits for gains below 2
+// (kSimdGainLimit); larger gains take the scalar path.
+constexpr std::uint32_t kSimdGainLimit = 512;
+inline std::uint32_t scale_weights(std::uint32_t w, std::uint32_t gain) {
+  return (((w & 0xFFFFu) * gain) >> 8) | ((((w >> 16) * gain) >> 8) << 16);
+}
 
 template <int C, bool kGain>
 void run_solo(const Source& s, const SoloPtrs& t, std::uint8_t* __restrict out,
@@ -413,13 +422,20 @@ void run_solo(const Source& s, const SoloPtrs& t, std::uint8_t* __restrict out,
     const std::uint8_t* __restrict fy = t.fy + first;
     std::size_t k = 0;
 #if defined(__SSE2__)
-    if constexpr (C == 3 && !kGain) {
-      // Within a run the target pixels are consecutive: a 4-byte store whose last byte the
-      // next pixel overwrites; the run's last pixel takes the general path below.
-      for (; k + 1 < n && src[k] < s.safe; ++k) {
-        solo_weights(fx[k], fy[k], &top, &bottom);
-        const std::uint32_t px = bgr_packed(s, src[k], top, bottom);
-        std::memcpy(o + k * 3, &px, 4);
+    if constexpr (C == 3) {
+      if (!kGain || s.gain < kSimdGainLimit) {
+        // Within a run the target pixels are consecutive: a 4-byte store whose last byte the
+        // next pixel overwrites; the run's last pixel takes the general path below.
+        for (; k + 1 < n && src[k] < s.safe; ++k) {
+          solo_weights(fx[k], fy[k], &top, &bottom);
+          if constexpr (kGain) {
+            top = scale_weights(top, s.gain);
+            bottom = scale_weights(bottom, s.gain);
+          }
+          const std::uint32_t px = pack_q14(bgr_sum(s.base + std::size_t(src[k]) * 3, s.stride,
+                                                    top, bottom));
+          std::memcpy(o + k * 3, &px, 4);
+        }
       }
     }
 #endif
@@ -441,9 +457,31 @@ void run_pairs(const Source* srcs, const std::uint8_t* __restrict cam_a,
   for (std::size_t i = begin; i < end; ++i) {
     const Source& sa = srcs[cam_a[i]];
     const Source& sb = srcs[cam_b[i]];
+    std::uint8_t* o = out + std::size_t(a.dst[i]) * C;
+#if defined(__SSE2__)
+    if constexpr (C == 3) {
+      if (a.src[i] < sa.safe && b.src[i] < sb.safe &&
+          (!kGain || (sa.gain < kSimdGainLimit && sb.gain < kSimdGainLimit))) {
+        std::uint32_t ta = a.top[i], ba = a.bottom[i], tb = b.top[i], bb = b.bottom[i];
+        if constexpr (kGain) {
+          ta = scale_weights(ta, sa.gain);
+          ba = scale_weights(ba, sa.gain);
+          tb = scale_weights(tb, sb.gain);
+          bb = scale_weights(bb, sb.gain);
+        }
+        const __m128i r =
+            _mm_add_epi32(bgr_sum(sa.base + std::size_t(a.src[i]) * 3, sa.stride, ta, ba),
+                          bgr_sum(sb.base + std::size_t(b.src[i]) * 3, sb.stride, tb, bb));
+        const std::uint32_t px = pack_q14(r);
+        o[0] = std::uint8_t(px);
+        o[1] = std::uint8_t(px >> 8);
+        o[2] = std::uint8_t(px >> 16);
+        continue;
+      }
+    }
+#endif
     sample<C>(sa, a.src[i], a.top[i], a.bottom[i], va);
     sample<C>(sb, b.src[i], b.top[i], b.bottom[i], vb);
-    std::uint8_t* o = out + std::size_t(a.dst[i]) * C;
     for (int ch = 0; ch < C; ++ch) {
       o[ch] = kGain ? q22_to_u8(va[ch] * sa.gain + vb[ch] * sb.gain) : q14_to_u8(va[ch] + vb[ch]);
     }

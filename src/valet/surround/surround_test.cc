@@ -376,6 +376,32 @@ TEST(Avm, GainCompensationEqualizesOverlaps) {
   o.gains = g;
   const cv::Mat fixed = lut.apply(imgs, o);
   EXPECT_FALSE(fixed.empty());
+
+  // Uniform gains scale the whole image: exactly for 1, within rounding otherwise, for the SIMD
+  // (gain < 2) and the scalar (gain >= 2) paths alike, colour and gray.
+  std::vector<cv::Mat> bgr;
+  for (const auto& m : imgs) {
+    cv::Mat c;
+    cv::cvtColor(m, c, cv::COLOR_GRAY2BGR);
+    c.convertTo(c, -1, 0.8);
+    bgr.push_back(c);
+  }
+  for (const auto* src : {&imgs, &bgr}) {
+    const cv::Mat plain = lut.apply(*src);
+    for (double gain : {1.0, 1.5, 2.5}) {
+      ApplyOptions u;
+      u.gains.assign(4, gain);
+      const cv::Mat out = lut.apply(*src, u);
+      cv::Mat expect;
+      plain.convertTo(expect, -1, gain);
+      cv::Mat diff;
+      cv::absdiff(out, expect, diff);
+      double worst;
+      cv::minMaxLoc(diff.reshape(1), nullptr, &worst);
+      EXPECT_LE(worst, gain == 1.0 ? 0.0 : gain) << "gain " << gain << " channels "
+                                                 << src->front().channels();
+    }
+  }
 }
 
 TEST(Roi, SideStripsHoldOnlyTheirPixels) {
