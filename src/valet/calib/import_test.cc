@@ -97,6 +97,7 @@ TEST(SurroundSample, PosesArePlausibleAndReproduceTheHomographies) {
     }
     // The image is upright: the camera's x axis points to its right, the horizon stays level.
     EXPECT_LT(std::abs(c.T_vehicle_camera.rotation().col(0).z()), 0.2);
+    EXPECT_LT(c.T_vehicle_camera.rotation().col(1).z(), -0.3) << "image down is world down";
     ASSERT_TRUE(c.ground_homography.has_value());
   }
   for (const auto& r : report.cameras) {
@@ -419,6 +420,7 @@ TEST(WoodScape, FittedKannalaBrandtReproducesTheRadialPolynomial) {
   EXPECT_NEAR(w.T_vehicle_camera.translation().x(), 3.7484, 1e-9);
   EXPECT_GT(z.x(), 0.7);
   EXPECT_LT(z.z(), 0.0);
+  EXPECT_LT(w.T_vehicle_camera.rotation().col(1).z(), -0.5) << "image down is world down";
 }
 
 TEST(WoodScape, RigAndBadInputs) {
