@@ -50,10 +50,11 @@ void Progress::draw(bool final) {
                  count_, total_, frac * 100.0, elapsed, eta, final ? "\n" : "");
     std::fflush(stderr);
   } else {
+    // A line about every 10 %, and a last one unless that count was already printed.
     const int decile = static_cast<int>(frac * 10.0);
-    if (decile == last_decile_ && !final) return;
-    if (final && decile == last_decile_ && count_ != total_) return;
+    if (final ? count_ == last_printed_ : decile == last_decile_) return;
     last_decile_ = decile;
+    last_printed_ = count_;
     std::fprintf(stderr, "%s: %zu/%zu (%.0f%%) %.1fs\n", label_.c_str(), count_, total_,
                  frac * 100.0, elapsed);
   }

@@ -26,6 +26,7 @@ class Progress {
   std::size_t total_;
   std::size_t count_ = 0;
   int last_decile_ = -1;
+  std::size_t last_printed_ = static_cast<std::size_t>(-1);
   bool tty_;
   bool finished_ = false;
   std::chrono::steady_clock::time_point start_;
