@@ -86,12 +86,12 @@ ParkResult park(const camera::VehicleGeometry& g, const Backend& backend, const 
   };
   auto track = [&](const Path& path) {
     PathTracker tr(g, path, opt.tracker);
-    while (!tr.done() && run.t < opt.time_limit) {
+    while (!tr.done() && run.t < opt.time_limit && !run.state().fault) {
       const auto s = run.state();
       run.drive(tr.update(s.pose, s.speed, s.steering, opt.dt));
       watch();
     }
-    return tr.done();
+    return tr.done() && !run.state().fault;
   };
 
   bool ok = false;
@@ -115,10 +115,14 @@ ParkResult park(const camera::VehicleGeometry& g, const Backend& backend, const 
     const SE2 s0 = routine_start_pose(g, run.state().pose, bay, &side);
     const SE2 here = run.state().pose;
     const SE2 line_start(here.x(), here.y(), s0.theta());
-    const double ahead = (s0.translation() - here.translation()).norm();
+    const Eigen::Vector2d h(std::cos(s0.theta()), std::sin(s0.theta()));
+    const double ahead = (s0.translation() - here.translation()).dot(h);
     res.planned = true;
     ok = true;
-    if (ahead > 1e-3) {
+    if (ahead < -0.1 * g.length) {  // a few centimetres late: start from here
+      ok = false;
+      res.failure = "routine: the bay is too close, its start point is behind";
+    } else if (ahead > 1e-3) {
       Path approach;
       PathSegment seg;
       const int n = std::max(1, static_cast<int>(std::ceil(ahead / 0.02)));
@@ -135,7 +139,8 @@ ParkResult park(const camera::VehicleGeometry& g, const Backend& backend, const 
       rc.steer_rate = opt.routine_steer_rate;
       return rc;
     }());
-    while (ok && !routine.done() && !routine.failed() && run.t < opt.time_limit) {
+    while (ok && !routine.done() && !routine.failed() && run.t < opt.time_limit &&
+           !run.state().fault) {
       const auto s = run.state();
       RoutineInputs in;
       in.pose = s.pose;
@@ -150,10 +155,15 @@ ParkResult park(const camera::VehicleGeometry& g, const Backend& backend, const 
     }
     if (routine.failed()) res.failure = std::string("routine: ") + routine.failure();
     ok = ok && routine.done();
-    if (!ok && res.failure.empty()) res.failure = "routine timed out";
+    if (!ok && res.failure.empty() && !run.state().fault) res.failure = "routine timed out";
   }
   run.settle();
   watch();
+  if (run.state().fault) {
+    res.collision = true;  // the backend stopped the vehicle (the simulator on contact)
+    ok = false;
+    if (res.failure.empty()) res.failure = "vehicle fault: " + run.state().fault_reason;
+  }
   const SE2 fin = run.state().pose;
   const BayError e = bay_error(g, fin, bay);
   res.lateral_error = e.lateral;

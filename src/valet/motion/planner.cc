@@ -87,10 +87,10 @@ PlanResult plan_parking(const camera::VehicleGeometry& g, const SE2& start, cons
                         const Obstacles& obstacles, const PlannerConfig& cfg) {
   const double margin = cfg.safety_margin < 0 ? 0.0
                         : cfg.safety_margin > 0 ? cfg.safety_margin
-                                                : 0.02 * g.length;
+                                                : 0.04 * g.length;
   const CollisionChecker checker(g, obstacles, margin);
   const double gcc = cfg.gear_change_cost > 0 ? cfg.gear_change_cost : g.length;
-  double approach = cfg.approach < 0 ? 0.4 * g.length : cfg.approach;
+  double approach = cfg.approach < 0 ? 0.7 * g.length : cfg.approach;
   if (bay.type == BayType::kParallel) approach = 0.0;  // no room to straighten in a parallel bay
   PlanResult best;
   best.failure = "no orientation allowed";

@@ -121,7 +121,9 @@ DriveCommand PathTracker::update(const SE2& pose, double speed, double steering,
   cmd.steering = steer;
 
   const double k_path = std::abs(pts[std::min(idx_ + 1, pts.size() - 1)].kappa);
-  double v = cfg_.max_speed;
+  double v = seg_ + 1 == static_cast<int>(path_.segments.size())
+                 ? std::min(cfg_.max_speed, cfg_.final_speed)
+                 : cfg_.max_speed;
   if (k_path > 1e-6) v = std::min(v, std::sqrt(cfg_.curve_lateral_accel / k_path));
   v = std::min(v, std::sqrt(cfg_.min_speed * cfg_.min_speed + 2.0 * cfg_.decel * std::max(rem, 0.0)));
   cmd.speed = std::max(v, cfg_.min_speed);

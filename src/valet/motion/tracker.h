@@ -19,6 +19,7 @@ struct TrackerConfig {
   double feedback_distance = 0.0;
   double steer_preview = 0.3;  // s: curvature fed forward from this far ahead
   double max_speed = 0.5;      // m/s
+  double final_speed = 0.25;   // m/s cap on the last segment, where precision counts
   double min_speed = 0.04;     // creeping speed for the last centimetres, m/s
   double decel = 0.4;          // planned deceleration into stops, m/s^2
   double curve_lateral_accel = 0.3;  // speed limit in curves: v^2 kappa <= this, m/s^2
