@@ -12,7 +12,8 @@
 namespace {
 
 void render_frame(benchmark::State& state, const std::string& scenario) {
-  const valet::sim::Scenario s = valet::sim::load_scenario(VALET_SOURCE_DIR "/scenarios/" + scenario);
+  const valet::sim::Scenario s =
+      valet::sim::load_scenario(VALET_SOURCE_DIR "/scenarios/" + scenario);
   const valet::sim::World world = valet::sim::build_world(s);
   const valet::camera::Rig rig = valet::camera::load_rig(VALET_SOURCE_DIR "/data/rigs/rideon.yaml");
   valet::sim::Renderer renderer(world, rig);
@@ -31,7 +32,10 @@ void render_frame(benchmark::State& state, const std::string& scenario) {
 void BM_SimFrameIndoor(benchmark::State& state) { render_frame(state, "rideon-indoor.yaml"); }
 void BM_SimFrameOutdoor(benchmark::State& state) { render_frame(state, "rideon-outdoor.yaml"); }
 BENCHMARK(BM_SimFrameIndoor)->Unit(benchmark::kMillisecond)->MeasureProcessCPUTime()->UseRealTime();
-BENCHMARK(BM_SimFrameOutdoor)->Unit(benchmark::kMillisecond)->MeasureProcessCPUTime()->UseRealTime();
+BENCHMARK(BM_SimFrameOutdoor)
+    ->Unit(benchmark::kMillisecond)
+    ->MeasureProcessCPUTime()
+    ->UseRealTime();
 
 }  // namespace
 

@@ -58,7 +58,8 @@ struct GenerateArgs {
 }  // namespace
 
 void register_sim(CLI::App& app) {
-  CLI::App* sim = app.add_subcommand("sim", "simulator: render recordings, draw maps, generate lots");
+  CLI::App* sim =
+      app.add_subcommand("sim", "simulator: render recordings, draw maps, generate lots");
   sim->require_subcommand(1);
 
   auto ra = std::make_shared<RenderArgs>();
@@ -128,8 +129,8 @@ void register_sim(CLI::App& app) {
   gen->callback([ga]() {
     const camera::Rig rig = camera::load_rig(ga->rig);
     // Record the rig relative to where the scenario goes, so render finds it.
-    std::string rel = fs::absolute(ga->rig).lexically_proximate(
-        fs::absolute(ga->out).parent_path()).string();
+    std::string rel =
+        fs::absolute(ga->rig).lexically_proximate(fs::absolute(ga->out).parent_path()).string();
     const sim::Scenario s = sim::generate_scenario(ga->seed, ga->kind, rig, rel);
     sim::build_world(s);  // fail here, not at render time
     sim::save_scenario(s, ga->out);

@@ -14,8 +14,9 @@ namespace {
 namespace fs = std::filesystem;
 
 fs::path temp_dir(const std::string& name) {
-  const fs::path p = fs::temp_directory_path() / ("valet_io_test_" + name + "_" +
-                                                 std::to_string(::testing::UnitTest::GetInstance()->random_seed()));
+  const fs::path p = fs::temp_directory_path() /
+                     ("valet_io_test_" + name + "_" +
+                      std::to_string(::testing::UnitTest::GetInstance()->random_seed()));
   fs::remove_all(p);
   return p;
 }
@@ -56,8 +57,9 @@ TEST(Recording, WritesAndReadsBack) {
       for (size_t c = 0; c < rig.cameras.size(); ++c) {
         imgs.emplace_back(48, 64, CV_8UC3, cv::Scalar(10 * f, 20 * static_cast<int>(c), 7));
       }
-      const geometry::SE3 T(Eigen::Quaterniond(Eigen::AngleAxisd(0.1 * f, Eigen::Vector3d::UnitZ())),
-                            Eigen::Vector3d(f, 2.0 * f, 0));
+      const geometry::SE3 T(
+          Eigen::Quaterniond(Eigen::AngleAxisd(0.1 * f, Eigen::Vector3d::UnitZ())),
+          Eigen::Vector3d(f, 2.0 * f, 0));
       w.add_frame(0.1 * f, imgs, T);
     }
     w.set_world(sample_world());
@@ -110,7 +112,8 @@ TEST(Recording, BadFoldersGiveOneClearLine) {
     csv << "frame,timestamp,front,rear,left,right\n0,0,x.png,x.png,x.png,x.png\n";
   }
   RecordingReader r(dir);
-  EXPECT_EQ(error_of([&] { r.frame(0); }), (dir / "x.png").string() + ": missing or unreadable image");
+  EXPECT_EQ(error_of([&] { r.frame(0); }),
+            (dir / "x.png").string() + ": missing or unreadable image");
   EXPECT_THROW(r.frame(5), InputError);
   fs::remove_all(dir);
 }
@@ -121,17 +124,18 @@ TEST(Tum, RejectsBadLines) {
     std::ofstream o(p);
     o << "# comment\n0 1 2 3 0 0 0 1\n1 2 3\n";
   }
-  EXPECT_EQ(error_of([&] { load_tum(p); }),
-            p.string() + ": line 3: expected t x y z qx qy qz qw");
+  EXPECT_EQ(error_of([&] { load_tum(p); }), p.string() + ": line 3: expected t x y z qx qy qz qw");
   fs::remove(p);
 }
 
 TEST(World, JsonErrors) {
-  EXPECT_EQ(error_of([] { world_from_json("{", "w.json"); }).rfind("w.json: not valid JSON", 0), 0u);
+  EXPECT_EQ(error_of([] { world_from_json("{", "w.json"); }).rfind("w.json: not valid JSON", 0),
+            0u);
   EXPECT_EQ(error_of([] { world_from_json("{\"format\": \"x\"}", "w.json"); }),
             "w.json: format: expected \"valet-world\"");
   EXPECT_EQ(error_of([] {
-              world_from_json(R"({"format": "valet-world", "bays": [{"corners": [[0, 0]]}]})", "w.json");
+              world_from_json(R"({"format": "valet-world", "bays": [{"corners": [[0, 0]]}]})",
+                              "w.json");
             }),
             "w.json: bays[0].corners: expected 4 points");
   const GtWorld w = world_from_json(world_to_json(sample_world()), "round");

@@ -181,8 +181,8 @@ std::vector<StampedPose> load_tum(const fs::path& path) {
     double v[8];
     for (double& x : v) {
       if (!(ss >> x)) {
-        throw InputError(fmt::format("{}: line {}: expected t x y z qx qy qz qw", path.string(),
-                                     n));
+        throw InputError(
+            fmt::format("{}: line {}: expected t x y z qx qy qz qw", path.string(), n));
       }
     }
     const Eigen::Quaterniond q(v[7], v[4], v[5], v[6]);
@@ -309,8 +309,8 @@ RecordingReader::RecordingReader(const fs::path& dir) : dir_(dir) {
       e.index = std::stoi(cells[0]);
       e.timestamp = std::stod(cells[1]);
     } catch (const std::exception&) {
-      throw InputError(fmt::format("{}: line {}: bad frame index or timestamp",
-                                   csv_path.string(), n));
+      throw InputError(
+          fmt::format("{}: line {}: bad frame index or timestamp", csv_path.string(), n));
     }
     e.images.assign(cells.begin() + 2, cells.end());
     frames_.push_back(e);
@@ -319,9 +319,8 @@ RecordingReader::RecordingReader(const fs::path& dir) : dir_(dir) {
   if (fs::exists(gt / "trajectory.tum")) {
     trajectory_ = load_tum(gt / "trajectory.tum");
     if (trajectory_.size() != frames_.size()) {
-      throw InputError(fmt::format("{}: {} poses for {} frames",
-                                   (gt / "trajectory.tum").string(), trajectory_.size(),
-                                   frames_.size()));
+      throw InputError(fmt::format("{}: {} poses for {} frames", (gt / "trajectory.tum").string(),
+                                   trajectory_.size(), frames_.size()));
     }
   }
   if (fs::exists(gt / "world.json")) {
@@ -334,8 +333,8 @@ RecordingReader::RecordingReader(const fs::path& dir) : dir_(dir) {
 
 FrameSet RecordingReader::frame(int i) const {
   if (i < 0 || i >= frame_count()) {
-    throw InputError(fmt::format("{}: frame {} out of range (0..{})", dir_.string(), i,
-                                 frame_count() - 1));
+    throw InputError(
+        fmt::format("{}: frame {} out of range (0..{})", dir_.string(), i, frame_count() - 1));
   }
   const FrameEntry& e = frames_[i];
   FrameSet fset;

@@ -46,7 +46,7 @@ struct GtWorld {
   std::vector<GtArrow> arrows;
   std::optional<GtLine> scale_line;
   std::vector<GtLine> stop_lines;
-  std::vector<Eigen::Vector2d> route;  // closed loop of waypoints
+  std::vector<Eigen::Vector2d> route;                     // closed loop of waypoints
   std::optional<Eigen::Vector3d> start, dropoff, summon;  // x, y, heading (rad)
 };
 

@@ -45,8 +45,8 @@ cv::Vec3f base_color(const FloorSpec& f) {
 FloorTexture::FloorTexture(const World& world) {
   const Scenario& s = world.scenario;
   const double scale = std::clamp(s.car_size.y() / 1.8, 0.3, 2.0);
-  const double margin = std::clamp(0.25 * std::max(s.extent[2] - s.extent[0],
-                                                    s.extent[3] - s.extent[1]), 2.0, 12.0);
+  const double margin =
+      std::clamp(0.25 * std::max(s.extent[2] - s.extent[0], s.extent[3] - s.extent[1]), 2.0, 12.0);
   x0_ = s.extent[0] - margin;
   y0_ = s.extent[1] - margin;
   const double w_m = s.extent[2] - s.extent[0] + 2 * margin;
@@ -235,8 +235,8 @@ void FloorTexture::bake_albedo(const World& world) {
                          cv::saturate_cast<uchar>(c[0] * 255));
     }
   }
-  outside_albedo_ = outdoor ? Eigen::Vector3f(0.06f, 0.09f, 0.03f)
-                            : to_linear(Color(base[0], base[1], base[2]));
+  outside_albedo_ =
+      outdoor ? Eigen::Vector3f(0.06f, 0.09f, 0.03f) : to_linear(Color(base[0], base[1], base[2]));
 }
 
 void FloorTexture::bake_light(const World& world) {
@@ -288,7 +288,8 @@ void FloorTexture::bake_light(const World& world) {
       std::vector<cv::Point2f> hull;
       cv::convexHull(pts, hull);
       std::vector<cv::Point> ip;
-      for (const auto& p : hull) ip.emplace_back(int(std::lround(p.x * 4)), int(std::lround(p.y * 4)));
+      for (const auto& p : hull)
+        ip.emplace_back(int(std::lround(p.x * 4)), int(std::lround(p.y * 4)));
       cv::fillConvexPoly(shadow, ip, 255, cv::LINE_AA, 2);
     }
     cv::Mat sh;
@@ -320,8 +321,8 @@ void FloorTexture::bake_light(const World& world) {
     irr_ += pool.mul(0.6 + 0.4 * ao);
   }
   irr_ = cv::min(irr_, 1.99f);
-  outside_irr_ = static_cast<float>(L.ambient + (L.kind == "indoor" ? 0.3 * L.light
-                                                                    : L.sun * std::sin(L.sun_elevation)));
+  outside_irr_ = static_cast<float>(
+      L.ambient + (L.kind == "indoor" ? 0.3 * L.light : L.sun * std::sin(L.sun_elevation)));
 }
 
 void FloorTexture::sample(float x, float y, float footprint, Eigen::Vector3f* albedo,

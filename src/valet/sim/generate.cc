@@ -24,8 +24,8 @@ Scenario generate_scenario(uint64_t seed, const std::string& kind, const camera:
 
   Scenario s;
   s.name = "generated-" + kind + "-" + std::to_string(seed);
-  s.description = "randomized " + kind + " lot for rig " + rig.name + " (seed " +
-                  std::to_string(seed) + ")";
+  s.description =
+      "randomized " + kind + " lot for rig " + rig.name + " (seed " + std::to_string(seed) + ")";
   s.rig = rig_path;
   s.seed = static_cast<int>(seed % 2000000000);
   s.car_size = Eigen::Vector3d(4.5, 1.8, 1.5) * k;
@@ -81,8 +81,8 @@ Scenario generate_scenario(uint64_t seed, const std::string& kind, const camera:
     double y;
     std::string side;
   };
-  const RowPlace places[] = {{bd, "right"}, {bd + aisle, "left"}, {3 * bd + aisle, "right"},
-                             {Y - bd, "left"}};
+  const RowPlace places[] = {
+      {bd, "right"}, {bd + aisle, "left"}, {3 * bd + aisle, "right"}, {Y - bd, "left"}};
   int ri = 0;
   for (const RowPlace& p : places) {
     BayRow r;
@@ -97,8 +97,8 @@ Scenario generate_scenario(uint64_t seed, const std::string& kind, const camera:
     r.count = n;
     if (r.type == "angled") {
       r.angle = uni(45, 70) * M_PI / 180;
-      r.count = std::max(1, static_cast<int>((row_len - bd / std::tan(r.angle)) /
-                                             (bw / std::sin(r.angle))));
+      r.count = std::max(
+          1, static_cast<int>((row_len - bd / std::tan(r.angle)) / (bw / std::sin(r.angle))));
     } else if (r.type == "parallel") {
       r.bay_width = uni(5.5, 6.5) * k;
       r.depth = uni(2.2, 2.6) * k;
@@ -117,8 +117,8 @@ Scenario generate_scenario(uint64_t seed, const std::string& kind, const camera:
 
   // The loop runs along the aisle centres, counter- or clockwise.
   const double a2 = aisle / 2;
-  std::vector<Eigen::Vector2d> loop{{a2, bd + a2}, {X - a2, bd + a2}, {X - a2, Y - bd - a2},
-                                    {a2, Y - bd - a2}};
+  std::vector<Eigen::Vector2d> loop{
+      {a2, bd + a2}, {X - a2, bd + a2}, {X - a2, Y - bd - a2}, {a2, Y - bd - a2}};
   const bool ccw = U(rng) < 0.5;
   if (!ccw) std::reverse(loop.begin(), loop.end());
   s.route.waypoints = loop;
@@ -151,7 +151,8 @@ Scenario generate_scenario(uint64_t seed, const std::string& kind, const camera:
   s.start = Eigen::Vector3d(start.x(), start.y(), std::atan2(d0.y(), d0.x()));
   s.dropoff = s.start;
   const Eigen::Vector2d sm = (loop[2] + loop[3]) / 2;
-  s.summon = Eigen::Vector3d(sm.x(), sm.y(), std::atan2(loop[3].y() - loop[2].y(), loop[3].x() - loop[2].x()));
+  s.summon = Eigen::Vector3d(sm.x(), sm.y(),
+                             std::atan2(loop[3].y() - loop[2].y(), loop[3].x() - loop[2].x()));
   s.has_scale_line = true;
   const Eigen::Vector2d sl = start + d0 * (g.length + 1.0 * k);
   s.scale_line.start = sl + left * (g.width / 2 + 0.25 * aisle * 0.5);
@@ -176,8 +177,8 @@ Scenario generate_scenario(uint64_t seed, const std::string& kind, const camera:
   const double wall_h = indoor ? s.lighting.ceiling_height : 2.0;
   const Eigen::Vector2d c0(0, 0), c1(X, 0), c2(X, Y), c3(0, Y);
   const Eigen::Vector2d corners[] = {c0, c1, c2, c3};
-  const Color wall_color = indoor ? Color(uni(0.55, 0.75), uni(0.55, 0.72), uni(0.5, 0.7))
-                                  : Color(0.6, 0.58, 0.55);
+  const Color wall_color =
+      indoor ? Color(uni(0.55, 0.75), uni(0.55, 0.72), uni(0.5, 0.7)) : Color(0.6, 0.58, 0.55);
   for (int i = 0; i < 4; ++i) {
     if (indoor) {
       WallSpec w;

@@ -7,9 +7,9 @@
 
 #include "valet/camera/rig.h"
 #include "valet/io/recording.h"
-#include "valet/sim/simulation.h"
 #include "valet/sim/renderer.h"
 #include "valet/sim/scenario.h"
+#include "valet/sim/simulation.h"
 #include "valet/sim/world.h"
 
 namespace valet::sim {
@@ -64,62 +64,76 @@ TEST(Render, BayCornersLandOnPaintedCorners) {
   std::vector<cv::Mat> images;
   renderer.render(pose, 0, &images);
   const double w = s.default_paint.width;
-  const geometry::SE3 T_wv(Eigen::Quaterniond(Eigen::AngleAxisd(pose.theta(), Eigen::Vector3d::UnitZ())),
-                           Eigen::Vector3d(pose.x(), pose.y(), 0));
-  int measured = 0;
-  double worst = 0, sum = 0;
-  for (size_t c = 0; c < rig.cameras.size(); ++c) {
-    const auto& cam = rig.cameras[c];
-    const geometry::SE3 T_cw = (T_wv * cam.T_vehicle_camera).inverse();
-    cv::Mat gray;
-    cv::cvtColor(images[c], gray, cv::COLOR_BGR2GRAY);
-    auto project = [&](const Eigen::Vector2d& p, Eigen::Vector2d* px) {
-      const Eigen::Vector3d pc = T_cw * Eigen::Vector3d(p.x(), p.y(), 0);
-      if (!cam.model->project(pc, px) || pc.norm() > 2.5) return false;
-      if (camera::angle_from_axis(pc) > 1.2) return false;
-      return px->x() > 8 && px->y() > 8 && px->x() < gray.cols - 9 && px->y() < gray.rows - 9;
-    };
-    for (const auto& bay : world.gt.bays) {
-      // The entrance corners are the ends of split lines: measure the painted end of each.
-      for (int k = 0; k < 2; ++k) {
-        const Eigen::Vector2d e = bay.corners[k];
-        const Eigen::Vector2d a = (bay.corners[3 - k] - e).normalized();  // into the bay
-        const Eigen::Vector2d n(-a.y(), a.x());
-        Eigen::Vector2d pe;
-        bool ok = project(e, &pe);
-        for (double t : {-3 * w, 3 * w}) {
-          for (double q : {-2 * w, 2 * w}) {
-            Eigen::Vector2d tmp;
-            ok = ok && project(e + a * t + n * q, &tmp);
+  // Measures the painted corners through the rig model at an assumed vehicle yaw.
+  auto measure = [&](double yaw, int* count, double* mean) {
+    const geometry::SE3 T_wv(Eigen::Quaterniond(Eigen::AngleAxisd(yaw, Eigen::Vector3d::UnitZ())),
+                             Eigen::Vector3d(pose.x(), pose.y(), 0));
+    int measured = 0;
+    double worst = 0, sum = 0;
+    for (size_t c = 0; c < rig.cameras.size(); ++c) {
+      const auto& cam = rig.cameras[c];
+      const geometry::SE3 T_cw = (T_wv * cam.T_vehicle_camera).inverse();
+      cv::Mat gray;
+      cv::cvtColor(images[c], gray, cv::COLOR_BGR2GRAY);
+      auto project = [&](const Eigen::Vector2d& p, Eigen::Vector2d* px) {
+        const Eigen::Vector3d pc = T_cw * Eigen::Vector3d(p.x(), p.y(), 0);
+        if (!cam.model->project(pc, px) || pc.norm() > 2.5) return false;
+        if (camera::angle_from_axis(pc) > 1.2) return false;
+        return px->x() > 8 && px->y() > 8 && px->x() < gray.cols - 9 && px->y() < gray.rows - 9;
+      };
+      for (const auto& bay : world.gt.bays) {
+        // The entrance corners are the ends of split lines: measure the painted end of each.
+        for (int k = 0; k < 2; ++k) {
+          const Eigen::Vector2d e = bay.corners[k];
+          const Eigen::Vector2d a = (bay.corners[3 - k] - e).normalized();  // into the bay
+          const Eigen::Vector2d n(-a.y(), a.x());
+          Eigen::Vector2d pe;
+          bool ok = project(e, &pe);
+          for (double t : {-3 * w, 3 * w}) {
+            for (double q : {-2 * w, 2 * w}) {
+              Eigen::Vector2d tmp;
+              ok = ok && project(e + a * t + n * q, &tmp);
+            }
           }
+          if (!ok) continue;
+          auto intensity = [&](const Eigen::Vector2d& p) {
+            Eigen::Vector2d px;
+            project(p, &px);
+            return bilinear(gray, px);
+          };
+          const double along =
+              crossing([&](double t) { return intensity(e + a * t); }, -3 * w, 3 * w);
+          const Eigen::Vector2d m0 = e + a * (along + 2 * w);
+          const double s1 = crossing([&](double q) { return intensity(m0 + n * q); }, -2 * w, 0);
+          const double s2 = crossing([&](double q) { return intensity(m0 + n * q); }, 0, 2 * w);
+          // The paint must stand out for the measurement to mean anything.
+          EXPECT_GT(intensity(m0) - intensity(e - a * 3 * w), 40.0f);
+          const Eigen::Vector2d painted = e + a * along + n * (0.5 * (s1 + s2));
+          Eigen::Vector2d pp;
+          project(painted, &pp);
+          const double err = (pp - pe).norm();
+          worst = std::max(worst, err);
+          sum += err;
+          ++measured;
         }
-        if (!ok) continue;
-        auto intensity = [&](const Eigen::Vector2d& p) {
-          Eigen::Vector2d px;
-          project(p, &px);
-          return bilinear(gray, px);
-        };
-        const double along =
-            crossing([&](double t) { return intensity(e + a * t); }, -3 * w, 3 * w);
-        const Eigen::Vector2d m0 = e + a * (along + 2 * w);
-        const double s1 = crossing([&](double q) { return intensity(m0 + n * q); }, -2 * w, 0);
-        const double s2 = crossing([&](double q) { return intensity(m0 + n * q); }, 0, 2 * w);
-        // The paint must stand out for the measurement to mean anything.
-        ASSERT_GT(intensity(m0) - intensity(e - a * 3 * w), 40.0f);
-        const Eigen::Vector2d painted = e + a * along + n * (0.5 * (s1 + s2));
-        Eigen::Vector2d pp;
-        project(painted, &pp);
-        const double err = (pp - pe).norm();
-        worst = std::max(worst, err);
-        sum += err;
-        ++measured;
       }
     }
-  }
+    *count = measured;
+    *mean = sum / std::max(1, measured);
+    return worst;
+  };
+  int measured = 0;
+  double mean = 0;
+  const double worst = measure(pose.theta(), &measured, &mean);
+  // The measurement is sensitive: a 0.5 degree error in the assumed heading is seen.
+  int n2 = 0;
+  double mean2 = 0;
+  measure(pose.theta() + 0.5 * M_PI / 180, &n2, &mean2);
+  EXPECT_GT(mean2, 1.0);
   RecordProperty("corners", measured);
   RecordProperty("worst_px", std::to_string(worst));
-  std::printf("corner projection: %d corners, mean %.3f px, worst %.3f px\n", measured,
-              sum / std::max(1, measured), worst);
+  std::printf("corner projection: %d corners, mean %.3f px, worst %.3f px (0.5 deg off: %.2f px)\n",
+              measured, mean, worst, mean2);
   EXPECT_GE(measured, 6);
   EXPECT_LT(worst, 1.0);
 }

@@ -51,9 +51,9 @@ inline float slab_cover(float x, float r, float lo, float hi) {
 
 struct PixelRay {
   float az, el;  // azimuth (vehicle frame) and elevation of the bearing, for the sky panorama
-  float d[3];   // bearing, vehicle frame
-  float du[3];  // bearing difference to the next column
-  float dv[3];  // bearing difference to the next row
+  float d[3];    // bearing, vehicle frame
+  float du[3];   // bearing difference to the next column
+  float dv[3];   // bearing difference to the next row
 };
 
 struct CameraTable {
@@ -64,12 +64,12 @@ struct CameraTable {
   std::vector<float> body_shade;
   std::vector<float> vignette;
   int tiles_x = 0, tiles_y = 0;
-  std::vector<V3> tile_dir;    // unit centre bearing per tile, vehicle frame
+  std::vector<V3> tile_dir;     // unit centre bearing per tile, vehicle frame
   std::vector<float> tile_cos;  // cos of the tile's cone half-angle
   std::vector<float> tile_sin;
   std::vector<float> tile_ang;
   std::vector<float> tile_tmax;  // longest ray to the ground in the tile (inf if any misses it)
-  V3 gain = V3::Ones();        // exposure times white balance
+  V3 gain = V3::Ones();          // exposure times white balance
 };
 
 // Per frame and camera: where it is and what each tile may see.
@@ -77,8 +77,8 @@ struct CameraFrame {
   float cx = 0, cy = 0, cz = 0;  // centre, world
   float c = 1, s = 0;            // vehicle heading
   float yaw = 0;
-  std::vector<int> box_offset, boxes;  // CSR lists of candidate box groups per tile
-  std::vector<float> box_near;         // distance from the camera to each group's sphere
+  std::vector<int> box_offset, boxes;            // CSR lists of candidate box groups per tile
+  std::vector<float> box_near;                   // distance from the camera to each group's sphere
   std::vector<std::array<float, 4>> box_origin;  // camera centre in each box's frame (x, y, z)
 };
 
@@ -125,7 +125,7 @@ struct Renderer::Impl {
                  std::sin(L.sun_azimuth) * std::cos(L.sun_elevation), std::sin(L.sun_elevation));
     scale = static_cast<float>(std::clamp(s.car_size.y() / 1.8, 0.3, 2.0));
     world_seed = mix64(static_cast<uint64_t>(s.seed) + 12345);
-    const float gloss = s.floor.material == "epoxy" ? 1.0f
+    const float gloss = s.floor.material == "epoxy"      ? 1.0f
                         : s.floor.material == "concrete" ? 0.5f
                                                          : 0.2f;
     glare_gain = static_cast<float>(L.glare) * gloss;
@@ -133,7 +133,7 @@ struct Renderer::Impl {
     double lit = L.ambient + (indoor ? 0.55 * L.light : L.sun * std::sin(L.sun_elevation));
     exposure = static_cast<float>(1.0 / std::max(0.2, lit));
     for (int i = 0; i <= 4096; ++i) {
-      double x = i / 4096.0 * 2.0;  // linear 0..2
+      double x = i / 4096.0 * 2.0;                                     // linear 0..2
       x = x < 0.7 ? x : 0.7 + 0.3 * (1 - std::exp(-(x - 0.7) / 0.3));  // soft shoulder
       tone[i] = static_cast<uint8_t>(std::lround(255.0 * std::pow(std::min(1.0, x), 1 / 2.2)));
     }
@@ -149,8 +149,8 @@ struct Renderer::Impl {
         for (int x = 0; x < kPanoW; ++x) {
           const float az = static_cast<float>((x + 0.5) / kPanoW * 2 * M_PI - M_PI);
           const float el = static_cast<float>((y + 0.5) / kPanoH * M_PI / 2);
-          pano_[y * kPanoW + x] = sky(V3(std::cos(el) * std::cos(az), std::cos(el) * std::sin(az),
-                                         std::sin(el)));
+          pano_[y * kPanoW + x] =
+              sky(V3(std::cos(el) * std::cos(az), std::cos(el) * std::sin(az), std::sin(el)));
         }
       }
     }
@@ -161,8 +161,8 @@ struct Renderer::Impl {
       if (opt.sensor_effects) {
         const double e = std::exp(s.effects.exposure_jitter * N(rng));
         const double wb = s.effects.white_balance_jitter;
-        cams.back().gain = V3(float(e * std::exp(wb * N(rng))), float(e),
-                              float(e * std::exp(wb * N(rng))));
+        cams.back().gain =
+            V3(float(e * std::exp(wb * N(rng))), float(e), float(e * std::exp(wb * N(rng))));
       }
     }
   }
@@ -244,8 +244,8 @@ struct Renderer::Impl {
         const int i = v * W + u, j = v * (W + 1) + u;
         if (!ok[j]) continue;
         const Eigen::Vector3d& d = b[j];
-        const Eigen::Vector3d du = ok[j + 1] ? Eigen::Vector3d(b[j + 1] - d)
-                                             : Eigen::Vector3d(d - b[std::max(0, j - 1)]);
+        const Eigen::Vector3d du =
+            ok[j + 1] ? Eigen::Vector3d(b[j + 1] - d) : Eigen::Vector3d(d - b[std::max(0, j - 1)]);
         const Eigen::Vector3d dv = ok[j + W + 1] ? Eigen::Vector3d(b[j + W + 1] - d)
                                                  : Eigen::Vector3d(d - b[std::max(0, j - W - 1)]);
         PixelRay& r = t.rays[i];
@@ -396,51 +396,51 @@ struct Renderer::Impl {
       if (bd + gs.r < 0 || bd - gs.r > h.t || c2 - bd * bd > gs.r2) continue;
       const BoxGroup& grp = world.groups[f.boxes[q]];
       for (int bi = grp.first; bi < grp.first + grp.count; ++bi) {
-      const Box& b = world.boxes[bi];
-      const auto& o = f.box_origin[bi];
-      const float bc = static_cast<float>(b.c), bs = static_cast<float>(b.s);
-      const float lx = bc * d.x() + bs * d.y(), ly = -bs * d.x() + bc * d.y();
-      const float dl[3] = {lx, ly, d.z()};
-      const float lo[3] = {-static_cast<float>(b.half.x()), -static_cast<float>(b.half.y()),
-                           static_cast<float>(b.z0)};
-      const float hi[3] = {static_cast<float>(b.half.x()), static_cast<float>(b.half.y()),
-                           static_cast<float>(b.z1)};
-      float tn = 0, tf = h.t;
-      int ax = -1;
-      float sg = 0;
-      bool miss = false;
-      for (int k = 0; k < 3; ++k) {
-        if (std::abs(dl[k]) < 1e-9f) {
-          if (o[k] < lo[k] || o[k] > hi[k]) {
+        const Box& b = world.boxes[bi];
+        const auto& o = f.box_origin[bi];
+        const float bc = static_cast<float>(b.c), bs = static_cast<float>(b.s);
+        const float lx = bc * d.x() + bs * d.y(), ly = -bs * d.x() + bc * d.y();
+        const float dl[3] = {lx, ly, d.z()};
+        const float lo[3] = {-static_cast<float>(b.half.x()), -static_cast<float>(b.half.y()),
+                             static_cast<float>(b.z0)};
+        const float hi[3] = {static_cast<float>(b.half.x()), static_cast<float>(b.half.y()),
+                             static_cast<float>(b.z1)};
+        float tn = 0, tf = h.t;
+        int ax = -1;
+        float sg = 0;
+        bool miss = false;
+        for (int k = 0; k < 3; ++k) {
+          if (std::abs(dl[k]) < 1e-9f) {
+            if (o[k] < lo[k] || o[k] > hi[k]) {
+              miss = true;
+              break;
+            }
+            continue;
+          }
+          const float inv = 1.0f / dl[k];
+          float a = (lo[k] - o[k]) * inv, c = (hi[k] - o[k]) * inv;
+          float s = -1;
+          if (a > c) {
+            std::swap(a, c);
+            s = 1;
+          }
+          if (a > tn) {
+            tn = a;
+            ax = k;
+            sg = s;
+          }
+          tf = std::min(tf, c);
+          if (tn > tf) {
             miss = true;
             break;
           }
-          continue;
         }
-        const float inv = 1.0f / dl[k];
-        float a = (lo[k] - o[k]) * inv, c = (hi[k] - o[k]) * inv;
-        float s = -1;
-        if (a > c) {
-          std::swap(a, c);
-          s = 1;
+        if (!miss && ax >= 0 && tn < h.t) {
+          h.t = tn;
+          h.box = bi;
+          h.axis = ax;
+          h.sign = sg;
         }
-        if (a > tn) {
-          tn = a;
-          ax = k;
-          sg = s;
-        }
-        tf = std::min(tf, c);
-        if (tn > tf) {
-          miss = true;
-          break;
-        }
-      }
-      if (!miss && ax >= 0 && tn < h.t) {
-        h.t = tn;
-        h.box = bi;
-        h.axis = ax;
-        h.sign = sg;
-      }
       }
     }
     return h;
@@ -532,7 +532,8 @@ struct Renderer::Impl {
       // A little sky in the glass and the paint.
       const V3 r = d - 2 * d.dot(n) * n;
       const float k = b.kind == BoxKind::kCarGlass ? 0.18f : 0.05f;
-      c += (r.z() > 0 ? (indoor ? V3(0.1f, 0.1f, 0.1f) : sky(r) * 0.4f) : V3(0.02f, 0.02f, 0.02f)) * k;
+      c += (r.z() > 0 ? (indoor ? V3(0.1f, 0.1f, 0.1f) : sky(r) * 0.4f) : V3(0.02f, 0.02f, 0.02f)) *
+           k;
     }
     return c;
   }
@@ -553,23 +554,26 @@ struct Renderer::Impl {
            (beam ? 0.6f : 1.0f);
   }
 
-  V3 shade_ground(const CameraFrame& f, const CameraTable& t, const PixelRay& r,
-                  const V3& d, float tg) const {
+  V3 shade_ground(const CameraFrame& f, const CameraTable& t, const PixelRay& r, const V3& d,
+                  float tg) const {
     const float gx = f.cx + tg * d.x(), gy = f.cy + tg * d.y();
     // Ground footprint of the pixel: derivatives of the hit point along columns and rows.
     const float c = f.c, s = f.s;
     const V3 du(c * r.du[0] - s * r.du[1], s * r.du[0] + c * r.du[1], r.du[2]);
     const V3 dv(c * r.dv[0] - s * r.dv[1], s * r.dv[0] + c * r.dv[1], r.dv[2]);
     const float iz = 1.0f / d.z();
-    const float gux = tg * (du.x() - d.x() * du.z() * iz), guy = tg * (du.y() - d.y() * du.z() * iz);
-    const float gvx = tg * (dv.x() - d.x() * dv.z() * iz), gvy = tg * (dv.y() - d.y() * dv.z() * iz);
+    const float gux = tg * (du.x() - d.x() * du.z() * iz),
+                guy = tg * (du.y() - d.y() * du.z() * iz);
+    const float gvx = tg * (dv.x() - d.x() * dv.z() * iz),
+                gvy = tg * (dv.y() - d.y() * dv.z() * iz);
     const float fp =
         std::min(5.0f, std::sqrt(std::max(gux * gux + guy * guy, gvx * gvx + gvy * gvy)));
     V3 albedo;
     float irr;
     floor.sample(gx, gy, fp, &albedo, &irr);
     if (opt.markings) {
-      const int cx = static_cast<int>((gx - gx0) / gcell), cy = static_cast<int>((gy - gy0) / gcell);
+      const int cx = static_cast<int>((gx - gx0) / gcell),
+                cy = static_cast<int>((gy - gy0) / gcell);
       if (cx >= 0 && cy >= 0 && cx < gw && cy < gh) {
         const int cell = cy * gw + cx;
         for (int q = grid_offset[cell]; q < grid_offset[cell + 1]; ++q) {
@@ -578,8 +582,9 @@ struct Renderer::Impl {
           for (int k = 0; k < pc.slab_count && cov > 0; ++k) {
             const Slab& sl = pc.slabs[k];
             const float x = sl.nx * gx + sl.ny * gy;
-            const float rr = 0.5f * (std::abs(sl.nx * gux + sl.ny * guy) +
-                                     std::abs(sl.nx * gvx + sl.ny * gvy)) + 1e-5f;
+            const float rr =
+                0.5f * (std::abs(sl.nx * gux + sl.ny * guy) + std::abs(sl.nx * gvx + sl.ny * gvy)) +
+                1e-5f;
             cov *= slab_cover(x, rr, sl.lo, sl.hi);
           }
           if (cov <= 0) continue;
@@ -601,18 +606,20 @@ struct Renderer::Impl {
       const LightingSpec& L = world.scenario.lighting;
       const float up = static_cast<float>(L.ceiling_height) / -d.z();
       const float qx = gx + d.x() * up, qy = gy + d.y() * up;
-      const float sx = static_cast<float>(L.light_spacing.x()), sy = static_cast<float>(L.light_spacing.y());
+      const float sx = static_cast<float>(L.light_spacing.x()),
+                  sy = static_cast<float>(L.light_spacing.y());
       const float fx = (qx - static_cast<float>(world.scenario.extent[0])) / sx - 0.5f;
       const float fy = (qy - static_cast<float>(world.scenario.extent[1])) / sy - 0.5f;
       const float rx = fx - std::round(fx), ry = fy - std::round(fy);
       const float lx = rx * sx, ly = ry * sy;
-      const float hx = static_cast<float>(L.light_size.x() / 2), hy = static_cast<float>(L.light_size.y() / 2);
+      const float hx = static_cast<float>(L.light_size.x() / 2),
+                  hy = static_cast<float>(L.light_size.y() / 2);
       const int ix = static_cast<int>(std::round(fx)), iy = static_cast<int>(std::round(fy));
       const Eigen::Vector4d& e = world.scenario.extent;
-      const float inside = ix >= 0 && iy >= 0 && e[0] + (ix + 0.5) * sx < e[2] &&
-                                   e[1] + (iy + 0.5) * sy < e[3]
-                               ? 1.0f
-                               : 0.0f;
+      const float inside =
+          ix >= 0 && iy >= 0 && e[0] + (ix + 0.5) * sx < e[2] && e[1] + (iy + 0.5) * sy < e[3]
+              ? 1.0f
+              : 0.0f;
       const float blur = static_cast<float>(L.glare_width) * up + fp;
       float g = slab_cover(lx, blur, -hx, hx) * slab_cover(ly, blur, -hy, hy);
       // A wider, fainter sheen around each reflection.
@@ -653,10 +660,11 @@ struct Renderer::Impl {
     float az = r.az + f.yaw;
     if (az >= static_cast<float>(M_PI)) az -= static_cast<float>(2 * M_PI);
     if (az < -static_cast<float>(M_PI)) az += static_cast<float>(2 * M_PI);
-    const int px = std::clamp(static_cast<int>((az + static_cast<float>(M_PI)) *
-                                               static_cast<float>(kPanoW / (2 * M_PI))), 0, kPanoW - 1);
-    const int py = std::clamp(static_cast<int>(r.el * static_cast<float>(kPanoH / (M_PI / 2))), 0,
-                              kPanoH - 1);
+    const int px = std::clamp(
+        static_cast<int>((az + static_cast<float>(M_PI)) * static_cast<float>(kPanoW / (2 * M_PI))),
+        0, kPanoW - 1);
+    const int py =
+        std::clamp(static_cast<int>(r.el * static_cast<float>(kPanoH / (M_PI / 2))), 0, kPanoH - 1);
     return pano_[py * kPanoW + px];
   }
 
@@ -675,51 +683,52 @@ struct Renderer::Impl {
     const float sigma = opt.sensor_effects ? static_cast<float>(world.scenario.effects.noise) : 0;
     const uint64_t fseed = mix64(opt.seed * 1315423911ull + static_cast<uint64_t>(frame));
     const float inv_n = 1.0f / static_cast<float>(poses.size());
-    tbb::parallel_for(tbb::blocked_range<int>(0, row_start[nc], 4),
-                      [&](const tbb::blocked_range<int>& range) {
-      for (int row = range.begin(); row < range.end(); ++row) {
-        int c = 0;
-        while (row >= row_start[c + 1]) ++c;
-        const int v = row - row_start[c];
-        const CameraTable& t = cams[c];
-        cv::Vec3b* out = (*images)[c].ptr<cv::Vec3b>(v);
-        const V3 gain = t.gain * exposure;
-        for (int u = 0; u < t.w; ++u) {
-          const int i = v * t.w + u;
-          if (t.valid[i] == 0) {
-            out[u] = cv::Vec3b(0, 0, 0);
-            continue;
-          }
-          V3 col;
-          if (t.valid[i] == 2) {
-            col = V3(0.05f, 0.05f, 0.055f) * t.body_shade[i] / exposure;
-          } else {
-            const int tile = (v / kTile) * t.tiles_x + u / kTile;
-            col = V3::Zero();
-            for (const CameraFrame& f : frames[c]) col += shade_pixel(t, f, i, tile);
-            col *= inv_n;
-          }
-          col = col.cwiseProduct(gain) * t.vignette[i];
-          uint8_t bgr[3];
-          const uint64_t h = sigma > 0 ? mix64(fseed ^ (static_cast<uint64_t>(c) << 40) ^
-                                               static_cast<uint64_t>(i))
-                                       : 0;
-          for (int k = 0; k < 3; ++k) {
-            const float x = std::clamp(col[k], 0.0f, 2.0f);
-            float y = tone[static_cast<int>(x * 2048.0f)];
-            if (sigma > 0) {
-              // Approximately Gaussian: the sum of four bytes of the hash, per channel.
-              const uint64_t hk = k == 0 ? h : mix64(h + k);
-              const float sum = static_cast<float>((hk & 255) + ((hk >> 8) & 255) +
-                                                   ((hk >> 16) & 255) + ((hk >> 24) & 255));
-              y += sigma * (sum - 510.0f) * (1.0f / 147.8f);
+    tbb::parallel_for(
+        tbb::blocked_range<int>(0, row_start[nc], 4), [&](const tbb::blocked_range<int>& range) {
+          for (int row = range.begin(); row < range.end(); ++row) {
+            int c = 0;
+            while (row >= row_start[c + 1]) ++c;
+            const int v = row - row_start[c];
+            const CameraTable& t = cams[c];
+            cv::Vec3b* out = (*images)[c].ptr<cv::Vec3b>(v);
+            const V3 gain = t.gain * exposure;
+            for (int u = 0; u < t.w; ++u) {
+              const int i = v * t.w + u;
+              if (t.valid[i] == 0) {
+                out[u] = cv::Vec3b(0, 0, 0);
+                continue;
+              }
+              V3 col;
+              if (t.valid[i] == 2) {
+                col = V3(0.05f, 0.05f, 0.055f) * t.body_shade[i] / exposure;
+              } else {
+                const int tile = (v / kTile) * t.tiles_x + u / kTile;
+                col = V3::Zero();
+                for (const CameraFrame& f : frames[c]) col += shade_pixel(t, f, i, tile);
+                col *= inv_n;
+              }
+              col = col.cwiseProduct(gain) * t.vignette[i];
+              uint8_t bgr[3];
+              const uint64_t h =
+                  sigma > 0
+                      ? mix64(fseed ^ (static_cast<uint64_t>(c) << 40) ^ static_cast<uint64_t>(i))
+                      : 0;
+              for (int k = 0; k < 3; ++k) {
+                const float x = std::clamp(col[k], 0.0f, 2.0f);
+                float y = tone[static_cast<int>(x * 2048.0f)];
+                if (sigma > 0) {
+                  // Approximately Gaussian: the sum of four bytes of the hash, per channel.
+                  const uint64_t hk = k == 0 ? h : mix64(h + k);
+                  const float sum = static_cast<float>((hk & 255) + ((hk >> 8) & 255) +
+                                                       ((hk >> 16) & 255) + ((hk >> 24) & 255));
+                  y += sigma * (sum - 510.0f) * (1.0f / 147.8f);
+                }
+                bgr[2 - k] = static_cast<uint8_t>(std::clamp(y + 0.5f, 0.0f, 255.0f));
+              }
+              out[u] = cv::Vec3b(bgr[0], bgr[1], bgr[2]);
             }
-            bgr[2 - k] = static_cast<uint8_t>(std::clamp(y + 0.5f, 0.0f, 255.0f));
           }
-          out[u] = cv::Vec3b(bgr[0], bgr[1], bgr[2]);
-        }
-      }
-    });
+        });
   }
 };
 

@@ -15,10 +15,10 @@
 namespace valet::sim {
 
 struct RenderOptions {
-  uint64_t seed = 1;       // sensor noise and per-camera exposure / white balance
+  uint64_t seed = 1;           // sensor noise and per-camera exposure / white balance
   bool sensor_effects = true;  // false: no noise, vignetting or per-camera gains (clean images)
-  bool own_body = true;    // draw the vehicle's own body where the cameras see it
-  bool markings = true;    // false: floor without paint (for tests)
+  bool own_body = true;        // draw the vehicle's own body where the cameras see it
+  bool markings = true;        // false: floor without paint (for tests)
 };
 
 class Renderer {

@@ -115,8 +115,7 @@ TEST(Scenario, YamlRoundTrip) {
 TEST(Scenario, ShippedScenariosAreComplete) {
   for (const char* name : {"rideon-indoor", "rideon-outdoor", "passenger-lot"}) {
     SCOPED_TRACE(name);
-    const Scenario s =
-        load_scenario(std::string(VALET_SOURCE_DIR "/scenarios/") + name + ".yaml");
+    const Scenario s = load_scenario(std::string(VALET_SOURCE_DIR "/scenarios/") + name + ".yaml");
     const World w = build_world(s);
     std::set<std::string> dirs;
     for (const auto& a : w.gt.arrows) dirs.insert(a.direction);
@@ -139,8 +138,8 @@ void drive_lap(const Scenario& s, const camera::Rig& rig) {
   SimVehicle car(rig.vehicle, limits_for(rig.vehicle),
                  geometry::SE2(s.start.x(), s.start.y(), s.start.z()), w.obstacles());
   const double wb = rig.vehicle.wheelbase;
-  RouteFollower f(s.route.waypoints, s.route.lookahead > 0 ? s.route.lookahead
-                                                           : 1.5 * wb + 0.5 * s.car_size.y(),
+  RouteFollower f(s.route.waypoints,
+                  s.route.lookahead > 0 ? s.route.lookahead : 1.5 * wb + 0.5 * s.car_size.y(),
                   s.route.speed);
   for (int i = 0; i < 20000 && f.progress() < f.loop_length(); ++i) {
     car.send(f.command(car.pose(), wb, car.limits().max_steer, car.time()));
@@ -152,8 +151,7 @@ void drive_lap(const Scenario& s, const camera::Rig& rig) {
 
 TEST(Scenario, ShippedRoutesDriveWithoutCollision) {
   for (const char* name : {"rideon-indoor", "rideon-outdoor", "passenger-lot"}) {
-    const Scenario s =
-        load_scenario(std::string(VALET_SOURCE_DIR "/scenarios/") + name + ".yaml");
+    const Scenario s = load_scenario(std::string(VALET_SOURCE_DIR "/scenarios/") + name + ".yaml");
     drive_lap(s, camera::load_rig(std::string(VALET_SOURCE_DIR "/scenarios/") + s.rig));
   }
 }

@@ -64,8 +64,8 @@ vehicle::VehicleState SimVehicle::state() const {
 std::array<Eigen::Vector2d, 4> SimVehicle::footprint(const geometry::SE2& pose) const {
   const double f = geometry_.wheelbase + geometry_.front_overhang, r = -geometry_.rear_overhang;
   const double w = geometry_.width / 2;
-  return {pose * Eigen::Vector2d(f, w), pose * Eigen::Vector2d(r, w),
-          pose * Eigen::Vector2d(r, -w), pose * Eigen::Vector2d(f, -w)};
+  return {pose * Eigen::Vector2d(f, w), pose * Eigen::Vector2d(r, w), pose * Eigen::Vector2d(r, -w),
+          pose * Eigen::Vector2d(f, -w)};
 }
 
 bool SimVehicle::collides(const geometry::SE2& pose) const {
@@ -84,13 +84,14 @@ void SimVehicle::step(double dt) {
     time_ += h;
     // Steering follows the command at a limited rate.
     const double target = std::clamp(command_.steering, -limits_.max_steer, limits_.max_steer);
-    const double ds = std::clamp(target - steer_, -limits_.max_steer_rate * h,
-                                 limits_.max_steer_rate * h);
+    const double ds =
+        std::clamp(target - steer_, -limits_.max_steer_rate * h, limits_.max_steer_rate * h);
     steer_ += ds;
     // Speed: towards the gear's signed target, braking harder when asked to.
     double want = 0.0;
     if (command_.gear == Gear::kForward) want = std::min(command_.speed, limits_.max_speed);
-    if (command_.gear == Gear::kReverse) want = -std::min(command_.speed, limits_.max_reverse_speed);
+    if (command_.gear == Gear::kReverse)
+      want = -std::min(command_.speed, limits_.max_reverse_speed);
     if (command_.gear == Gear::kNeutral) want = speed_ * std::exp(-0.2 * h);
     double rate = limits_.max_accel;
     const double brake = std::clamp(command_.brake, 0.0, 1.0);
@@ -107,7 +108,8 @@ void SimVehicle::step(double dt) {
     if (collided_ || std::abs(speed_) < 1e-9) continue;
     // Exact motion over the step for constant speed and steering: an arc.
     const double omega = speed_ * std::tan(steer_) / geometry_.wheelbase;
-    const geometry::SE2 next = pose_ * geometry::SE2::exp(Eigen::Vector3d(speed_ * h, 0, omega * h));
+    const geometry::SE2 next =
+        pose_ * geometry::SE2::exp(Eigen::Vector3d(speed_ * h, 0, omega * h));
     if (!obstacles_.empty() && collides(next)) {
       collided_ = true;
       speed_ = 0;

@@ -12,11 +12,11 @@
 namespace valet::sim {
 
 struct VehicleLimits {
-  double max_steer = 0.5;        // rad (rig's max_steer when built from a rig)
-  double max_steer_rate = 0.8;   // rad/s
-  double max_accel = 1.0;        // m/s^2
-  double max_decel = 2.0;        // m/s^2 at brake = 1
-  double max_speed = 3.0;        // m/s forward
+  double max_steer = 0.5;          // rad (rig's max_steer when built from a rig)
+  double max_steer_rate = 0.8;     // rad/s
+  double max_accel = 1.0;          // m/s^2
+  double max_decel = 2.0;          // m/s^2 at brake = 1
+  double max_speed = 3.0;          // m/s forward
   double max_reverse_speed = 1.0;  // m/s
 };
 

@@ -42,7 +42,8 @@ DriveResult render_recording(const World& world, const camera::Rig& rig,
     throw InputError(s.name + ": start: the vehicle's footprint overlaps an object");
   }
   const double wb = rig.vehicle.wheelbase;
-  const double lookahead = s.route.lookahead > 0 ? s.route.lookahead : 1.5 * wb + 0.5 * s.car_size.y();
+  const double lookahead =
+      s.route.lookahead > 0 ? s.route.lookahead : 1.5 * wb + 0.5 * s.car_size.y();
   RouteFollower follower(s.route.waypoints, lookahead, s.route.speed);
   const double dt = 1.0 / s.frame_rate;
   const double goal = options.laps * follower.loop_length();
@@ -80,7 +81,8 @@ DriveResult render_recording(const World& world, const camera::Rig& rig,
     if (blur > 1 && i > 0) {
       const double span = std::min(1.0, s.effects.exposure_time / dt);
       std::vector<geometry::SE2> poses;
-      for (int k = 0; k < blur; ++k) poses.push_back(lerp(prev, car.pose(), 1.0 - span * k / (blur - 1)));
+      for (int k = 0; k < blur; ++k)
+        poses.push_back(lerp(prev, car.pose(), 1.0 - span * k / (blur - 1)));
       renderer.render(poses, i, &images);
     } else {
       renderer.render(car.pose(), i, &images);
@@ -103,8 +105,9 @@ cv::Mat contact_sheet(const std::vector<std::filesystem::path>& recordings, int 
   std::vector<cv::Mat> rows;
   for (const auto& dir : recordings) {
     const io::RecordingReader rec(dir);
-    const std::string name =
-        rec.world() && !rec.world()->scenario.empty() ? rec.world()->scenario : dir.filename().string();
+    const std::string name = rec.world() && !rec.world()->scenario.empty()
+                                 ? rec.world()->scenario
+                                 : dir.filename().string();
     const int n = rec.frame_count();
     if (n == 0) throw InputError(dir.string() + ": no frames");
     const int k = std::max(1, std::min(per_recording, n));
@@ -125,7 +128,8 @@ cv::Mat contact_sheet(const std::vector<std::filesystem::path>& recordings, int 
       cv::hconcat(thumbs, row);
       cv::Mat label(22, row.cols, CV_8UC3, cv::Scalar(40, 40, 40));
       cv::putText(label, fmt::format("{}  frame {}  t = {:.1f} s", name, fs.index, fs.timestamp),
-                  {6, 16}, cv::FONT_HERSHEY_SIMPLEX, 0.5, cv::Scalar(230, 230, 230), 1, cv::LINE_AA);
+                  {6, 16}, cv::FONT_HERSHEY_SIMPLEX, 0.5, cv::Scalar(230, 230, 230), 1,
+                  cv::LINE_AA);
       cv::vconcat(label, row, row);
       rows.push_back(row);
     }
@@ -159,10 +163,13 @@ cv::Mat draw_map(const World& world, double ppm) {
     for (int u = 0; u < W; ++u) {
       Eigen::Vector3f a;
       float irr;
-      floor.sample(static_cast<float>(x0 + (u + 0.5) / ppm), static_cast<float>(y1 - (v + 0.5) / ppm),
-                   static_cast<float>(1.0 / ppm), &a, &irr);
+      floor.sample(static_cast<float>(x0 + (u + 0.5) / ppm),
+                   static_cast<float>(y1 - (v + 0.5) / ppm), static_cast<float>(1.0 / ppm), &a,
+                   &irr);
       const Eigen::Vector3f c = a * (irr * 0.8f);
-      auto g = [](float x) { return cv::saturate_cast<uchar>(255 * std::pow(std::min(1.0f, x), 1 / 2.2f)); };
+      auto g = [](float x) {
+        return cv::saturate_cast<uchar>(255 * std::pow(std::min(1.0f, x), 1 / 2.2f));
+      };
       img.at<cv::Vec3b>(v, u) = cv::Vec3b(g(c.z()), g(c.y()), g(c.x()));
     }
   }
@@ -195,8 +202,8 @@ cv::Mat draw_map(const World& world, double ppm) {
       poly.push_back(px(b.center + u * b.half.x() * ((i == 0 || i == 3) ? 1 : -1) +
                         n * b.half.y() * (i < 2 ? 1 : -1)));
     }
-    const Eigen::Vector3f col = b.kind == BoxKind::kCarGlass ? Eigen::Vector3f(0.05f, 0.08f, 0.12f)
-                                                             : b.color;
+    const Eigen::Vector3f col =
+        b.kind == BoxKind::kCarGlass ? Eigen::Vector3f(0.05f, 0.08f, 0.12f) : b.color;
     cv::fillConvexPoly(img, poly, bgr(col), cv::LINE_AA, kShift);
     cv::polylines(img, poly, true, cv::Scalar(30, 30, 30), 1, cv::LINE_AA, kShift);
   }
@@ -207,8 +214,10 @@ cv::Mat draw_map(const World& world, double ppm) {
     cv::line(img, px(a), px(b), cv::Scalar(255, 200, 0), 2, cv::LINE_AA, kShift);
     const Eigen::Vector2d mid = (a + b) / 2, d = (b - a).normalized(), n(-d.y(), d.x());
     const double k = 0.15 * s.car_size.y() * 2;
-    cv::line(img, px(mid), px(mid - d * k + n * k * 0.6), cv::Scalar(255, 200, 0), 2, cv::LINE_AA, kShift);
-    cv::line(img, px(mid), px(mid - d * k - n * k * 0.6), cv::Scalar(255, 200, 0), 2, cv::LINE_AA, kShift);
+    cv::line(img, px(mid), px(mid - d * k + n * k * 0.6), cv::Scalar(255, 200, 0), 2, cv::LINE_AA,
+             kShift);
+    cv::line(img, px(mid), px(mid - d * k - n * k * 0.6), cv::Scalar(255, 200, 0), 2, cv::LINE_AA,
+             kShift);
   }
   for (const io::GtArrow& a : world.gt.arrows) {
     cv::circle(img, px(a.position), static_cast<int>(0.5 * a.length * ppm * 8),
@@ -232,8 +241,10 @@ cv::Mat draw_map(const World& world, double ppm) {
   pose_mark(s.start, cv::Scalar(0, 0, 255), "start");
   pose_mark(s.dropoff, cv::Scalar(255, 255, 255), "drop-off");
   pose_mark(s.summon, cv::Scalar(255, 128, 255), "summon");
-  cv::putText(img, fmt::format("{} ({} x {} m)", s.name, s.extent[2] - s.extent[0], s.extent[3] - s.extent[1]),
-              {8, 20}, cv::FONT_HERSHEY_SIMPLEX, 0.55, cv::Scalar(255, 255, 255), 1, cv::LINE_AA);
+  cv::putText(
+      img,
+      fmt::format("{} ({} x {} m)", s.name, s.extent[2] - s.extent[0], s.extent[3] - s.extent[1]),
+      {8, 20}, cv::FONT_HERSHEY_SIMPLEX, 0.55, cv::Scalar(255, 255, 255), 1, cv::LINE_AA);
   return img;
 }
 

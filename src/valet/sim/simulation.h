@@ -13,11 +13,11 @@
 namespace valet::sim {
 
 struct DriveOptions {
-  int frames = 0;       // stop after this many frames (0: when the laps are done)
-  double laps = 1.0;    // loops of the route
-  uint64_t seed = 1;    // sensor noise and per-camera gains
+  int frames = 0;     // stop after this many frames (0: when the laps are done)
+  double laps = 1.0;  // loops of the route
+  uint64_t seed = 1;  // sensor noise and per-camera gains
   bool sensor_effects = true;
-  int stride = 1;       // record every stride-th camera frame (previews of long drives)
+  int stride = 1;  // record every stride-th camera frame (previews of long drives)
 };
 
 struct DriveResult {

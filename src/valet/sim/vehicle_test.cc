@@ -126,8 +126,8 @@ TEST(RouteFollower, DrivesALoopCloseToTheRoute) {
     v.step(0.05);
     const Eigen::Vector2d p = v.pose().translation();
     // Distance to the nearest side of the rectangle.
-    const double d = std::min({std::abs(p.y()), std::abs(p.y() - 8), std::abs(p.x()),
-                               std::abs(p.x() - 10)});
+    const double d =
+        std::min({std::abs(p.y()), std::abs(p.y() - 8), std::abs(p.x()), std::abs(p.x() - 10)});
     worst = std::max(worst, d);
   }
   EXPECT_GE(f.progress(), f.loop_length());

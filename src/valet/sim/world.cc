@@ -121,8 +121,7 @@ class Builder {
       w_.gt.bays.push_back(bay);
       if (bay.occupied) {
         const Eigen::Vector2d c = (entry[i] + entry[i + 1] + back[i] + back[i + 1]) / 4;
-        const double heading =
-            r.type == "parallel" ? r.direction : std::atan2(s.y(), s.x());
+        const double heading = r.type == "parallel" ? r.direction : std::atan2(s.y(), s.x());
         std::normal_distribution<double> N(0, 1);
         const double scale = w_.scenario.car_size.y();
         CarSpec car;
@@ -138,9 +137,9 @@ class Builder {
   double U01() { return std::uniform_real_distribution<double>(0, 1)(rng_); }
 
   Color car_color() {
-    static const double palette[][3] = {{0.92, 0.92, 0.92}, {0.1, 0.1, 0.11}, {0.55, 0.56, 0.58},
+    static const double palette[][3] = {{0.92, 0.92, 0.92}, {0.1, 0.1, 0.11},   {0.55, 0.56, 0.58},
                                         {0.72, 0.73, 0.75}, {0.55, 0.08, 0.07}, {0.1, 0.2, 0.45},
-                                        {0.2, 0.3, 0.25},   {0.8, 0.75, 0.6},  {0.3, 0.3, 0.32}};
+                                        {0.2, 0.3, 0.25},   {0.8, 0.75, 0.6},   {0.3, 0.3, 0.32}};
     const int n = sizeof(palette) / sizeof(palette[0]);
     const int i = std::min(n - 1, static_cast<int>(U01() * n));
     return Color(palette[i][0], palette[i][1], palette[i][2]);
@@ -160,11 +159,12 @@ class Builder {
     } else {
       // A shaft forward, then a bend to the side ending in the head: like a road turn arrow.
       const double sg = a.direction == "left" ? 1.0 : -1.0;
-      const double xb = L / 2 - sw / 2;      // x of the bend's centre line
-      const double reach = 0.45 * L;         // lateral reach of the tip
+      const double xb = L / 2 - sw / 2;  // x of the bend's centre line
+      const double reach = 0.45 * L;     // lateral reach of the tip
       stripe(P(-L / 2, 0), P(xb, 0), p, m, 0, sw / 2, false);
       stripe(P(xb, 0), P(xb, sg * (reach - head)), p, m, sw / 2, sw / 2, false);
-      const Eigen::Vector2d b0 = P(xb - hw, sg * (reach - head)), b1 = P(xb + hw, sg * (reach - head));
+      const Eigen::Vector2d b0 = P(xb - hw, sg * (reach - head)),
+                            b1 = P(xb + hw, sg * (reach - head));
       const Eigen::Vector2d tip = P(xb, sg * reach);
       if (sg > 0) {
         triangle(b1, tip, b0, p, m);
@@ -282,8 +282,8 @@ class Builder {
     };
     if (p.kind == "sign") {
       // A traffic-style sign: coloured field, white border, a bold glyph.
-      const cv::Vec3f field = U(r) < 0.5 ? cv::Vec3f(0.02f, 0.12f, 0.55f)
-                                         : cv::Vec3f(0.02f, 0.3f, 0.06f);
+      const cv::Vec3f field =
+          U(r) < 0.5 ? cv::Vec3f(0.02f, 0.12f, 0.55f) : cv::Vec3f(0.02f, 0.3f, 0.06f);
       tex.setTo(cv::Scalar(0.85, 0.85, 0.85));
       const int m = tw / 12;
       tex(cv::Rect(m, m, tw - 2 * m, th - 2 * m)).setTo(cv::Scalar(field[0], field[1], field[2]));
@@ -292,9 +292,10 @@ class Builder {
         for (int x = 0; x < tw; ++x) {
           const float fx = (x - tw / 2.0f) / tw, fy = (y - th / 2.0f) / th;
           bool on = false;
-          if (glyph == 0) on = (std::abs(fx + 0.12f) < 0.08f && std::abs(fy) < 0.3f) ||
-                               (std::hypot(fx - 0.02f, fy + 0.12f) < 0.17f &&
-                                std::hypot(fx - 0.02f, fy + 0.12f) > 0.07f && fx > -0.04f);
+          if (glyph == 0)
+            on = (std::abs(fx + 0.12f) < 0.08f && std::abs(fy) < 0.3f) ||
+                 (std::hypot(fx - 0.02f, fy + 0.12f) < 0.17f &&
+                  std::hypot(fx - 0.02f, fy + 0.12f) > 0.07f && fx > -0.04f);
           if (glyph == 1) on = std::abs(fx - fy * 0.6f) < 0.07f && std::abs(fy) < 0.32f;
           if (glyph == 2) on = std::abs(fy) < 0.07f && std::abs(fx) < 0.3f;
           if (on) tex.at<cv::Vec3f>(y, x) = cv::Vec3f(0.9f, 0.9f, 0.9f);
@@ -316,7 +317,8 @@ class Builder {
           cv::circle(tex, {x0, y0}, (x1 - x0) / 2, cv::Scalar(c[0], c[1], c[2]), -1);
         }
       }
-      const cv::Vec3f ink = U(r) < 0.5 ? cv::Vec3f(0.01f, 0.01f, 0.01f) : cv::Vec3f(0.9f, 0.9f, 0.9f);
+      const cv::Vec3f ink =
+          U(r) < 0.5 ? cv::Vec3f(0.01f, 0.01f, 0.01f) : cv::Vec3f(0.9f, 0.9f, 0.9f);
       for (int row = th * 2 / 3; row + 3 < th - 4; row += 6) {
         for (int x = 6; x < tw - 6;) {
           const int wlen = 3 + static_cast<int>(U(r) * 10);
@@ -400,8 +402,8 @@ class Builder {
       const Eigen::Vector2d sp = s.lighting.light_spacing;
       for (double x = s.extent[0] + sp.x() / 2; x < s.extent[2]; x += sp.x()) {
         for (double y = s.extent[1] + sp.y() / 2; y < s.extent[3]; y += sp.y()) {
-          w_.lamps.push_back({Eigen::Vector3d(x, y, s.lighting.ceiling_height - 0.02),
-                              s.lighting.light_size / 2});
+          w_.lamps.push_back(
+              {Eigen::Vector3d(x, y, s.lighting.ceiling_height - 0.02), s.lighting.light_size / 2});
         }
       }
     }

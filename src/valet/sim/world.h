@@ -23,8 +23,8 @@ struct PaintPiece {
   int slab_count = 0;
   Eigen::Vector3f color = Eigen::Vector3f::Zero();  // linear RGB
   float wear = 0;
-  int marking = 0;        // index of the marking it belongs to (one bay line, one arrow, ...)
-  Eigen::Vector4d bbox;   // xmin, ymin, xmax, ymax
+  int marking = 0;       // index of the marking it belongs to (one bay line, one arrow, ...)
+  Eigen::Vector4d bbox;  // xmin, ymin, xmax, ymax
   std::array<Eigen::Vector2d, 4> outline;  // corners (a triangle repeats its last)
 };
 
@@ -38,8 +38,8 @@ struct Box {
   double z0 = 0, z1 = 1;
   Eigen::Vector3f color = Eigen::Vector3f::Zero();  // linear RGB
   BoxKind kind = BoxKind::kWall;
-  int texture = -1;        // poster: index into World::textures, shown on its +x face
-  int group = 0;           // boxes of one object share a group (culling)
+  int texture = -1;  // poster: index into World::textures, shown on its +x face
+  int group = 0;     // boxes of one object share a group (culling)
 };
 
 struct BoxGroup {

@@ -4,10 +4,14 @@ namespace valet::vehicle {
 
 std::string gear_name(Gear g) {
   switch (g) {
-    case Gear::kPark: return "park";
-    case Gear::kReverse: return "reverse";
-    case Gear::kNeutral: return "neutral";
-    case Gear::kForward: return "forward";
+    case Gear::kPark:
+      return "park";
+    case Gear::kReverse:
+      return "reverse";
+    case Gear::kNeutral:
+      return "neutral";
+    case Gear::kForward:
+      return "forward";
   }
   return "park";
 }

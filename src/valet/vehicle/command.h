@@ -27,8 +27,8 @@ struct VehicleState {
   double speed = 0.0;      // signed, m/s (negative when reversing)
   double steering = 0.0;   // measured road-wheel angle, rad
   Gear gear = Gear::kPark;
-  double odometer = 0.0;   // distance driven, m (always increasing)
-  bool fault = false;      // e.g. a collision in the simulator, a link timeout on the car
+  double odometer = 0.0;  // distance driven, m (always increasing)
+  bool fault = false;     // e.g. a collision in the simulator, a link timeout on the car
   std::string fault_reason;
   // Ground-truth pose on the world ground plane; only a simulator knows it.
   bool has_pose = false;
