@@ -19,3 +19,8 @@ target_link_libraries(bench_perception PRIVATE valet_perception opencv_imgcodecs
 target_compile_options(bench_perception PRIVATE ${VALET_WARNINGS})
 target_compile_definitions(bench_perception PRIVATE VALET_SOURCE_DIR="${VALET_SOURCE_DIR}"
                                                     VALET_SHARED_DIR="${VALET_SHARED_DIR}")
+
+add_executable(bench_motion bench_motion.cc)
+target_link_libraries(bench_motion PRIVATE valet_motion benchmark::benchmark)
+target_compile_options(bench_motion PRIVATE ${VALET_WARNINGS})
+target_compile_definitions(bench_motion PRIVATE VALET_SOURCE_DIR="${VALET_SOURCE_DIR}")

@@ -194,9 +194,13 @@ FollowResult follow_and_return(const camera::VehicleGeometry& g, const Backend& 
   std::vector<Eigen::Vector2d> pts{start.translation()};
   for (const auto& w : lap) pts.push_back(w);
   pts.push_back(start.translation());
+  // Pure pursuit rounds the polyline's corners like a driver (rear-wheel feedback would try to
+  // follow the sharp corners exactly).
   TrackerConfig tc;
+  tc.law = TrackingLaw::kPurePursuit;
   tc.max_speed = opt.speed;
-  tc.lookahead_min = 1.0 * g.wheelbase;
+  tc.final_speed = opt.speed;
+  tc.lookahead_min = 1.5 * g.wheelbase + 0.5 * g.width;
   PathTracker lap_tracker(g, polyline_path(pts, Direction::kForward, 0.02), tc);
   std::vector<Keyframe> kfs{{0, Eigen::Vector3d(start.x(), start.y(), 0.0)}};
   SE2 last_kf = start;
@@ -243,7 +247,28 @@ FollowResult follow_and_return(const camera::VehicleGeometry& g, const Backend& 
   }
   run.settle();
   res.finished = follower.finished();
-  const SE2 fin = run.state().pose;
+  SE2 fin = run.state().pose;
+  res.keyframe_distance_error = (fin.translation() - start.translation()).norm();
+  res.keyframe_heading_error = geometry::wrap_angle(fin.theta() - start.theta());
+  if (opt.final_docking && res.finished && !run.state().fault &&
+      (res.keyframe_distance_error > opt.docking_distance ||
+       std::abs(res.keyframe_heading_error) > opt.docking_heading)) {
+    // Arrive driving forward along a short straight, as the car stood at the start.
+    const CollisionChecker checker(g, opt.obstacles, 0.02 * g.length);
+    PlannerConfig pc;
+    PlanResult plan = plan_to_pose(g, fin, start, checker, pc, 0.5 * g.length, Direction::kForward);
+    if (!plan.ok) plan = plan_to_pose(g, fin, start, checker, pc, 0.0, Direction::kForward);
+    if (plan.ok) {
+      PathTracker tr(g, plan.path, TrackerConfig{});
+      while (!tr.done() && run.t - t0 < opt.time_limit && !run.state().fault) {
+        const auto s = run.state();
+        run.drive(tr.update(s.pose, s.speed, s.steering, opt.dt));
+      }
+      run.settle();
+      res.docked = true;
+      fin = run.state().pose;
+    }
+  }
   res.distance_error = (fin.translation() - start.translation()).norm();
   res.heading_error = geometry::wrap_angle(fin.theta() - start.theta());
   res.time = run.t - t0;

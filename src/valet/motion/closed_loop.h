@@ -63,6 +63,12 @@ struct FollowOptions {
   double keyframe_spacing = 0.0;  // m between recorded keyframes, 0: 0.4 wheelbase
   double keyframe_turn = 0.15;    // rad: also a new keyframe after this heading change
   double speed = 0.4;             // m/s
+  // After the keyframes, dock onto the start pose with a planned Reeds-Shepp / Hybrid A* path
+  // and the tracker when the residual exceeds these (beyond the paper). Obstacles for it below.
+  bool final_docking = true;
+  double docking_distance = 0.01;  // m
+  double docking_heading = 0.5 * M_PI / 180;  // rad
+  Obstacles obstacles;
 };
 
 struct FollowResult {
@@ -70,6 +76,9 @@ struct FollowResult {
   int keyframes = 0;
   double distance_error = 0;   // m, rear axle at the end against the start
   double heading_error = 0;    // rad
+  double keyframe_distance_error = 0;  // m, after the keyframes alone (the paper's method)
+  double keyframe_heading_error = 0;   // rad
+  bool docked = false;         // the final docking ran
   double time = 0;             // s
   int corrections = 0;         // corrective reverse manoeuvres
   double route_radius = 0;     // the unreachable area's radius, m

@@ -126,6 +126,9 @@ TEST(RouteFollowing, FollowAndReturnAtPaperScale) {
   EXPECT_GT(r.keyframes, 20);
   EXPECT_LT(r.distance_error, 0.03);
   EXPECT_LT(std::abs(r.heading_error), 2.0 * M_PI / 180);
+  // On this lap the keyframes alone already meet the targets (a long straight into the start).
+  EXPECT_LT(r.keyframe_distance_error, 0.03);
+  EXPECT_LT(std::abs(r.keyframe_heading_error), 2.0 * M_PI / 180);
 }
 
 // ---- before loop closure -----------------------------------------------------------------------

@@ -101,7 +101,12 @@ PlanResult plan_parking(const camera::VehicleGeometry& g, const SE2& start, cons
     const SE2 goal = bay_goal(g, bay, reversed);
     const Direction fin = (bay.type == BayType::kParallel || reversed) ? Direction::kReverse
                                                                         : Direction::kForward;
-    PlanResult r = plan_to_pose(g, start, goal, checker, cfg, approach, fin);
+    // A shorter final straight when something stands in front of the bay.
+    PlanResult r;
+    for (double a : {approach, 0.5 * approach, 0.0}) {
+      r = plan_to_pose(g, start, goal, checker, cfg, a, fin);
+      if (r.ok || r.failure != "the final straight into the bay is blocked") break;
+    }
     if (!r.ok) {
       if (!best.ok) best.failure = r.failure;
       continue;

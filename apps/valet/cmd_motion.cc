@@ -1,0 +1,428 @@
+// `valet motion eval` (offline parking evaluation on generated bays) and `valet sim park|follow`
+// (closed loop on the simulator with ground-truth localization).
+#include <fmt/format.h>
+
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <memory>
+#include <nlohmann/json.hpp>
+#include <string>
+#include <vector>
+
+#include "commands.h"
+#include "valet/camera/rig.h"
+#include "valet/common/error.h"
+#include "valet/common/log.h"
+#include "valet/motion/closed_loop.h"
+#include "valet/motion/kinematic_vehicle.h"
+#include "valet/motion/parking_routine.h"
+#include "valet/motion/planner.h"
+#include "valet/sim/scenario.h"
+#include "valet/sim/sim_vehicle.h"
+#include "valet/sim/world.h"
+
+namespace valet::cli {
+namespace {
+
+namespace fs = std::filesystem;
+using motion::Bay;
+using motion::SE2;
+using nlohmann::json;
+
+double deg(double rad) { return rad * 180.0 / M_PI; }
+
+void write_json(const std::string& path, const json& j) {
+  if (path.empty()) {
+    std::printf("%s\n", j.dump(2).c_str());
+    return;
+  }
+  std::ofstream f(path);
+  if (!f) throw InputError(path + ": cannot write");
+  f << j.dump(2) << "\n";
+  if (!f) throw InputError(path + ": cannot write");
+}
+
+fs::path scenario_rig(const std::string& rig_opt, const sim::Scenario& s, const fs::path& file) {
+  if (!rig_opt.empty()) return rig_opt;
+  if (s.rig.empty()) throw InputError(file.string() + ": rig: missing (or pass --rig)");
+  const fs::path beside = file.parent_path() / s.rig;
+  return fs::exists(beside) ? beside : fs::path(s.rig);
+}
+
+motion::Method parse_method(const std::string& m) {
+  if (m == "paper") return motion::Method::kPaper;
+  if (m == "planner") return motion::Method::kPlanner;
+  throw InputError("--method: expected paper or planner, got '" + m + "'");
+}
+
+json park_json(const motion::ParkResult& r) {
+  return {{"success", r.success},
+          {"method", r.method},
+          {"plan_method", r.plan_method},
+          {"failure", r.failure},
+          {"lateral_error_m", r.lateral_error},
+          {"longitudinal_error_m", r.longitudinal_error},
+          {"heading_error_deg", deg(r.heading_error)},
+          {"min_border_distance_m", r.margin},
+          {"required_border_distance_m", r.required_margin},
+          {"collision", r.collision},
+          {"min_obstacle_clearance_m", r.min_clearance},
+          {"time_s", r.time},
+          {"gear_changes", r.gear_changes},
+          {"path_length_m", r.path_length}};
+}
+
+// ---- valet motion eval ---------------------------------------------------------------------
+
+struct EvalArgs {
+  std::string rig = "data/rigs/rideon.yaml", type = "all", method = "planner", json;
+  int count = 100;
+  std::uint64_t seed = 1;
+  double aisle_factor = 1.0;
+};
+
+void run_eval(const EvalArgs& a) {
+  const camera::Rig rig = camera::load_rig(a.rig);
+  std::vector<motion::BayType> types;
+  if (a.type == "all") {
+    types = {motion::BayType::kPerpendicular, motion::BayType::kParallel, motion::BayType::kAngled};
+  } else {
+    motion::BayType t;
+    if (!motion::parse_bay_type(a.type, &t)) {
+      throw InputError("--type: expected perpendicular, parallel, angled or all, got '" + a.type + "'");
+    }
+    types = {t};
+  }
+  if (a.count <= 0) throw InputError("--count: must be positive");
+  motion::ParkOptions opt;
+  opt.method = parse_method(a.method);
+  json out = {{"rig", rig.name}, {"method", a.method}, {"seed", a.seed}, {"count", a.count},
+              {"aisle_factor", a.aisle_factor}, {"results", json::array()}};
+  for (motion::BayType t : types) {
+    const motion::EvalSummary s =
+        motion::evaluate_parking(rig.vehicle, t, a.count, a.seed, opt, a.aisle_factor);
+    const double rate = 100.0 * s.successes / s.runs;
+    fmt::print("{:<14} {:>3}/{:<3} success {:5.1f} % (paper's rule alone {:5.1f} %)  collisions {}"
+               "  heading max {:.2f} deg mean {:.2f}  border min {:.3f} m mean {:.3f}  hybrid A* {}"
+               "  plan max {:.1f} ms  time {:.1f} s  gear changes {:.1f}\n",
+               motion::bay_type_name(t), s.successes, s.runs, rate,
+               100.0 * s.paper_rule_successes / s.runs, s.collisions, deg(s.max_heading_error),
+               deg(s.mean_heading_error), s.min_margin, s.mean_margin, s.hybrid, s.max_plan_ms,
+               s.mean_time, s.mean_gear_changes);
+    out["results"].push_back({{"type", motion::bay_type_name(t)},
+                              {"runs", s.runs},
+                              {"successes", s.successes},
+                              {"success_rate", rate / 100.0},
+                              {"paper_rule_rate", static_cast<double>(s.paper_rule_successes) / s.runs},
+                              {"max_plan_ms", s.max_plan_ms},
+                              {"mean_plan_ms", s.mean_plan_ms},
+                              {"collisions", s.collisions},
+                              {"max_heading_error_deg", deg(s.max_heading_error)},
+                              {"mean_heading_error_deg", deg(s.mean_heading_error)},
+                              {"min_border_distance_m", s.min_margin},
+                              {"mean_border_distance_m", s.mean_margin},
+                              {"hybrid_astar_plans", s.hybrid},
+                              {"mean_time_s", s.mean_time},
+                              {"mean_gear_changes", s.mean_gear_changes},
+                              {"failures", s.failures}});
+  }
+  if (!a.json.empty()) write_json(a.json, out);
+}
+
+// ---- the simulator ---------------------------------------------------------------------------
+
+struct SimSetup {
+  sim::Scenario scenario;
+  camera::Rig rig;
+  std::unique_ptr<sim::World> world;
+  std::vector<Bay> bays;
+  motion::Obstacles obstacles;
+  SE2 start;
+};
+
+SimSetup load_sim(const std::string& scenario, const std::string& rig_opt) {
+  SimSetup s;
+  s.scenario = sim::load_scenario(scenario);
+  s.rig = camera::load_rig(scenario_rig(rig_opt, s.scenario, scenario));
+  s.world = std::make_unique<sim::World>(sim::build_world(s.scenario));
+  for (const auto& b : s.world->gt.bays) {
+    Bay bay;
+    bay.id = b.id;
+    bay.occupied = b.occupied;
+    bay.corners = b.corners;
+    if (!motion::parse_bay_type(b.type, &bay.type)) {
+      throw InputError(scenario + ": bay " + std::to_string(b.id) + ": unknown type " + b.type);
+    }
+    s.bays.push_back(bay);
+  }
+  for (const auto& o : s.world->obstacles()) s.obstacles.polygons.push_back({o.begin(), o.end()});
+  const Eigen::Vector3d& st = s.scenario.start;
+  s.start = SE2(st.x(), st.y(), st.z());
+  return s;
+}
+
+// The route as a dense polyline of poses, one lap from the start's projection onto the loop.
+std::vector<SE2> route_from(const std::vector<Eigen::Vector2d>& loop, const SE2& start) {
+  std::vector<SE2> out;
+  if (loop.size() < 2) return out;
+  size_t best = 0;
+  double best_d = 1e300, best_t = 0;
+  for (size_t i = 0; i < loop.size(); ++i) {
+    const Eigen::Vector2d a = loop[i], b = loop[(i + 1) % loop.size()];
+    const double l2 = (b - a).squaredNorm();
+    const double t = l2 > 0 ? std::clamp((start.translation() - a).dot(b - a) / l2, 0.0, 1.0) : 0;
+    const double d = (a + t * (b - a) - start.translation()).norm();
+    if (d < best_d) {
+      best_d = d;
+      best = i;
+      best_t = t;
+    }
+  }
+  for (size_t k = 0; k <= loop.size(); ++k) {
+    const size_t i = (best + k) % loop.size();
+    const Eigen::Vector2d a = loop[i], b = loop[(i + 1) % loop.size()];
+    const double len = (b - a).norm();
+    const double th = std::atan2((b - a).y(), (b - a).x());
+    const double t0 = k == 0 ? best_t : 0.0, t1 = k == loop.size() ? best_t : 1.0;
+    for (double t = t0; t <= t1 + 1e-12 && len > 0; t += 0.02 / len) {
+      const Eigen::Vector2d p = a + t * (b - a);
+      out.emplace_back(p.x(), p.y(), th);
+    }
+  }
+  return out;
+}
+
+// Where along the route the bay is "found": its centre line the routine's start offset ahead
+// of the rear axle while the route runs along the row; else the route point nearest the bay.
+size_t found_index(const camera::VehicleGeometry& g, const std::vector<SE2>& route, const Bay& bay) {
+  const double off = motion::routine_geometry(g).start_offset;
+  size_t nearest = 0;
+  double nd = 1e300;
+  for (size_t i = 0; i < route.size(); ++i) {
+    const Eigen::Vector2d rel = route[i].inverse() * bay.center();
+    const Eigen::Vector2d h(std::cos(route[i].theta()), std::sin(route[i].theta()));
+    const double d = (bay.center() - route[i].translation()).norm();
+    if (d < nd) {
+      nd = d;
+      nearest = i;
+    }
+    const bool along_row = std::abs(h.dot(bay.axis())) < std::sin(0.1);
+    if (along_row && rel.x() <= off && rel.x() > off - 0.2 && std::abs(rel.y()) < 2.0 * g.length) {
+      return i;
+    }
+  }
+  return nearest;
+}
+
+// The first empty bay the car would reach along the route.
+int auto_bay(const camera::VehicleGeometry& g, const std::vector<SE2>& route,
+             const std::vector<Bay>& bays) {
+  int best = -1;
+  size_t best_i = route.size();
+  for (size_t k = 0; k < bays.size(); ++k) {
+    if (bays[k].occupied) continue;
+    const size_t i = found_index(g, route, bays[k]);
+    const Eigen::Vector2d rel = route[i].inverse() * bays[k].center();
+    if (std::abs(rel.y()) > 2.0 * g.length) continue;  // not beside the route
+    if (i < best_i) {
+      best_i = i;
+      best = static_cast<int>(k);
+    }
+  }
+  return best;
+}
+
+struct ParkArgs {
+  std::string scenario, bay = "auto", method = "planner", rig, json;
+  double time_limit = 180;
+};
+
+void run_sim_park(const ParkArgs& a) {
+  SimSetup s = load_sim(a.scenario, a.rig);
+  const camera::VehicleGeometry& g = s.rig.vehicle;
+  // Two laps, so a bay just behind the start is found on the way round.
+  std::vector<SE2> route = route_from(s.scenario.route.waypoints, s.start);
+  if (route.empty()) throw InputError(a.scenario + ": route: needs at least two waypoints");
+  const std::vector<SE2> lap = route;
+  route.insert(route.end(), lap.begin() + 1, lap.end());
+  int k = -1;
+  if (a.bay == "auto") {
+    k = auto_bay(g, route, s.bays);
+    if (k < 0) throw InputError(a.scenario + ": no empty bay beside the route");
+  } else {
+    int id = 0;
+    try {
+      id = std::stoi(a.bay);
+    } catch (const std::exception&) {
+      throw InputError("--bay: expected a bay id or auto, got '" + a.bay + "'");
+    }
+    for (size_t i = 0; i < s.bays.size(); ++i) {
+      if (s.bays[i].id == id) k = static_cast<int>(i);
+    }
+    if (k < 0) throw InputError(a.scenario + ": no bay with id " + a.bay);
+    if (s.bays[k].occupied) throw InputError(a.scenario + ": bay " + a.bay + " is occupied");
+  }
+  const Bay& bay = s.bays[k];
+
+  std::vector<sim::Obstacle> sim_obs = s.world->obstacles();
+  sim::SimVehicle car(g, sim::limits_for(g), s.start, sim_obs);
+  motion::Backend backend{&car, [&car](double dt) { car.step(dt); }};
+
+  // Drive the route (the simulator's pure-pursuit route follower, as in `valet sim render`) to
+  // where the bay is found, stop, then park.
+  const size_t cut = found_index(g, route, bay);
+  double cut_s = 0;
+  for (size_t i = 1; i <= cut; ++i) cut_s += (route[i].translation() - route[i - 1].translation()).norm();
+  spdlog::debug("bay {} found at route point {} of {} ({:.2f} m): ({:.2f}, {:.2f}, {:.1f} deg)", bay.id,
+                cut, route.size(), cut_s, route[cut].x(), route[cut].y(), deg(route[cut].theta()));
+  const double lookahead = s.scenario.route.lookahead > 0 ? s.scenario.route.lookahead
+                                                          : 1.5 * g.wheelbase + 0.5 * g.width;
+  sim::RouteFollower driver(s.scenario.route.waypoints, lookahead, s.scenario.route.speed);
+  double approach_time = 0;
+  const double dt = 0.02;
+  while (approach_time < a.time_limit && !car.state().fault) {
+    vehicle::VehicleCommand c = driver.command(car.pose(), g.wheelbase, g.max_steer, approach_time);
+    // Slow down into the stop so the car halts on the spot.
+    const double left = cut_s - driver.progress();
+    if (left <= 0.005) break;
+    c.speed = std::min(c.speed, std::sqrt(0.01 + 2.0 * 0.25 * left));
+    car.send(c);
+    car.step(dt);
+    approach_time += dt;
+  }
+  for (int i = 0; i < 500 && std::abs(car.speed()) > 1e-4 && !car.state().fault; ++i) {
+    vehicle::VehicleCommand stop;
+    stop.brake = 1.0;
+    stop.gear = vehicle::Gear::kForward;
+    stop.steering = car.steering();
+    car.send(stop);
+    car.step(dt);
+    approach_time += dt;
+  }
+  motion::ParkOptions opt;
+  opt.method = parse_method(a.method);
+  opt.time_limit = a.time_limit;
+  motion::ParkResult r;
+  if (car.state().fault) {
+    r.failure = "approach: " + car.state().fault_reason;
+    r.collision = true;
+  } else {
+    r = motion::park(g, backend, bay, s.obstacles, opt);
+  }
+  const auto fin = car.state();
+  if (fin.fault) {
+    r.collision = true;
+    r.success = false;
+    if (r.failure.empty() || r.failure == "collision") r.failure = "simulator: " + fin.fault_reason;
+  }
+  json j = park_json(r);
+  j["scenario"] = s.scenario.name;
+  j["rig"] = s.rig.name;
+  j["bay"] = {{"id", bay.id}, {"type", motion::bay_type_name(bay.type)}};
+  j["final_pose"] = {{"x", fin.pose.x()}, {"y", fin.pose.y()}, {"heading_deg", deg(fin.pose.theta())}};
+  j["approach_time_s"] = approach_time;
+  write_json(a.json, j);
+  fmt::print(stderr, "bay {} ({}): {} - lateral {:.3f} m, heading {:.2f} deg, border {:.3f} m (need {:.3f}), "
+             "{} gear changes, {:.1f} s{}\n",
+             bay.id, motion::bay_type_name(bay.type), r.success ? "parked" : "FAILED", r.lateral_error,
+             deg(r.heading_error), r.margin, r.required_margin, r.gear_changes, r.time,
+             r.failure.empty() ? "" : " (" + r.failure + ")");
+}
+
+struct FollowArgs {
+  std::string scenario, rig, json;
+};
+
+void run_sim_follow(const FollowArgs& a) {
+  SimSetup s = load_sim(a.scenario, a.rig);
+  const camera::VehicleGeometry& g = s.rig.vehicle;
+  const std::vector<SE2> route = route_from(s.scenario.route.waypoints, s.start);
+  if (route.empty()) throw InputError(a.scenario + ": route: needs at least two waypoints");
+  // The loop's corners after the start, in driving order.
+  std::vector<Eigen::Vector2d> lap;
+  for (const auto& p : route) {
+    for (const auto& w : s.scenario.route.waypoints) {
+      if ((p.translation() - w).norm() < 0.011 &&
+          (lap.empty() || (lap.back() - w).norm() > 1e-6)) {
+        lap.push_back(w);
+      }
+    }
+  }
+  sim::SimVehicle car(g, sim::limits_for(g), s.start, s.world->obstacles());
+  motion::Backend backend{&car, [&car](double dt) { car.step(dt); }};
+  motion::FollowOptions opt;
+  opt.obstacles = s.obstacles;
+  opt.speed = std::min(s.scenario.route.speed, 0.5 * g.wheelbase / 0.8 * 1.0);
+  const motion::FollowResult r = motion::follow_and_return(g, backend, lap, opt);
+  const auto fin = car.state();
+  json j = {{"scenario", s.scenario.name},
+            {"rig", s.rig.name},
+            {"success", r.finished && !fin.fault},
+            {"finished", r.finished},
+            {"keyframes", r.keyframes},
+            {"distance_error_m", r.distance_error},
+            {"heading_error_deg", deg(r.heading_error)},
+            {"keyframe_distance_error_m", r.keyframe_distance_error},
+            {"keyframe_heading_error_deg", deg(r.keyframe_heading_error)},
+            {"docked", r.docked},
+            {"corrective_reverses", r.corrections},
+            {"unreachable_radius_m", r.route_radius},
+            {"collision", fin.fault},
+            {"time_s", r.time}};
+  write_json(a.json, j);
+  fmt::print(stderr,
+             "follow-and-return: {} keyframes; keyframes alone: distance error {:.3f} m, heading error "
+             "{:.2f} deg; {}: distance error {:.3f} m, heading error {:.2f} deg{}\n",
+             r.keyframes, r.keyframe_distance_error, deg(r.keyframe_heading_error),
+             r.docked ? "after docking" : "final", r.distance_error, deg(r.heading_error),
+             fin.fault ? " (collision)" : "");
+}
+
+}  // namespace
+
+void register_motion(CLI::App& app) {
+  CLI::App* motion = app.add_subcommand("motion", "driving and parking: offline evaluation");
+  motion->require_subcommand(1);
+  auto ea = std::make_shared<EvalArgs>();
+  CLI::App* eval = motion->add_subcommand(
+      "eval", "park on generated bays with a minimal kinematic car; reproducible with --seed");
+  eval->add_option("--rig", ea->rig, "rig YAML")->capture_default_str();
+  eval->add_option("--type", ea->type, "perpendicular, parallel, angled or all")->capture_default_str();
+  eval->add_option("--count", ea->count, "bays per type")->capture_default_str();
+  eval->add_option("--seed", ea->seed, "case generator seed")->capture_default_str();
+  eval->add_option("--method", ea->method, "planner or paper (the five-step routine)")
+      ->capture_default_str();
+  eval->add_option("--aisle-factor", ea->aisle_factor, "widen the generated aisles")
+      ->capture_default_str();
+  eval->add_option("--json", ea->json, "write the summary here");
+  eval->callback([ea]() { run_eval(*ea); });
+
+  // Under `valet sim` when the simulator's command is registered (register_sim runs first).
+  CLI::App* sim = nullptr;
+  try {
+    sim = app.get_subcommand("sim");
+  } catch (const CLI::OptionNotFound&) {
+    return;
+  }
+  auto pa = std::make_shared<ParkArgs>();
+  CLI::App* park = sim->add_subcommand("park", "drive the route to a bay and park, ground-truth pose");
+  park->add_option("--scenario", pa->scenario, "scenario YAML")->required();
+  park->add_option("--bay", pa->bay, "bay id, or auto: the first empty bay along the route")
+      ->capture_default_str();
+  park->add_option("--method", pa->method, "paper (five-step routine) or planner")->capture_default_str();
+  park->add_option("--rig", pa->rig, "rig YAML (default: the scenario's)");
+  park->add_option("--time-limit", pa->time_limit, "s")->capture_default_str();
+  park->add_option("--json", pa->json, "result JSON (default: standard output)");
+  park->callback([pa]() { run_sim_park(*pa); });
+
+  auto fa = std::make_shared<FollowArgs>();
+  CLI::App* follow = sim->add_subcommand(
+      "follow", "record one lap as keyframes, then follow them back to the start");
+  follow->add_option("--scenario", fa->scenario, "scenario YAML")->required();
+  follow->add_option("--rig", fa->rig, "rig YAML (default: the scenario's)");
+  follow->add_option("--json", fa->json, "result JSON (default: standard output)");
+  follow->callback([fa]() { run_sim_follow(*fa); });
+}
+
+}  // namespace valet::cli
