@@ -112,6 +112,9 @@ struct Renderer::Impl {
     float x, y, z, r, r2;
   };
   std::vector<GroupSphere> spheres_;
+  float detail_reach_ = 0, detail_freq_ = 1, detail_amp_ = 0;  // near-floor grain
+  static constexpr int kDetail = 128;
+  std::vector<float> detail_;
   static constexpr int kPanoW = 2048, kPanoH = 512;
   std::vector<V3> pano_;  // sky and skyline by world azimuth and elevation
 
@@ -138,6 +141,19 @@ struct Renderer::Impl {
       tone[i] = static_cast<uint8_t>(std::lround(255.0 * std::pow(std::min(1.0, x), 1 / 2.2)));
     }
     build_grid();
+    detail_reach_ = static_cast<float>(2.0 * floor.texel());
+    detail_freq_ = static_cast<float>(1.0 / (0.4 * floor.texel()));
+    {
+      std::mt19937_64 drng(world_seed + 17);
+      std::normal_distribution<float> dn(0.0f, 0.5f);
+      detail_.resize(kDetail * kDetail);
+      for (float& x : detail_) x = std::clamp(dn(drng), -1.0f, 1.0f);
+    }
+    const std::string& mat = s.floor.material;
+    detail_amp_ = static_cast<float>(s.floor.texture) * (mat == "asphalt"    ? 0.25f
+                                                         : mat == "epoxy"    ? 0.03f
+                                                         : mat == "concrete" ? 0.1f
+                                                                             : 0.08f);
     for (const BoxGroup& g : world.groups) {
       const float rad = static_cast<float>(g.radius);
       spheres_.push_back({static_cast<float>(g.center.x()), static_cast<float>(g.center.y()),
@@ -571,6 +587,21 @@ struct Renderer::Impl {
     V3 albedo;
     float irr;
     floor.sample(gx, gy, fp, &albedo, &irr);
+    if (fp < detail_reach_) {
+      // Closer than the baked texture resolves: add procedural grain so near floor stays sharp.
+      const float k = 1.0f - fp / detail_reach_;
+      // A tiled noise patch, bilinear: far cheaper than evaluating noise per pixel.
+      const float ux = gx * detail_freq_, uy = gy * detail_freq_;
+      const float fx = std::floor(ux), fy = std::floor(uy);
+      const int ix = static_cast<int>(fx) & (kDetail - 1),
+                iy = static_cast<int>(fy) & (kDetail - 1);
+      const int jx = (ix + 1) & (kDetail - 1), jy = (iy + 1) & (kDetail - 1);
+      const float ax = ux - fx, ay = uy - fy;
+      const float* D = detail_.data();
+      const float n = (1 - ay) * ((1 - ax) * D[iy * kDetail + ix] + ax * D[iy * kDetail + jx]) +
+                      ay * ((1 - ax) * D[jy * kDetail + ix] + ax * D[jy * kDetail + jx]);
+      albedo *= 1.0f + detail_amp_ * k * n;
+    }
     if (opt.markings) {
       const int cx = static_cast<int>((gx - gx0) / gcell),
                 cy = static_cast<int>((gy - gy0) / gcell);
