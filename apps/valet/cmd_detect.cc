@@ -86,10 +86,15 @@ struct AvmSource {
   }
 };
 
-AvmSource make_avm(const io::RecordingReader& rec) {
+// `extent_scale` widens the rig's default AVM (same pixel size, coarser resolution): the
+// simulated lots put bay entrances just beyond the default 10 m x 10 m.
+AvmSource make_avm(const io::RecordingReader& rec, double extent_scale = 1.0) {
   AvmSource a;
   surround::AvmOptions opt;
   opt.geometry = surround::default_avm_geometry(rec.rig());
+  opt.geometry.extent_width *= extent_scale;
+  opt.geometry.extent_height *= extent_scale;
+  opt.geometry.ppm /= extent_scale;
   a.geometry = opt.geometry;
   a.lut = surround::build_avm_lut(rec.rig(), opt);
   a.frame.width = a.geometry.width();
@@ -135,6 +140,7 @@ struct SlotArgs {
   std::string image, json, draw, mask, recording, out, templates;
   double ppm = 60.0;
   double strip = 0;
+  double avm_scale = 1.0;
   bool draw_all = false;
 };
 
@@ -173,7 +179,7 @@ void run_detect_slots(const SlotArgs& a) {
     throw InputError("detect slots: give --image (with --json) or --recording with --out");
   }
   io::RecordingReader rec(a.recording);
-  const AvmSource avm = make_avm(rec);
+  const AvmSource avm = make_avm(rec, a.avm_scale);
   // The lot is scaled to the rig's vehicle.
   const pc::SlotDetector rec_det(
       pc::scaled_slot_options(rec.rig().vehicle.length, rec.rig().vehicle.width, opt), &db);
@@ -187,9 +193,16 @@ void run_detect_slots(const SlotArgs& a) {
     nlohmann::json j = pc::slots_to_json(d, avm.frame);
     j["frame"] = fr.index;
     j["timestamp"] = fr.timestamp;
+    j["avm"] = {{"width", avm.frame.width},
+                {"height", avm.frame.height},
+                {"px_per_m", avm.frame.px_per_m},
+                {"center", {avm.frame.center.x(), avm.frame.center.y()}}};
     write_json(fs::path(a.out) / (frame_name(fr.index) + ".json"), j);
-    if (a.draw_all) cv::imwrite((fs::path(a.out) / (frame_name(fr.index) + ".png")).string(),
-                                pc::draw_slots(img, d));
+    if (a.draw_all) {
+      cv::imwrite((fs::path(a.out) / (frame_name(fr.index) + ".png")).string(),
+                  pc::draw_slots(img, d));
+      cv::imwrite((fs::path(a.out) / (frame_name(fr.index) + "_avm.png")).string(), img);
+    }
     total += static_cast<int>(d.slots.size());
     prog.tick();
   }
@@ -313,11 +326,23 @@ void run_eval_slots(const EvalSlotArgs& a) {
     if (!rec.world() || !rec.has_ground_truth()) {
       throw InputError(a.gt + ": recording has no ground truth (groundtruth/world.json)");
     }
-    const pc::AvmFrame f = make_avm(rec).frame;
     for (int i = 0; i < rec.frame_count(); ++i) {
       const std::string name = frame_name(rec.entry(i).index);
       const fs::path p = fs::path(a.pred) / (name + ".json");
       if (!fs::exists(p)) throw InputError(p.string() + ": missing prediction for frame");
+      // The AVM the prediction was made on (written by `detect slots --recording`).
+      pc::AvmFrame f;
+      try {
+        std::ifstream in(p);
+        const auto j = nlohmann::json::parse(in);
+        const auto& g = j.at("avm");
+        f.width = g.at("width").get<int>();
+        f.height = g.at("height").get<int>();
+        f.px_per_m = g.at("px_per_m").get<double>();
+        f.center = {g.at("center")[0].get<double>(), g.at("center")[1].get<double>()};
+      } catch (const std::exception& e) {
+        throw InputError(p.string() + ": avm: " + e.what());
+      }
       add(name, pc::read_slot_labels(p), frame_gt(rec, i, f));
     }
   } else {
@@ -345,7 +370,8 @@ void run_eval_slots(const EvalSlotArgs& a) {
   fmt::print("slots:          precision {:.4f} ({}/{})  recall {:.4f} ({}/{})\n",
              total.slot_precision(), total.slot_tp, total.slot_pred, total.slot_recall(),
              total.slot_tp, total.slot_gt);
-  fmt::print("occupied bays reported empty: {}\n", total.occupied_reported_empty);
+  fmt::print("occupied bays reported empty: {}  empty bays reported occupied: {}\n",
+             total.occupied_reported_empty, total.empty_reported_occupied);
   if (!a.json.empty()) {
     write_json(a.json, {{"images", files},
                         {"point_precision", total.point_precision()},
@@ -353,6 +379,7 @@ void run_eval_slots(const EvalSlotArgs& a) {
                         {"slot_precision", total.slot_precision()},
                         {"slot_recall", total.slot_recall()},
                         {"occupied_reported_empty", total.occupied_reported_empty},
+                        {"empty_reported_occupied", total.empty_reported_occupied},
                         {"per_image", per}});
   }
 }
@@ -422,8 +449,11 @@ void register_detect(CLI::App& app) {
   slots->add_option("--draw", sa->draw, "output image with the detections drawn");
   slots->add_option("--recording", sa->recording, "recording folder (AVM built from its rig)");
   slots->add_option("--out", sa->out, "output folder: one <frame>.json per frame");
-  slots->add_flag("--draw-all", sa->draw_all, "with --recording: also write <frame>.png");
+  slots->add_flag("--draw-all", sa->draw_all, "with --recording: also write <frame>.png (drawn) and <frame>_avm.png");
   slots->add_option("--templates", sa->templates, "template database folder (default: built-in)");
+  slots->add_option("--avm-scale", sa->avm_scale,
+                    "with --recording: AVM extent times this (same pixel size)")
+      ->capture_default_str();
   slots->add_option("--roi-strip", sa->strip,
                     "search only strips this wide (m) beside the vehicle mask (0: everywhere)");
   slots->callback([sa]() { run_detect_slots(*sa); });

@@ -119,6 +119,7 @@ void SlotEvalCounts::add(const SlotEvalCounts& o) {
   slot_pred += o.slot_pred;
   slot_gt += o.slot_gt;
   occupied_reported_empty += o.occupied_reported_empty;
+  empty_reported_occupied += o.empty_reported_occupied;
 }
 
 SlotEvalCounts evaluate_slots(const SlotLabels& pred, const SlotLabels& gt,
@@ -144,6 +145,7 @@ SlotEvalCounts evaluate_slots(const SlotLabels& pred, const SlotLabels& gt,
         ++c.slot_tp;
         const bool pred_occ = i < pred.occupied.size() && pred.occupied[i];
         if (gt.occupied[k] && !pred_occ) ++c.occupied_reported_empty;
+        if (!gt.occupied[k] && pred_occ) ++c.empty_reported_occupied;
         break;
       }
     }

@@ -34,6 +34,7 @@ struct SlotEvalCounts {
   int point_tp = 0, point_pred = 0, point_gt = 0;
   int slot_tp = 0, slot_pred = 0, slot_gt = 0;
   int occupied_reported_empty = 0;  // GT occupied bays matched by a prediction marked empty
+  int empty_reported_occupied = 0;  // GT empty bays matched by a prediction marked occupied
   void add(const SlotEvalCounts& o);
   double point_precision() const { return point_pred ? double(point_tp) / point_pred : 1.0; }
   double point_recall() const { return point_gt ? double(point_tp) / point_gt : 1.0; }
@@ -41,7 +42,7 @@ struct SlotEvalCounts {
   double slot_recall() const { return slot_gt ? double(slot_tp) / slot_gt : 1.0; }
 };
 
-// `pred_occupied` (optional, per predicted entrance) feeds occupied_reported_empty.
+// pred.occupied (per predicted entrance, may be empty) feeds the occupancy counts.
 SlotEvalCounts evaluate_slots(const SlotLabels& pred, const SlotLabels& gt,
                               double tolerance_px_at_60 = 10.0);
 

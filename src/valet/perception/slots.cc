@@ -474,15 +474,43 @@ SlotDetection SlotDetector::detect(const cv::Mat& image, const AvmFrame& frame) 
             nfl > 0 ? cv::countNonZero((gr > strong) & vfl) / static_cast<double>(nfl) : 0.0;
         occ = seen < 0.6 ||
               dens_in > std::max(opt_.occupied_edge_density, opt_.occupied_edge_ratio * dens_fl);
-        if (nfl > 20 && !occ) {
-          // Pixels far from the floor's grey level: a car body or an obstacle.
+        if (nfl > 20 && !occ && image.channels() == 3) {
+          // Pixels whose colour is far from the floor's (any channel): a car body, its shadow or
+          // an obstacle. Counted separately in the near and the far half of the bay, since a
+          // parked car often leaves the entrance part free.
+          const cv::Mat col = image(box);
+          cv::Scalar mu, sd;
+          cv::meanStdDev(col, mu, sd, vfl);
+          double sdmax = 0;
+          for (int ch = 0; ch < 3; ++ch) sdmax = std::max(sdmax, sd[ch]);
+          const double thr = std::max(30.0, 2.5 * sdmax);
+          cv::Mat dev(box.size(), CV_8U, cv::Scalar(0));
+          for (int y = 0; y < box.height; ++y) {
+            const cv::Vec3b* cp = col.ptr<cv::Vec3b>(y);
+            unsigned char* dp = dev.ptr<unsigned char>(y);
+            for (int x = 0; x < box.width; ++x) {
+              double dmax = 0;
+              for (int ch = 0; ch < 3; ++ch) dmax = std::max(dmax, std::abs(cp[x][ch] - mu[ch]));
+              dp[x] = dmax > thr ? 255 : 0;
+            }
+          }
+          cv::Mat near_m(box.size(), CV_8U, cv::Scalar(0));
+          std::vector<cv::Point> near_q = {inner[0], inner[1], (inner[1] + inner[2]) / 2,
+                                           (inner[0] + inner[3]) / 2};
+          cv::fillConvexPoly(near_m, near_q, cv::Scalar(255));
+          const cv::Mat vnear = vin & near_m, vfar = vin & ~near_m;
+          const int nn = cv::countNonZero(vnear), nf = cv::countNonZero(vfar);
+          const double fn = nn > 0 ? cv::countNonZero(dev & vnear) / double(nn) : 0.0;
+          const double ff = nf > 0 ? cv::countNonZero(dev & vfar) / double(nf) : 0.0;
+          if (fn > opt_.occupied_fraction || ff > opt_.occupied_fraction) occ = true;
+        } else if (nfl > 20 && !occ) {
           cv::Scalar mu, sd;
           cv::meanStdDev(g, mu, sd, vfl);
           cv::Mat diff;
           cv::absdiff(g, cv::Scalar(mu[0]), diff);
-          const double thr = std::max(45.0, 3.0 * sd[0]);
+          const double thr = std::max(35.0, 3.0 * sd[0]);
           const double frac = cv::countNonZero((diff > thr) & vin) / std::max(1.0, 1.0 * nin);
-          if (frac > 0.25) occ = true;
+          if (frac > opt_.occupied_fraction) occ = true;
         }
       }
       slot.occupied = occ;
@@ -538,7 +566,11 @@ SlotDetection SlotDetector::detect(const cv::Mat& image, const AvmFrame& frame) 
   for (int k : keep) {
     Slot s = slots[k];
     for (int e = 0; e < 2; ++e) {
-      const MarkingPoint& m = pts[slot_pts[k][e]];
+      // points[e] is the marking point at corners[e] (entrance-left, then entrance-right).
+      const MarkingPoint& m0 = pts[slot_pts[k][0]];
+      const MarkingPoint& m1 = pts[slot_pts[k][1]];
+      const MarkingPoint& m =
+          (m0.px - s.corners[e]).squaredNorm() <= (m1.px - s.corners[e]).squaredNorm() ? m0 : m1;
       int idx = -1;
       for (size_t q = 0; q < det.marking_points.size(); ++q) {
         if ((det.marking_points[q].px - m.px).norm() < px.tol) idx = static_cast<int>(q);

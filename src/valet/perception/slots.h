@@ -73,6 +73,7 @@ struct SlotDetectorOptions {
   // Occupancy.
   double occupied_edge_density = 0.10;  // fraction of strong-gradient pixels inside the bay
   double occupied_edge_ratio = 2.5;     // ... relative to the floor just outside it
+  double occupied_fraction = 0.10;  // share of bay pixels unlike the floor's colour
   // Size of the lot relative to a full-size one (scaled_slot_options sets it).
   double lot_scale = 1.0;
 };
