@@ -1,7 +1,7 @@
 // `valet slam`: CubemapSLAM-style mapping / localization on a recording's front camera, and
 // `valet eval traj`: trajectory errors against ground truth. Formats: docs/slam.md.
 #include <algorithm>
-#include <chrono>
+#include <ctime>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -10,6 +10,7 @@
 #include <vector>
 
 #include <nlohmann/json.hpp>
+#include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
@@ -48,6 +49,12 @@ struct EvalTrajArgs {
   double rpe_delta = 1.0, max_dt = 0.02;
 };
 
+double thread_cpu_ms() {
+  timespec ts{};
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+  return ts.tv_sec * 1e3 + ts.tv_nsec * 1e-6;
+}
+
 std::string geometry_name(int face) { return "cubemap " + std::to_string(face); }
 
 void write_text(const fs::path& p, const std::string& s) {
@@ -84,6 +91,8 @@ void run_slam(const SlamArgs& a) {
     throw InputError("--blackout needs two frame indices FIRST LAST");
   }
   fs::create_directories(a.out);
+  // One core, like the target's figure (and OpenCV's own threads would escape the CPU clock).
+  cv::setNumThreads(1);
 
   // The surround module's LUT turns the front fisheye into the five-face cubemap; SLAM works on
   // the same layout's bearings (masked by the fisheye's field of view).
@@ -138,17 +147,15 @@ void run_slam(const SlamArgs& a) {
     }
     const cv::Mat src[1] = {grey};
     const cv::Mat cube = lut.apply(std::span<const cv::Mat>(src, 1));
-    const auto t0 = std::chrono::steady_clock::now();
+    // Thread CPU time: on a shared machine wall time measures the neighbours.
+    const double t0 = thread_cpu_ms();
     const slam::FrameResult r = slam.track_image(cube, fs_.timestamp, fs_.index);
-    const double ms =
-        std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+    const double ms = thread_cpu_ms() - t0;
     track_ms.push_back(ms);
     FrameLog fl{fs_.index, fs_.timestamp, r, SE3(), ms};
     if (r.state == slam::TrackState::kTracking) {
       if (first_tracked < 0) first_tracked = i;
-      if (const slam::KeyFrame* ref = slam.map().keyframe(r.reference_keyframe)) {
-        fl.T_c_ref = r.T_cw * ref->T_cw.inverse();
-      }
+      if (auto T_ref = slam.keyframe_pose(r.reference_keyframe)) fl.T_c_ref = r.T_cw * T_ref->inverse();
     } else if (first_tracked >= 0) {
       ++lost;
     }
@@ -164,10 +171,8 @@ void run_slam(const SlamArgs& a) {
   nlohmann::json scale_info;
   auto frame_pose = [&](const FrameLog& f) -> std::optional<SE3> {
     if (f.r.state != slam::TrackState::kTracking) return std::nullopt;
-    if (const slam::KeyFrame* ref = slam.map().keyframe(f.r.reference_keyframe)) {
-      return f.T_c_ref * ref->T_cw;
-    }
-    return f.r.T_cw;
+    if (auto T_ref = slam.keyframe_pose(f.r.reference_keyframe)) return f.T_c_ref * *T_ref;
+    return std::nullopt;
   };
   if (!a.localize_only && !meta.metric) {
     double s = 0;
@@ -234,7 +239,7 @@ void run_slam(const SlamArgs& a) {
   summary["loops"] = slam.loops().size();
   summary["metric"] = meta.metric;
   summary["scale"] = scale_info;
-  summary["timing_ms"] = {{"median", percentile(track_ms, 0.5)},
+  summary["cpu_ms_per_frame"] = {{"median", percentile(track_ms, 0.5)},
                           {"p90", percentile(track_ms, 0.9)},
                           {"max", percentile(track_ms, 1.0)}};
   if (rec.has_ground_truth()) {
@@ -268,8 +273,8 @@ void run_slam(const SlamArgs& a) {
                 summary["eval_sim3"]["scale_error_percent"].get<double>());
   }
   if (a.timing) {
-    std::printf("slam: tracking time per frame (extraction + tracking + mapping): median %.1f ms, "
-                "p90 %.1f ms, max %.1f ms\n",
+    std::printf("slam: CPU time per frame (extraction + tracking + mapping, one thread): median "
+                "%.1f ms, p90 %.1f ms, max %.1f ms\n",
                 percentile(track_ms, 0.5), percentile(track_ms, 0.9), percentile(track_ms, 1.0));
   }
 }

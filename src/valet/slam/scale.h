@@ -21,20 +21,23 @@ struct FloorScaleOptions {
   double camera_height = 0.40;  // m, T_vehicle_camera z
   // The floor's upward normal in the camera frame (from the rig: R_camera_vehicle * z).
   Eigen::Vector3d up_in_camera = -Eigen::Vector3d::UnitY();
-  double max_angle_from_down_deg = 70;  // candidates are seen this close to straight down
+  double max_angle_from_down_deg = 80;  // candidates are seen this close to straight down
   double max_normal_deviation_deg = 10;  // the fitted plane's normal against the rig's
   double inlier_ratio = 0.03;            // RANSAC threshold as a fraction of the camera height
-  int iterations = 500;
-  int min_inliers = 30;
+  int iterations = 200;                  // per keyframe
+  int min_inliers = 12;                  // floor points a keyframe needs for its local plane
   uint32_t seed = 3;
 };
 
+// Each keyframe fits a local floor plane to the points it sees below itself; the scale is the
+// rig's camera height over the median keyframe height above its plane.
 struct FloorScale {
   double scale = 1.0;              // multiply map coordinates by this to get metres
-  double height_map_units = 0.0;   // mean camera height above the fitted floor, map units
-  Eigen::Vector3d normal;          // plane normal (up) in the map frame
-  double offset = 0.0;             // plane: normal · X + offset = 0
-  int inliers = 0, candidates = 0;
+  double height_map_units = 0.0;   // median keyframe height above its local floor, map units
+  Eigen::Vector3d normal;          // mean floor normal (up) in the map frame
+  double offset = 0.0;             // unused with local planes (0)
+  int inliers = 0, candidates = 0;  // distinct floor points used / considered
+  int keyframes = 0;               // keyframes with a local floor
 };
 
 std::optional<FloorScale> scale_from_floor(const Map& map, const FloorScaleOptions& opt);

@@ -525,6 +525,9 @@ void Slam::cull_keyframes(int64_t kf_id) {
       if (near >= 3) ++redundant;
     }
     if (total > 0 && redundant > 0.9 * total) {
+      const KeyFrame* parent = map_.keyframe(k->parent);
+      if (parent == nullptr) continue;
+      culled_[nb] = {parent->id, k->T_cw * parent->T_cw.inverse()};
       places_.remove(nb);
       if (ref_kf_ == nb) ref_kf_ = kf_id;
       map_.erase_keyframe(nb);
@@ -691,12 +694,28 @@ void Slam::set_map(Map map) {
   velocity_.reset();
   init_ref_.reset();
   recent_points_.clear();
+  culled_.clear();
 }
 
 void Slam::apply_scale(double s) {
   map_.transform(Sim3(s, Eigen::Quaterniond::Identity(), Eigen::Vector3d::Zero()));
   if (last_) last_->T_cw = SE3(last_->T_cw.quaternion(), last_->T_cw.translation() * s);
   if (velocity_) velocity_ = SE3(velocity_->quaternion(), velocity_->translation() * s);
+  for (auto& [id, link] : culled_) {
+    link.second = SE3(link.second.quaternion(), link.second.translation() * s);
+  }
+}
+
+std::optional<SE3> Slam::keyframe_pose(int64_t id) const {
+  SE3 T;  // T_id_current
+  for (int hops = 0; hops < 10000; ++hops) {
+    if (const KeyFrame* kf = map_.keyframe(id)) return T * kf->T_cw;
+    auto it = culled_.find(id);
+    if (it == culled_.end()) return std::nullopt;
+    T = T * it->second.second;
+    id = it->second.first;
+  }
+  return std::nullopt;
 }
 
 void Slam::global_ba(int iterations) { global_bundle_adjustment(map_, ba_options(iterations)); }

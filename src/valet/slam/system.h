@@ -9,6 +9,7 @@
 // and the evaluation rely on. (ORB-SLAM runs them in threads; doing so here is future work, see
 // docs/slam.md.)
 #include <cstdint>
+#include <map>
 #include <memory>
 #include <optional>
 #include <string>
@@ -97,6 +98,9 @@ class Slam {
   void set_map(Map map);
   // Scales the map and everything derived from it (metric scale once known).
   void apply_scale(double s);
+  // Pose T_cw of a keyframe, also of one culled since: through its parent at the time (so a
+  // frame kept relative to its reference keyframe follows later corrections). nullopt if unknown.
+  std::optional<geometry::SE3> keyframe_pose(int64_t id) const;
   // A final global bundle adjustment (e.g. at the end of a recording).
   void global_ba(int iterations = 20);
 
@@ -142,6 +146,8 @@ class Slam {
   int last_kf_frame_ = 0;
   int last_reloc_frame_ = -1000;
   std::vector<int64_t> recent_points_;
+  // Culled keyframe → (its parent then, T_culled_parent).
+  std::map<int64_t, std::pair<int64_t, geometry::SE3>> culled_;
   std::vector<LoopEvent> loops_;
   int64_t last_loop_kf_ = kNone;
   uint32_t rng_state_;
