@@ -80,6 +80,7 @@ struct EvalArgs {
   int count = 100;
   std::uint64_t seed = 1;
   double aisle_factor = 1.0;
+  double routine_steer_rate = 0.0;
 };
 
 void run_eval(const EvalArgs& a) {
@@ -97,6 +98,7 @@ void run_eval(const EvalArgs& a) {
   if (a.count <= 0) throw InputError("--count: must be positive");
   motion::ParkOptions opt;
   opt.method = parse_method(a.method);
+  opt.routine_steer_rate = a.routine_steer_rate;
   json out = {{"rig", rig.name}, {"method", a.method}, {"seed", a.seed}, {"count", a.count},
               {"aisle_factor", a.aisle_factor}, {"results", json::array()}};
   for (motion::BayType t : types) {
@@ -208,7 +210,7 @@ size_t found_index(const camera::VehicleGeometry& g, const std::vector<SE2>& rou
       nearest = i;
     }
     const bool along_row = std::abs(h.dot(bay.axis())) < std::sin(0.1);
-    if (along_row && rel.x() <= off && rel.x() > off - 0.2 && std::abs(rel.y()) < 2.0 * g.length) {
+    if (along_row && rel.x() <= off && rel.x() > off - 0.2 && std::abs(rel.y()) < 3.0 * g.length) {
       return i;
     }
   }
@@ -224,7 +226,7 @@ int auto_bay(const camera::VehicleGeometry& g, const std::vector<SE2>& route,
     if (bays[k].occupied) continue;
     const size_t i = found_index(g, route, bays[k]);
     const Eigen::Vector2d rel = route[i].inverse() * bays[k].center();
-    if (std::abs(rel.y()) > 2.0 * g.length) continue;  // not beside the route
+    if (std::abs(rel.y()) > 3.0 * g.length) continue;  // not beside the route
     if (i < best_i) {
       best_i = i;
       best = static_cast<int>(k);
@@ -394,6 +396,9 @@ void register_motion(CLI::App& app) {
   eval->add_option("--method", ea->method, "planner or paper (the five-step routine)")
       ->capture_default_str();
   eval->add_option("--aisle-factor", ea->aisle_factor, "widen the generated aisles")
+      ->capture_default_str();
+  eval->add_option("--routine-steer-rate", ea->routine_steer_rate,
+                   "paper routine: straighten early for this steering rate, rad/s (0: the paper's rule)")
       ->capture_default_str();
   eval->add_option("--json", ea->json, "write the summary here");
   eval->callback([ea]() { run_eval(*ea); });
