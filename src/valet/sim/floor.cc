@@ -174,12 +174,13 @@ void FloorTexture::bake_albedo(const World& world) {
     if (roi.empty()) continue;
     for (auto& p : poly) p -= roi.tl();
     cv::Mat mask = cv::Mat::zeros(roi.size(), CV_8U);
-    cv::fillConvexPoly(mask, poly, 255);
+    cv::fillConvexPoly(mask, poly, 255, cv::LINE_AA);  // soft edges: no stair steps up close
     const double factor = U(r) < 0.6 ? 0.78 + 0.1 * U(r) : 1.1 + 0.1 * U(r);
-    cv::Mat area_lum = lum(roi);
-    cv::Mat scaled = area_lum * factor;
-    scaled.copyTo(area_lum, mask);
-    cv::polylines(area_lum, poly, true, cv::Scalar(0.6 * factor), std::max(1, int(0.01 / t)));
+    cv::Mat area_lum = lum(roi), weight;
+    mask.convertTo(weight, CV_32F, (factor - 1.0) / 255.0);
+    area_lum = area_lum.mul(1.0f + weight);
+    cv::polylines(area_lum, poly, true, cv::Scalar(0.6 * factor), std::max(1, int(0.01 / t)),
+                  cv::LINE_AA);
   }
   // Oil stains and tyre scuffs: soft dark blobs and streaks.
   cv::Mat stain = cv::Mat::zeros(H, W, CV_32F);
