@@ -70,7 +70,8 @@ json park_json(const motion::ParkResult& r) {
           {"min_obstacle_clearance_m", r.min_clearance},
           {"time_s", r.time},
           {"gear_changes", r.gear_changes},
-          {"path_length_m", r.path_length}};
+          {"path_length_m", r.path_length},
+          {"replans", r.replans}};
 }
 
 // ---- valet motion eval ---------------------------------------------------------------------

@@ -108,6 +108,24 @@ ParkResult park(const camera::VehicleGeometry& g, const Backend& backend, const 
       res.path_length = plan.path.length();
       ok = track(plan.path);
       if (!ok) res.failure = "tracking timed out";
+      // Short segments (parallel bays) leave tracking errors no time to decay: re-plan from
+      // where the car stands, up to twice, while it is off by more than a quarter of the slack.
+      const double tol = std::max(0.01 * g.length, 0.25 * (bay_margin(g, plan.goal, bay) - res.required_margin));
+      for (int k = 0; k < 2 && ok; ++k) {
+        run.settle();
+        const SE2 here = run.state().pose;
+        const double off = (here.translation() - plan.goal.translation()).norm();
+        const double dth = std::abs(geometry::wrap_angle(here.theta() - plan.goal.theta()));
+        if (off <= tol && dth <= 0.5 * opt.max_heading_error) break;
+        PlannerConfig fix = opt.planner;
+        fix.safety_margin = -1.0;  // the car is already between its neighbours
+        fix.allow_forward_in = !plan.reversed_in;
+        fix.allow_reverse_in = plan.reversed_in;
+        const PlanResult again = plan_parking(g, here, bay, obstacles, fix);
+        if (!again.ok) break;
+        ok = track(again.path);
+        ++res.replans;
+      }
     }
   } else {
     // Drive along the row to where the routine starts, then hand over to the routine.

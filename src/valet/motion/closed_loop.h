@@ -52,6 +52,7 @@ struct ParkResult {
   int gear_changes = 0;
   double path_length = 0;       // m, planned
   double plan_ms = 0;           // wall time of the planning call
+  int replans = 0;              // corrections planned from inside the bay
 };
 
 ParkResult park(const camera::VehicleGeometry& g, const Backend& backend, const Bay& bay,

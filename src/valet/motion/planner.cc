@@ -91,7 +91,8 @@ PlanResult plan_parking(const camera::VehicleGeometry& g, const SE2& start, cons
   const CollisionChecker checker(g, obstacles, margin);
   const double gcc = cfg.gear_change_cost > 0 ? cfg.gear_change_cost : g.length;
   double approach = cfg.approach < 0 ? 0.7 * g.length : cfg.approach;
-  if (bay.type == BayType::kParallel) approach = 0.0;  // no room to straighten in a parallel bay
+  // Little room to straighten in a parallel bay: a short straight, if it fits.
+  if (bay.type == BayType::kParallel) approach = std::min(approach, 0.25 * g.length);
   PlanResult best;
   best.failure = "no orientation allowed";
   double best_cost = std::numeric_limits<double>::infinity();
