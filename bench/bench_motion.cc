@@ -36,7 +36,8 @@ void BM_PlanPerpendicularBay(benchmark::State& st) {
                  Eigen::Vector2d(0, d)};
   Obstacles o;
   for (int k : {-1, 1}) o.add_box({(k + 0.5) * w, 0.5 * d}, M_PI / 2, g.length, g.width);
-  o.segments.push_back({Eigen::Vector2d(-20, -1.5 * g.length), Eigen::Vector2d(20, -1.5 * g.length)});
+  o.segments.push_back(
+      {Eigen::Vector2d(-20, -1.5 * g.length), Eigen::Vector2d(20, -1.5 * g.length)});
   const SE2 start(-2.0 * g.length, -0.6 * g.length, 0.0);
   for (auto _ : st) {
     const PlanResult r = plan_parking(g, start, bay, o);
@@ -44,7 +45,11 @@ void BM_PlanPerpendicularBay(benchmark::State& st) {
     benchmark::DoNotOptimize(r.path.segments.data());
   }
 }
-BENCHMARK(BM_PlanPerpendicularBay)->Arg(0)->Arg(1)->ArgName("passenger")->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_PlanPerpendicularBay)
+    ->Arg(0)
+    ->Arg(1)
+    ->ArgName("passenger")
+    ->Unit(benchmark::kMillisecond);
 
 // A three-point turn in a corridor: only the search finds it.
 void BM_HybridAStarTurnAround(benchmark::State& st) {

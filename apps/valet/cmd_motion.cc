@@ -92,7 +92,8 @@ void run_eval(const EvalArgs& a) {
   } else {
     motion::BayType t;
     if (!motion::parse_bay_type(a.type, &t)) {
-      throw InputError("--type: expected perpendicular, parallel, angled or all, got '" + a.type + "'");
+      throw InputError("--type: expected perpendicular, parallel, angled or all, got '" + a.type +
+                       "'");
     }
     types = {t};
   }
@@ -100,35 +101,41 @@ void run_eval(const EvalArgs& a) {
   motion::ParkOptions opt;
   opt.method = parse_method(a.method);
   opt.routine_steer_rate = a.routine_steer_rate;
-  json out = {{"rig", rig.name}, {"method", a.method}, {"seed", a.seed}, {"count", a.count},
-              {"aisle_factor", a.aisle_factor}, {"results", json::array()}};
+  json out = {{"rig", rig.name},
+              {"method", a.method},
+              {"seed", a.seed},
+              {"count", a.count},
+              {"aisle_factor", a.aisle_factor},
+              {"results", json::array()}};
   for (motion::BayType t : types) {
     const motion::EvalSummary s =
         motion::evaluate_parking(rig.vehicle, t, a.count, a.seed, opt, a.aisle_factor);
     const double rate = 100.0 * s.successes / s.runs;
-    fmt::print("{:<14} {:>3}/{:<3} success {:5.1f} % (paper's rule alone {:5.1f} %)  collisions {}"
-               "  heading max {:.2f} deg mean {:.2f}  border min {:.3f} m mean {:.3f}  hybrid A* {}"
-               "  plan max {:.1f} ms  time {:.1f} s  gear changes {:.1f}\n",
-               motion::bay_type_name(t), s.successes, s.runs, rate,
-               100.0 * s.paper_rule_successes / s.runs, s.collisions, deg(s.max_heading_error),
-               deg(s.mean_heading_error), s.min_margin, s.mean_margin, s.hybrid, s.max_plan_ms,
-               s.mean_time, s.mean_gear_changes);
-    out["results"].push_back({{"type", motion::bay_type_name(t)},
-                              {"runs", s.runs},
-                              {"successes", s.successes},
-                              {"success_rate", rate / 100.0},
-                              {"paper_rule_rate", static_cast<double>(s.paper_rule_successes) / s.runs},
-                              {"max_plan_ms", s.max_plan_ms},
-                              {"mean_plan_ms", s.mean_plan_ms},
-                              {"collisions", s.collisions},
-                              {"max_heading_error_deg", deg(s.max_heading_error)},
-                              {"mean_heading_error_deg", deg(s.mean_heading_error)},
-                              {"min_border_distance_m", s.min_margin},
-                              {"mean_border_distance_m", s.mean_margin},
-                              {"hybrid_astar_plans", s.hybrid},
-                              {"mean_time_s", s.mean_time},
-                              {"mean_gear_changes", s.mean_gear_changes},
-                              {"failures", s.failures}});
+    fmt::print(
+        "{:<14} {:>3}/{:<3} success {:5.1f} % (paper's rule alone {:5.1f} %)  collisions {}"
+        "  heading max {:.2f} deg mean {:.2f}  border min {:.3f} m mean {:.3f}  hybrid A* {}"
+        "  plan max {:.1f} ms  time {:.1f} s  gear changes {:.1f}\n",
+        motion::bay_type_name(t), s.successes, s.runs, rate,
+        100.0 * s.paper_rule_successes / s.runs, s.collisions, deg(s.max_heading_error),
+        deg(s.mean_heading_error), s.min_margin, s.mean_margin, s.hybrid, s.max_plan_ms,
+        s.mean_time, s.mean_gear_changes);
+    out["results"].push_back(
+        {{"type", motion::bay_type_name(t)},
+         {"runs", s.runs},
+         {"successes", s.successes},
+         {"success_rate", rate / 100.0},
+         {"paper_rule_rate", static_cast<double>(s.paper_rule_successes) / s.runs},
+         {"max_plan_ms", s.max_plan_ms},
+         {"mean_plan_ms", s.mean_plan_ms},
+         {"collisions", s.collisions},
+         {"max_heading_error_deg", deg(s.max_heading_error)},
+         {"mean_heading_error_deg", deg(s.mean_heading_error)},
+         {"min_border_distance_m", s.min_margin},
+         {"mean_border_distance_m", s.mean_margin},
+         {"hybrid_astar_plans", s.hybrid},
+         {"mean_time_s", s.mean_time},
+         {"mean_gear_changes", s.mean_gear_changes},
+         {"failures", s.failures}});
   }
   if (!a.json.empty()) write_json(a.json, out);
 }
@@ -198,7 +205,8 @@ std::vector<SE2> route_from(const std::vector<Eigen::Vector2d>& loop, const SE2&
 
 // Where along the route the bay is "found": its centre line the routine's start offset ahead
 // of the rear axle while the route runs along the row; else the route point nearest the bay.
-size_t found_index(const camera::VehicleGeometry& g, const std::vector<SE2>& route, const Bay& bay) {
+size_t found_index(const camera::VehicleGeometry& g, const std::vector<SE2>& route,
+                   const Bay& bay) {
   const double off = motion::routine_geometry(g).start_offset;
   size_t nearest = 0;
   double nd = 1e300;
@@ -276,9 +284,11 @@ void run_sim_park(const ParkArgs& a) {
   // where the bay is found, stop, then park.
   const size_t cut = found_index(g, route, bay);
   double cut_s = 0;
-  for (size_t i = 1; i <= cut; ++i) cut_s += (route[i].translation() - route[i - 1].translation()).norm();
-  spdlog::debug("bay {} found at route point {} of {} ({:.2f} m): ({:.2f}, {:.2f}, {:.1f} deg)", bay.id,
-                cut, route.size(), cut_s, route[cut].x(), route[cut].y(), deg(route[cut].theta()));
+  for (size_t i = 1; i <= cut; ++i)
+    cut_s += (route[i].translation() - route[i - 1].translation()).norm();
+  spdlog::debug("bay {} found at route point {} of {} ({:.2f} m): ({:.2f}, {:.2f}, {:.1f} deg)",
+                bay.id, cut, route.size(), cut_s, route[cut].x(), route[cut].y(),
+                deg(route[cut].theta()));
   const double lookahead = s.scenario.route.lookahead > 0 ? s.scenario.route.lookahead
                                                           : 1.5 * g.wheelbase + 0.5 * g.width;
   sim::RouteFollower driver(s.scenario.route.waypoints, lookahead, s.scenario.route.speed);
@@ -323,14 +333,17 @@ void run_sim_park(const ParkArgs& a) {
   j["scenario"] = s.scenario.name;
   j["rig"] = s.rig.name;
   j["bay"] = {{"id", bay.id}, {"type", motion::bay_type_name(bay.type)}};
-  j["final_pose"] = {{"x", fin.pose.x()}, {"y", fin.pose.y()}, {"heading_deg", deg(fin.pose.theta())}};
+  j["final_pose"] = {
+      {"x", fin.pose.x()}, {"y", fin.pose.y()}, {"heading_deg", deg(fin.pose.theta())}};
   j["approach_time_s"] = approach_time;
   write_json(a.json, j);
-  fmt::print(stderr, "bay {} ({}): {} - lateral {:.3f} m, heading {:.2f} deg, border {:.3f} m (need {:.3f}), "
-             "{} gear changes, {:.1f} s{}\n",
-             bay.id, motion::bay_type_name(bay.type), r.success ? "parked" : "FAILED", r.lateral_error,
-             deg(r.heading_error), r.margin, r.required_margin, r.gear_changes, r.time,
-             r.failure.empty() ? "" : " (" + r.failure + ")");
+  fmt::print(
+      stderr,
+      "bay {} ({}): {} - lateral {:.3f} m, heading {:.2f} deg, border {:.3f} m (need {:.3f}), "
+      "{} gear changes, {:.1f} s{}\n",
+      bay.id, motion::bay_type_name(bay.type), r.success ? "parked" : "FAILED", r.lateral_error,
+      deg(r.heading_error), r.margin, r.required_margin, r.gear_changes, r.time,
+      r.failure.empty() ? "" : " (" + r.failure + ")");
 }
 
 struct FollowArgs {
@@ -346,8 +359,7 @@ void run_sim_follow(const FollowArgs& a) {
   std::vector<Eigen::Vector2d> lap;
   for (const auto& p : route) {
     for (const auto& w : s.scenario.route.waypoints) {
-      if ((p.translation() - w).norm() < 0.011 &&
-          (lap.empty() || (lap.back() - w).norm() > 1e-6)) {
+      if ((p.translation() - w).norm() < 0.011 && (lap.empty() || (lap.back() - w).norm() > 1e-6)) {
         lap.push_back(w);
       }
     }
@@ -374,12 +386,13 @@ void run_sim_follow(const FollowArgs& a) {
             {"collision", fin.fault},
             {"time_s", r.time}};
   write_json(a.json, j);
-  fmt::print(stderr,
-             "follow-and-return: {} keyframes; keyframes alone: distance error {:.3f} m, heading error "
-             "{:.2f} deg; {}: distance error {:.3f} m, heading error {:.2f} deg{}\n",
-             r.keyframes, r.keyframe_distance_error, deg(r.keyframe_heading_error),
-             r.docked ? "after docking" : "final", r.distance_error, deg(r.heading_error),
-             fin.fault ? " (collision)" : "");
+  fmt::print(
+      stderr,
+      "follow-and-return: {} keyframes; keyframes alone: distance error {:.3f} m, heading error "
+      "{:.2f} deg; {}: distance error {:.3f} m, heading error {:.2f} deg{}\n",
+      r.keyframes, r.keyframe_distance_error, deg(r.keyframe_heading_error),
+      r.docked ? "after docking" : "final", r.distance_error, deg(r.heading_error),
+      fin.fault ? " (collision)" : "");
 }
 
 }  // namespace
@@ -391,15 +404,17 @@ void register_motion(CLI::App& app) {
   CLI::App* eval = motion->add_subcommand(
       "eval", "park on generated bays with a minimal kinematic car; reproducible with --seed");
   eval->add_option("--rig", ea->rig, "rig YAML")->capture_default_str();
-  eval->add_option("--type", ea->type, "perpendicular, parallel, angled or all")->capture_default_str();
+  eval->add_option("--type", ea->type, "perpendicular, parallel, angled or all")
+      ->capture_default_str();
   eval->add_option("--count", ea->count, "bays per type")->capture_default_str();
   eval->add_option("--seed", ea->seed, "case generator seed")->capture_default_str();
   eval->add_option("--method", ea->method, "planner or paper (the five-step routine)")
       ->capture_default_str();
   eval->add_option("--aisle-factor", ea->aisle_factor, "widen the generated aisles")
       ->capture_default_str();
-  eval->add_option("--routine-steer-rate", ea->routine_steer_rate,
-                   "paper routine: straighten early for this steering rate, rad/s (0: the paper's rule)")
+  eval->add_option(
+          "--routine-steer-rate", ea->routine_steer_rate,
+          "paper routine: straighten early for this steering rate, rad/s (0: the paper's rule)")
       ->capture_default_str();
   eval->add_option("--json", ea->json, "write the summary here");
   eval->callback([ea]() { run_eval(*ea); });
@@ -412,11 +427,13 @@ void register_motion(CLI::App& app) {
     return;
   }
   auto pa = std::make_shared<ParkArgs>();
-  CLI::App* park = sim->add_subcommand("park", "drive the route to a bay and park, ground-truth pose");
+  CLI::App* park =
+      sim->add_subcommand("park", "drive the route to a bay and park, ground-truth pose");
   park->add_option("--scenario", pa->scenario, "scenario YAML")->required();
   park->add_option("--bay", pa->bay, "bay id, or auto: the first empty bay along the route")
       ->capture_default_str();
-  park->add_option("--method", pa->method, "paper (five-step routine) or planner")->capture_default_str();
+  park->add_option("--method", pa->method, "paper (five-step routine) or planner")
+      ->capture_default_str();
   park->add_option("--rig", pa->rig, "rig YAML (default: the scenario's)");
   park->add_option("--time-limit", pa->time_limit, "s")->capture_default_str();
   park->add_option("--json", pa->json, "result JSON (default: standard output)");

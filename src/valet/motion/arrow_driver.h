@@ -10,8 +10,8 @@ namespace valet::motion {
 enum class ArrowCommand { kNone, kLeft, kRight };
 
 struct ArrowDriverConfig {
-  double speed = 0.5;          // m/s
-  double turn_speed = 0.3;     // m/s while turning
+  double speed = 0.5;       // m/s
+  double turn_speed = 0.3;  // m/s while turning
   double turn_angle = M_PI / 2;
   double steer_fraction = 1.0;  // of max_steer during the turn
   double heading_gain = 1.5;    // straight driving: steering per radian of heading error
@@ -21,8 +21,8 @@ class ArrowDriver {
  public:
   enum class State { kStraight, kTurningLeft, kTurningRight };
   struct Output {
-    double steering = 0.0;  // rad, left positive
-    double speed = 0.0;     // m/s forward
+    double steering = 0.0;       // rad, left positive
+    double speed = 0.0;          // m/s forward
     bool arrows_enabled = true;  // false while turning: perception should not report arrows
   };
 

@@ -98,8 +98,8 @@ ParkResult park(const camera::VehicleGeometry& g, const Backend& backend, const 
   if (opt.method == Method::kPlanner) {
     const auto t0 = std::chrono::steady_clock::now();
     const PlanResult plan = plan_parking(g, run.state().pose, bay, obstacles, opt.planner);
-    res.plan_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0)
-                      .count();
+    res.plan_ms =
+        std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
     res.planned = plan.ok;
     res.plan_method = plan.method;
     if (!plan.ok) {
@@ -110,7 +110,8 @@ ParkResult park(const camera::VehicleGeometry& g, const Backend& backend, const 
       if (!ok) res.failure = "tracking timed out";
       // Short segments (parallel bays) leave tracking errors no time to decay: re-plan from
       // where the car stands, up to twice, while it is off by more than a quarter of the slack.
-      const double tol = std::max(0.01 * g.length, 0.25 * (bay_margin(g, plan.goal, bay) - res.required_margin));
+      const double tol =
+          std::max(0.01 * g.length, 0.25 * (bay_margin(g, plan.goal, bay) - res.required_margin));
       for (int k = 0; k < 2 && ok; ++k) {
         run.settle();
         const SE2 here = run.state().pose;
@@ -166,7 +167,10 @@ ParkResult park(const camera::VehicleGeometry& g, const Backend& backend, const 
       in.steering = s.steering;
       // The side camera facing the bay sees its split lines; reference slope 0 (parallel).
       const double slope = bay_line_slope(s.pose, bay);
-      if (side > 0) in.left_slope = slope; else in.right_slope = slope;
+      if (side > 0)
+        in.left_slope = slope;
+      else
+        in.right_slope = slope;
       in.rear_gap = rear_gap(g, s.pose, bay);
       run.drive(routine.update(in));
       watch();
@@ -193,7 +197,7 @@ ParkResult park(const camera::VehicleGeometry& g, const Backend& backend, const 
   res.paper_rule = ok && !res.collision && res.margin >= res.required_margin;
   res.success = res.paper_rule && std::abs(res.heading_error) <= opt.max_heading_error;
   if (ok && !res.success) {
-    res.failure = res.collision ? "collision"
+    res.failure = res.collision                      ? "collision"
                   : res.margin < res.required_margin ? "not far enough inside the bay"
                                                      : "heading error too large";
   }
@@ -201,8 +205,7 @@ ParkResult park(const camera::VehicleGeometry& g, const Backend& backend, const 
 }
 
 FollowResult follow_and_return(const camera::VehicleGeometry& g, const Backend& backend,
-                               const std::vector<Eigen::Vector2d>& lap,
-                               const FollowOptions& opt) {
+                               const std::vector<Eigen::Vector2d>& lap, const FollowOptions& opt) {
   FollowResult res;
   Runner run{g, backend, opt.dt};
   const SE2 start = run.state().pose;
@@ -320,7 +323,7 @@ ParkCase generate_case(const camera::VehicleGeometry& g, BayType type, std::uint
       aisle = 1.2 * g.length;
       break;
     case BayType::kAngled:
-      slant = uni(45.0, 60.0) * M_PI / 180;      // split lines against the row
+      slant = uni(45.0, 60.0) * M_PI / 180;  // split lines against the row
       along = (g.width + 2 * slack) / std::sin(slant);
       depth = g.length + 2 * slack + (g.width + 2 * slack) / std::tan(slant);
       aisle = 1.0 * g.length + uni(0.0, 0.4) * g.length;
@@ -351,13 +354,14 @@ ParkCase generate_case(const camera::VehicleGeometry& g, BayType type, std::uint
     const Bay nb = bay_at(k);
     const SE2 pose = bay_goal(g, nb, u01(rng) < 0.5);
     const double cx = 0.5 * (g.wheelbase + g.front_overhang - g.rear_overhang);
-    const Eigen::Vector2d ctr = pose * Eigen::Vector2d(cx, 0) +
-                                Eigen::Vector2d(uni(-0.3, 0.3), uni(-0.3, 0.3)) * slack;
+    const Eigen::Vector2d ctr =
+        pose * Eigen::Vector2d(cx, 0) + Eigen::Vector2d(uni(-0.3, 0.3), uni(-0.3, 0.3)) * slack;
     c.obstacles.add_box(ctr, pose.theta() + uni(-0.03, 0.03), g.length, g.width);
   }
   // The far side of the aisle: a wall (or a row of parked cars' fronts).
   const double far = -side * aisle;
-  c.obstacles.segments.push_back({Eigen::Vector2d(-12 * along, far), Eigen::Vector2d(12 * along, far)});
+  c.obstacles.segments.push_back(
+      {Eigen::Vector2d(-12 * along, far), Eigen::Vector2d(12 * along, far)});
   // Start in the aisle, heading along the row toward the bay, short of it.
   const double y0 = -side * uni(0.35, 0.6) * base_aisle;
   const double x0 = -uni(1.5, 3.0) * g.length - (type == BayType::kParallel ? along : 0.0);

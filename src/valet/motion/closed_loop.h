@@ -30,8 +30,8 @@ struct ParkOptions {
   Method method = Method::kPlanner;
   PlannerConfig planner;
   TrackerConfig tracker;
-  double dt = 0.02;          // control period, s
-  double time_limit = 120;   // s
+  double dt = 0.02;                             // control period, s
+  double time_limit = 120;                      // s
   double max_heading_error = 1.5 * M_PI / 180;  // rad, the target for a success
   double routine_steer_rate = 0.0;  // the routine's early straightening (0: the paper's rule)
 };
@@ -44,15 +44,15 @@ struct ParkResult {
   std::string plan_method;  // reeds_shepp | hybrid_astar
   std::string failure;
   double lateral_error = 0, longitudinal_error = 0, heading_error = 0;  // m, m, rad
-  double margin = 0;            // min distance footprint → bay border, m (negative: outside)
+  double margin = 0;  // min distance footprint → bay border, m (negative: outside)
   double required_margin = 0;
   bool collision = false;
-  double min_clearance = 0;     // to obstacles over the run, m
-  double time = 0;              // s
+  double min_clearance = 0;  // to obstacles over the run, m
+  double time = 0;           // s
   int gear_changes = 0;
-  double path_length = 0;       // m, planned
-  double plan_ms = 0;           // wall time of the planning call
-  int replans = 0;              // corrections planned from inside the bay
+  double path_length = 0;  // m, planned
+  double plan_ms = 0;      // wall time of the planning call
+  int replans = 0;         // corrections planned from inside the bay
 };
 
 ParkResult park(const camera::VehicleGeometry& g, const Backend& backend, const Bay& bay,
@@ -67,7 +67,7 @@ struct FollowOptions {
   // After the keyframes, dock onto the start pose with a planned Reeds-Shepp / Hybrid A* path
   // and the tracker when the residual exceeds these (beyond the paper). Obstacles for it below.
   bool final_docking = true;
-  double docking_distance = 0.01;  // m
+  double docking_distance = 0.01;             // m
   double docking_heading = 0.5 * M_PI / 180;  // rad
   Obstacles obstacles;
 };
@@ -75,14 +75,14 @@ struct FollowOptions {
 struct FollowResult {
   bool finished = false;
   int keyframes = 0;
-  double distance_error = 0;   // m, rear axle at the end against the start
-  double heading_error = 0;    // rad
+  double distance_error = 0;           // m, rear axle at the end against the start
+  double heading_error = 0;            // rad
   double keyframe_distance_error = 0;  // m, after the keyframes alone (the paper's method)
   double keyframe_heading_error = 0;   // rad
-  bool docked = false;         // the final docking ran
-  double time = 0;             // s
-  int corrections = 0;         // corrective reverse manoeuvres
-  double route_radius = 0;     // the unreachable area's radius, m
+  bool docked = false;                 // the final docking ran
+  double time = 0;                     // s
+  int corrections = 0;                 // corrective reverse manoeuvres
+  double route_radius = 0;             // the unreachable area's radius, m
 };
 
 // Records one lap driven by `drive_lap` as keyframes (ground-truth poses), then follows them
@@ -103,8 +103,8 @@ ParkCase generate_case(const camera::VehicleGeometry& g, BayType type, std::uint
 
 struct EvalSummary {
   int runs = 0, successes = 0, collisions = 0, planned = 0, hybrid = 0;
-  int paper_rule_successes = 0;  // without the heading target
-  double max_plan_ms = 0, mean_plan_ms = 0;  // wall time of planning (planner method)
+  int paper_rule_successes = 0;                          // without the heading target
+  double max_plan_ms = 0, mean_plan_ms = 0;              // wall time of planning (planner method)
   double max_heading_error = 0, mean_heading_error = 0;  // rad, over successful-or-not runs
   double mean_margin = 0, min_margin = 0;
   double mean_time = 0, mean_gear_changes = 0;

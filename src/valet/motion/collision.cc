@@ -76,8 +76,8 @@ void Obstacles::add_box(const Eigen::Vector2d& center, double heading, double le
                         double width) {
   const Eigen::Vector2d u(std::cos(heading), std::sin(heading)), n(-u.y(), u.x());
   const double hl = 0.5 * length, hw = 0.5 * width;
-  polygons.push_back({center + hl * u + hw * n, center - hl * u + hw * n,
-                      center - hl * u - hw * n, center + hl * u - hw * n});
+  polygons.push_back({center + hl * u + hw * n, center - hl * u + hw * n, center - hl * u - hw * n,
+                      center + hl * u - hw * n});
 }
 
 Polygon footprint_at(const camera::VehicleGeometry& g, const SE2& pose, double margin) {
@@ -173,9 +173,12 @@ double CollisionChecker::clearance(const SE2& pose) const {
 
 std::string bay_type_name(BayType t) {
   switch (t) {
-    case BayType::kPerpendicular: return "perpendicular";
-    case BayType::kParallel: return "parallel";
-    case BayType::kAngled: return "angled";
+    case BayType::kPerpendicular:
+      return "perpendicular";
+    case BayType::kParallel:
+      return "parallel";
+    case BayType::kAngled:
+      return "angled";
   }
   return "perpendicular";
 }

@@ -15,7 +15,7 @@ namespace valet::motion {
 using Polygon = std::vector<Eigen::Vector2d>;  // convex, either orientation
 
 struct Obstacles {
-  std::vector<Polygon> polygons;  // parked cars, pillars, walls as boxes
+  std::vector<Polygon> polygons;                         // parked cars, pillars, walls as boxes
   std::vector<std::array<Eigen::Vector2d, 2>> segments;  // thin walls, kerbs, lines not to cross
   void add_box(const Eigen::Vector2d& center, double heading, double length, double width);
 };

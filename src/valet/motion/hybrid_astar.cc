@@ -15,8 +15,8 @@ struct Node {
   SE2 pose;
   double g = 0;
   int parent = -1;
-  int dir = 0;          // +1 / -1 on the edge into this node, 0 at the start
-  double kappa = 0;     // curvature of that edge
+  int dir = 0;       // +1 / -1 on the edge into this node, 0 at the start
+  double kappa = 0;  // curvature of that edge
   double steer = 0;
 };
 
@@ -33,10 +33,10 @@ SearchResult hybrid_astar(const SE2& start, const SE2& goal, const camera::Vehic
   SearchResult res;
   if (checker.collides(start) || checker.collides(goal)) return res;
 
-  const Eigen::Vector2d lo = start.translation().cwiseMin(goal.translation()).array() -
-                             c.bound_margin;
-  const Eigen::Vector2d hi = start.translation().cwiseMax(goal.translation()).array() +
-                             c.bound_margin;
+  const Eigen::Vector2d lo =
+      start.translation().cwiseMin(goal.translation()).array() - c.bound_margin;
+  const Eigen::Vector2d hi =
+      start.translation().cwiseMax(goal.translation()).array() + c.bound_margin;
   const int nx = static_cast<int>((hi.x() - lo.x()) / c.xy_resolution) + 1;
   const int ny = static_cast<int>((hi.y() - lo.y()) / c.xy_resolution) + 1;
   auto cell = [&](const SE2& p) -> long {
@@ -127,9 +127,10 @@ SearchResult hybrid_astar(const SE2& start, const SE2& goal, const camera::Vehic
         const long nk = cell(p);
         if (nk < 0) continue;
         const double steer = std::atan(g.wheelbase * k);
-        double cost = c.step * (dir < 0 ? c.reverse_cost : 1.0) +
-                      c.steer_cost * c.step * std::abs(k) / max_kappa +
-                      c.steer_change_cost * std::abs(steer - cur.steer) / std::max(g.max_steer, 1e-6);
+        double cost =
+            c.step * (dir < 0 ? c.reverse_cost : 1.0) +
+            c.steer_cost * c.step * std::abs(k) / max_kappa +
+            c.steer_change_cost * std::abs(steer - cur.steer) / std::max(g.max_steer, 1e-6);
         if (cur.dir != 0 && dir != cur.dir) cost += c.gear_change_cost;
         const double ng = cur.g + cost;
         auto it = best_g.find(nk);

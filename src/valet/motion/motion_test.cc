@@ -33,8 +33,8 @@ TEST(RouteFollowing, ProjectionSortsByIdAndDropsHeight) {
   std::vector<Keyframe> k{{2, {1, -5, 3}}, {0, {0, 7, 0}}, {1, {2, 0, 1}}};
   const auto cam = project_keyframes(k, MapConvention::kCameraYDown);
   ASSERT_EQ(cam.size(), 3u);
-  EXPECT_EQ(cam[0], Eigen::Vector2d(0, 0));    // id 0, its height 7 ignored
-  EXPECT_EQ(cam[1], Eigen::Vector2d(1, -2));   // z forward, -x left
+  EXPECT_EQ(cam[0], Eigen::Vector2d(0, 0));   // id 0, its height 7 ignored
+  EXPECT_EQ(cam[1], Eigen::Vector2d(1, -2));  // z forward, -x left
   EXPECT_EQ(cam[2], Eigen::Vector2d(3, -1));
   const auto up = project_keyframes(k, MapConvention::kZUp);
   EXPECT_EQ(up[2], Eigen::Vector2d(1, -5));
@@ -59,8 +59,8 @@ TEST(RouteFollowing, UnreachableAreaIsTheTwoTouchingCircles) {
   EXPECT_FALSE(in_unreachable_area({0.3, 0.06}, 1.7, 0.3));
   EXPECT_TRUE(in_unreachable_area({0.3, 0.9}, 1.7, 0.3));
   EXPECT_TRUE(in_unreachable_area({0.1, -0.5}, 1.0));
-  EXPECT_FALSE(in_unreachable_area({2.0, 0.0}, 1.0));   // straight ahead
-  EXPECT_FALSE(in_unreachable_area({0.5, 2.5}, 1.0));   // beyond the circle
+  EXPECT_FALSE(in_unreachable_area({2.0, 0.0}, 1.0));  // straight ahead
+  EXPECT_FALSE(in_unreachable_area({0.5, 2.5}, 1.0));  // beyond the circle
 }
 
 TEST(RouteFollowing, PassedAndReachedKeyframesAreSkipped) {
@@ -235,7 +235,8 @@ TEST(ParkingRoutine, StraightensOnSlopeMatchAndStopsOnGap) {
   EXPECT_EQ(c.brake, 1.0);
 }
 
-// ---- collision, planner, tracker -----------------------------------------------------------------
+// ---- collision, planner, tracker
+// -----------------------------------------------------------------
 
 TEST(Collision, FootprintAgainstBoxesAndSegments) {
   const auto g = rideon();
@@ -244,8 +245,8 @@ TEST(Collision, FootprintAgainstBoxesAndSegments) {
   o.segments.push_back({Eigen::Vector2d(-1, 1), Eigen::Vector2d(1, 1)});
   CollisionChecker c(g, o, 0.0);
   EXPECT_FALSE(c.collides(SE2(0, 0, 0)));
-  EXPECT_TRUE(c.collides(SE2(1.8, 0, 0)));      // nose in the box
-  EXPECT_TRUE(c.collides(SE2(0, 0.7, 0)));      // left side over the segment
+  EXPECT_TRUE(c.collides(SE2(1.8, 0, 0)));  // nose in the box
+  EXPECT_TRUE(c.collides(SE2(0, 0.7, 0)));  // left side over the segment
   EXPECT_NEAR(c.clearance(SE2(0, 0, 0)), 1.0 - 0.375, 1e-9);
   Bay bay;
   bay.corners = {Eigen::Vector2d(0, 0), Eigen::Vector2d(1.25, 0), Eigen::Vector2d(1.25, 1.7),
@@ -318,8 +319,8 @@ TEST(Evaluation, PlannerParksEveryBayTypeOnASmallSample) {
   const auto g = rideon();
   for (BayType t : {BayType::kPerpendicular, BayType::kParallel, BayType::kAngled}) {
     const EvalSummary s = evaluate_parking(g, t, 8, 42, {});
-    EXPECT_EQ(s.successes, s.runs) << bay_type_name(t) << ": "
-                                   << (s.failures.empty() ? "" : s.failures[0]);
+    EXPECT_EQ(s.successes, s.runs)
+        << bay_type_name(t) << ": " << (s.failures.empty() ? "" : s.failures[0]);
     EXPECT_EQ(s.collisions, 0);
     EXPECT_LE(s.max_heading_error, 1.5 * M_PI / 180);
   }

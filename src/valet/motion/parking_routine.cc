@@ -117,8 +117,8 @@ DriveCommand ParkingRoutine::update(const RoutineInputs& in) {
         cmd.brake = 1.0;
         return cmd;
       }
-      cmd.speed = (in.rear_gap && *in.rear_gap < cfg_.slow_gap) ? cfg_.final_speed
-                                                                 : cfg_.reverse_speed;
+      cmd.speed =
+          (in.rear_gap && *in.rear_gap < cfg_.slow_gap) ? cfg_.final_speed : cfg_.reverse_speed;
       return cmd;
     }
     case Step::kDone:
@@ -149,10 +149,10 @@ std::optional<double> rear_gap(const camera::VehicleGeometry& g, const SE2& pose
   const double den = dir.x() * e.y() - dir.y() * e.x();
   if (std::abs(den) < 1e-9) return std::nullopt;
   const Eigen::Vector2d ao = a - o;
-  const double t = (ao.x() * e.y() - ao.y() * e.x()) / den;     // along the ray
+  const double t = (ao.x() * e.y() - ao.y() * e.x()) / den;      // along the ray
   const double u = (ao.x() * dir.y() - ao.y() * dir.x()) / den;  // along the base line
   if (u < -0.25 || u > 1.25) return std::nullopt;  // a little beyond the corners still counts
-  return t;  // negative once the bumper is over the line
+  return t;                                        // negative once the bumper is over the line
 }
 
 }  // namespace valet::motion

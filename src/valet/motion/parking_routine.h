@@ -34,8 +34,8 @@ struct RoutineGeometry {
 RoutineGeometry routine_geometry(const camera::VehicleGeometry& g, double steer_fraction = 1.0);
 
 struct RoutineInputs {
-  SE2 pose;             // metric pose of the rear axle, any fixed ground frame
-  double speed = 0.0;   // measured, signed, m/s
+  SE2 pose;               // metric pose of the rear axle, any fixed ground frame
+  double speed = 0.0;     // measured, signed, m/s
   double steering = 0.0;  // measured road-wheel angle, rad
   std::optional<double> left_slope, right_slope;  // side cameras' line angle, rad
   std::optional<double> rear_gap;                 // rear bumper to the base line, m
@@ -44,14 +44,14 @@ struct RoutineInputs {
 struct RoutineConfig {
   double steer_fraction = 1.0;
   double forward_speed = 0.3, reverse_speed = 0.3, final_speed = 0.12;  // m/s
-  double slow_gap = 0.3;  // below this rear gap (m), reverse at final_speed
-  double gap_threshold = 0.1;       // step 5, m
-  double slope_tolerance = 0.005;   // rad
+  double slow_gap = 0.3;           // below this rear gap (m), reverse at final_speed
+  double gap_threshold = 0.1;      // step 5, m
+  double slope_tolerance = 0.005;  // rad
   // Steering actuator rate, rad/s. When set, step 4 starts early by the heading the car still
   // turns while the wheels come back to straight (0: the paper's rule, straighten on equality).
   double steer_rate = 0.0;
-  double steer_tolerance = 0.02;    // rad: wheels have reached the commanded angle
-  double stop_speed = 0.01;         // m/s: the vehicle counts as standing
+  double steer_tolerance = 0.02;  // rad: wheels have reached the commanded angle
+  double stop_speed = 0.01;       // m/s: the vehicle counts as standing
   // Give up when step 3 turns this much further than planned without a slope match (rad).
   double turn_overrun = 0.35;
   double max_straight_reverse = 0.0;  // m, 0: 3 vehicle lengths
@@ -60,11 +60,16 @@ struct RoutineConfig {
 class ParkingRoutine {
  public:
   enum class Step {
-    kSteerAway = 1, kForward = 2, kReverseTurn = 3, kReverseStraight = 4, kDone = 5, kFailed = 6
+    kSteerAway = 1,
+    kForward = 2,
+    kReverseTurn = 3,
+    kReverseStraight = 4,
+    kDone = 5,
+    kFailed = 6
   };
   // `left_ref`/`right_ref`: the slopes recorded when parallel to the lines.
-  ParkingRoutine(const camera::VehicleGeometry& g, Side bay_side, double left_ref,
-                 double right_ref, RoutineConfig config = {});
+  ParkingRoutine(const camera::VehicleGeometry& g, Side bay_side, double left_ref, double right_ref,
+                 RoutineConfig config = {});
 
   DriveCommand update(const RoutineInputs& in);
   Step step() const { return step_; }
@@ -83,8 +88,8 @@ class ParkingRoutine {
   RoutineGeometry geo_;
   double steer_ = 0.0;
   Step step_ = Step::kSteerAway;
-  bool settling_ = true;     // standing still while the wheels turn
-  SE2 destination_;          // end of step 2 in the metric map
+  bool settling_ = true;  // standing still while the wheels turn
+  SE2 destination_;       // end of step 2 in the metric map
   double turn_start_heading_ = 0.0;
   Eigen::Vector2d straight_start_ = Eigen::Vector2d::Zero();
   std::optional<double> last_diff_;

@@ -23,7 +23,7 @@ struct DriveCommand {
   double steering = 0.0;  // road-wheel angle, rad, left positive
   double speed = 0.0;     // magnitude, m/s
   Direction direction = Direction::kForward;
-  double brake = 0.0;     // 0..1
+  double brake = 0.0;  // 0..1
 };
 
 struct PathPoint {

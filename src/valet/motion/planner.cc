@@ -31,8 +31,8 @@ Path straight(const SE2& from, double length, Direction dir, double step) {
 std::string method_name(Method m) { return m == Method::kPaper ? "paper" : "planner"; }
 
 PlanResult plan_to_pose(const camera::VehicleGeometry& g, const SE2& start, const SE2& goal,
-                        const CollisionChecker& checker, const PlannerConfig& cfg,
-                        double approach, Direction final_direction) {
+                        const CollisionChecker& checker, const PlannerConfig& cfg, double approach,
+                        Direction final_direction) {
   PlanResult res;
   res.goal = goal;
   const double step = cfg.sample_step > 0 ? cfg.sample_step : 0.04 * g.wheelbase;
@@ -85,7 +85,7 @@ PlanResult plan_to_pose(const camera::VehicleGeometry& g, const SE2& start, cons
 
 PlanResult plan_parking(const camera::VehicleGeometry& g, const SE2& start, const Bay& bay,
                         const Obstacles& obstacles, const PlannerConfig& cfg) {
-  const double margin = cfg.safety_margin < 0 ? 0.0
+  const double margin = cfg.safety_margin < 0   ? 0.0
                         : cfg.safety_margin > 0 ? cfg.safety_margin
                                                 : 0.04 * g.length;
   const CollisionChecker checker(g, obstacles, margin);
@@ -100,8 +100,8 @@ PlanResult plan_parking(const camera::VehicleGeometry& g, const SE2& start, cons
   for (bool reversed : {true, false}) {
     if (reversed ? !cfg.allow_reverse_in : !cfg.allow_forward_in) continue;
     const SE2 goal = bay_goal(g, bay, reversed);
-    const Direction fin = (bay.type == BayType::kParallel || reversed) ? Direction::kReverse
-                                                                        : Direction::kForward;
+    const Direction fin =
+        (bay.type == BayType::kParallel || reversed) ? Direction::kReverse : Direction::kForward;
     // A shorter final straight when something stands in front of the bay.
     PlanResult r;
     for (double a : {approach, 0.5 * approach, 0.0}) {

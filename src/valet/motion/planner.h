@@ -13,14 +13,14 @@
 namespace valet::motion {
 
 struct PlannerConfig {
-  double safety_margin = 0.0;   // m, footprint growth while planning, <0: none, 0: 4 % of length
-  double sample_step = 0.0;     // m between path points, 0: 4 % of wheelbase
+  double safety_margin = 0.0;     // m, footprint growth while planning, <0: none, 0: 4 % of length
+  double sample_step = 0.0;       // m between path points, 0: 4 % of wheelbase
   double gear_change_cost = 0.0;  // m, 0: one vehicle length
-  double approach = -1.0;       // final straight, m; <0: 70 % of the vehicle length, 0: none
-  double radius_factor = 1.1;   // plan with this multiple of the minimum turning radius
+  double approach = -1.0;         // final straight, m; <0: 70 % of the vehicle length, 0: none
+  double radius_factor = 1.1;     // plan with this multiple of the minimum turning radius
   bool allow_forward_in = true;
   bool allow_reverse_in = true;
-  bool use_search = true;       // Hybrid A* when no single curve is free
+  bool use_search = true;  // Hybrid A* when no single curve is free
   HybridAStarConfig search;
 };
 

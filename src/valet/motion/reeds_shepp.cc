@@ -51,8 +51,7 @@ bool lp_rm_l(double x, double y, double phi, double* t, double* u, double* v) {
   return *t >= -kEps && *u <= kEps;
 }
 
-void tau_omega(double u, double v, double xi, double eta, double phi, double* tau,
-               double* omega) {
+void tau_omega(double u, double v, double xi, double eta, double phi, double* tau, double* omega) {
   const double delta = mod2pi(u - v);
   const double a = std::sin(u) - std::sin(delta);
   const double b = std::cos(u) - std::cos(delta) - 1;
@@ -137,12 +136,18 @@ struct Pattern {
 
 double slot_value(int slot, double t, double u, double v) {
   switch (slot) {
-    case 0: return t;
-    case 1: return u;
-    case 2: return v;
-    case 3: return -kHalfPi;
-    case 4: return u;
-    default: return -u;
+    case 0:
+      return t;
+    case 1:
+      return u;
+    case 2:
+      return v;
+    case 3:
+      return -kHalfPi;
+    case 4:
+      return u;
+    default:
+      return -u;
   }
 }
 

@@ -19,9 +19,9 @@ struct RsWord {
   std::array<RsSeg, 5> types{};
   std::array<double, 5> lengths{};
   int count = 0;
-  double length() const;       // normalized total length
-  int gear_changes() const;    // sign changes between non-empty segments
-  std::string name() const;    // e.g. "L+S+R-"
+  double length() const;     // normalized total length
+  int gear_changes() const;  // sign changes between non-empty segments
+  std::string name() const;  // e.g. "L+S+R-"
 };
 
 // All feasible words from the origin (heading 0) to (x, y, phi), normalized by the radius,

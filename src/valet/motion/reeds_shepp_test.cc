@@ -16,8 +16,8 @@ TEST(ReedsShepp, StraightAheadIsOneStraight) {
 }
 
 TEST(ReedsShepp, StraightBehindIsReversing) {
-  const auto w = reeds_shepp_candidates(SE2(1, 1, 0.3), SE2(1 - 2 * std::cos(0.3),
-                                                            1 - 2 * std::sin(0.3), 0.3), 1.5);
+  const auto w = reeds_shepp_candidates(
+      SE2(1, 1, 0.3), SE2(1 - 2 * std::cos(0.3), 1 - 2 * std::sin(0.3), 0.3), 1.5);
   ASSERT_FALSE(w.empty());
   EXPECT_NEAR(w.front().length() * 1.5, 2.0, 1e-9);
   const Path p = sample_word(SE2(1, 1, 0.3), w.front(), 1.5, 0.1);

@@ -46,8 +46,8 @@ bool in_unreachable_area(const Eigen::Vector2d& p, double r, double tolerance) {
   return (p - Eigen::Vector2d(0, r)).norm() < inner || (p - Eigen::Vector2d(0, -r)).norm() < inner;
 }
 
-RouteFollower::RouteFollower(std::vector<Eigen::Vector2d> points,
-                             const camera::VehicleGeometry& g, RouteFollowerConfig config)
+RouteFollower::RouteFollower(std::vector<Eigen::Vector2d> points, const camera::VehicleGeometry& g,
+                             RouteFollowerConfig config)
     : pts_(std::move(points)), g_(g), cfg_(config) {
   arrival_ = mean_spacing(pts_);
   radius_ = route_turning_radius(pts_);
@@ -66,9 +66,9 @@ Eigen::Vector2d RouteFollower::aim_point(const SE2& pose) const {
   for (size_t i = target_ + 1; i < pts_.size(); ++i) {
     if ((pts_[i] - here).norm() >= cfg_.min_lookahead) return pts_[i];
   }
-  Eigen::Vector2d dir = pts_.size() >= 2 ? Eigen::Vector2d(pts_.back() - pts_[pts_.size() - 2])
-                                         : Eigen::Vector2d(std::cos(pose.theta()),
-                                                           std::sin(pose.theta()));
+  Eigen::Vector2d dir = pts_.size() >= 2
+                            ? Eigen::Vector2d(pts_.back() - pts_[pts_.size() - 2])
+                            : Eigen::Vector2d(std::cos(pose.theta()), std::sin(pose.theta()));
   if (dir.norm() < 1e-9) dir = Eigen::Vector2d(std::cos(pose.theta()), std::sin(pose.theta()));
   dir.normalize();
   // Solve |last + t dir - here| = lookahead for t >= 0.

@@ -43,10 +43,10 @@ double route_turning_radius(const std::vector<Eigen::Vector2d>& pts);
 bool in_unreachable_area(const Eigen::Vector2d& p_vehicle, double r, double tolerance = 0.0);
 
 struct RouteFollowerConfig {
-  double speed = 0.5;             // cruise, m/s
-  double final_speed = 0.15;      // creeping speed for the last few centimetres, m/s
-  double decel = 0.5;             // planned deceleration to the final stop, m/s^2
-  double reverse_speed = 0.25;    // corrective reverse, m/s
+  double speed = 0.5;           // cruise, m/s
+  double final_speed = 0.15;    // creeping speed for the last few centimetres, m/s
+  double decel = 0.5;           // planned deceleration to the final stop, m/s^2
+  double reverse_speed = 0.25;  // corrective reverse, m/s
   // Turning radius never below the vehicle's own (the route's minimum can be noise).
   bool clamp_radius_to_vehicle = true;
   // Leave the corrective reverse only once the keyframe is this far (fraction of r) outside.
@@ -54,7 +54,7 @@ struct RouteFollowerConfig {
   // Steering aims at least this far ahead along the keyframe polyline (m; 0: one wheelbase), so
   // steering stays calm when the target keyframe is very near (a refinement of the paper).
   double min_lookahead = 0.0;
-  bool stop_at_end = true;        // brake at the stop keyframe (it is passed when abeam)
+  bool stop_at_end = true;  // brake at the stop keyframe (it is passed when abeam)
   // The keyframe to stop at (-1: the last). Keyframes after it only guide the steering, e.g. the
   // first keyframes of a closed loop, so the vehicle arrives at the start heading as it left.
   int stop_index = -1;
@@ -66,7 +66,7 @@ struct FollowCommand {
   double steering = 0.0;  // road-wheel angle, rad, left positive
   double speed = 0.0;     // magnitude, m/s
   Direction direction = Direction::kForward;
-  int target = 0;         // index into the sorted keyframes
+  int target = 0;  // index into the sorted keyframes
 };
 
 class RouteFollower {

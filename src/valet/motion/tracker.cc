@@ -63,10 +63,11 @@ DriveCommand PathTracker::update(const SE2& pose, double speed, double steering,
   if (waiting_) {
     // Standing at the start of a segment: brake until still, then turn the wheels.
     const double k0 = pts.size() > 1 ? pts[1].kappa : 0.0;
-    const double want = std::clamp(std::atan(g_.wheelbase * k0 * cfg_.feedforward),
-                                   -g_.max_steer, g_.max_steer);
+    const double want =
+        std::clamp(std::atan(g_.wheelbase * k0 * cfg_.feedforward), -g_.max_steer, g_.max_steer);
     cmd.steering = want;
-    if (std::abs(speed) < cfg_.stop_speed && std::abs(steering - want) < cfg_.cusp_steer_tolerance) {
+    if (std::abs(speed) < cfg_.stop_speed &&
+        std::abs(steering - want) < cfg_.cusp_steer_tolerance) {
       waiting_ = false;
     } else {
       last_steer_ = want;
@@ -125,7 +126,8 @@ DriveCommand PathTracker::update(const SE2& pose, double speed, double steering,
                  ? std::min(cfg_.max_speed, cfg_.final_speed)
                  : cfg_.max_speed;
   if (k_path > 1e-6) v = std::min(v, std::sqrt(cfg_.curve_lateral_accel / k_path));
-  v = std::min(v, std::sqrt(cfg_.min_speed * cfg_.min_speed + 2.0 * cfg_.decel * std::max(rem, 0.0)));
+  v = std::min(v,
+               std::sqrt(cfg_.min_speed * cfg_.min_speed + 2.0 * cfg_.decel * std::max(rem, 0.0)));
   cmd.speed = std::max(v, cfg_.min_speed);
   cmd.brake = 0.0;
   return cmd;

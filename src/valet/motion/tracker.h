@@ -17,19 +17,19 @@ struct TrackerConfig {
   // Rear-wheel feedback: errors decay over about this distance (critically damped), m; 0: 1.0
   // wheelbase.
   double feedback_distance = 0.0;
-  double steer_preview = 0.3;  // s: curvature fed forward from this far ahead
-  double max_speed = 0.5;      // m/s
-  double final_speed = 0.25;   // m/s cap on the last segment, where precision counts
-  double min_speed = 0.04;     // creeping speed for the last centimetres, m/s
-  double decel = 0.4;          // planned deceleration into stops, m/s^2
-  double curve_lateral_accel = 0.3;  // speed limit in curves: v^2 kappa <= this, m/s^2
-  double lookahead_min = 0.0;  // m, 0: 0.5 wheelbase
-  double lookahead_time = 0.6;  // s: look-ahead grows with speed
-  double max_steer_rate = 0.0;  // rad/s on the command, 0: none
-  double goal_tolerance = 0.005;  // m: a segment ends when this close (along the path)
-  double stop_speed = 0.01;    // m/s: standing still
+  double steer_preview = 0.3;          // s: curvature fed forward from this far ahead
+  double max_speed = 0.5;              // m/s
+  double final_speed = 0.25;           // m/s cap on the last segment, where precision counts
+  double min_speed = 0.04;             // creeping speed for the last centimetres, m/s
+  double decel = 0.4;                  // planned deceleration into stops, m/s^2
+  double curve_lateral_accel = 0.3;    // speed limit in curves: v^2 kappa <= this, m/s^2
+  double lookahead_min = 0.0;          // m, 0: 0.5 wheelbase
+  double lookahead_time = 0.6;         // s: look-ahead grows with speed
+  double max_steer_rate = 0.0;         // rad/s on the command, 0: none
+  double goal_tolerance = 0.005;       // m: a segment ends when this close (along the path)
+  double stop_speed = 0.01;            // m/s: standing still
   double cusp_steer_tolerance = 0.05;  // rad
-  double feedforward = 1.0;    // weight of the path curvature in the steering set at a cusp
+  double feedforward = 1.0;            // weight of the path curvature in the steering set at a cusp
 };
 
 class PathTracker {

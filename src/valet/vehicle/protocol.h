@@ -27,11 +27,11 @@ enum class MsgType : std::uint8_t {
 // Gear codes on the wire.
 enum class WireGear : std::uint8_t { kPark = 0, kReverse = 1, kNeutral = 2, kForward = 3 };
 
-struct CommandMsg {  // 6 bytes
+struct CommandMsg {                // 6 bytes
   std::int16_t steering_mrad = 0;  // road-wheel angle, left positive
   std::uint16_t speed_mm_s = 0;    // magnitude; direction from the gear
   WireGear gear = WireGear::kPark;
-  std::uint8_t brake = 0;          // 0..255 → 0..1
+  std::uint8_t brake = 0;  // 0..255 → 0..1
 };
 
 struct HeartbeatMsg {  // 4 bytes
@@ -44,7 +44,7 @@ constexpr std::uint8_t kFlagBoardTimeout = 0x02;  // the board braked: no comman
 constexpr std::uint8_t kFlagEstop = 0x04;
 constexpr std::uint8_t kFlagManual = 0x08;
 
-struct StatusMsg {  // 15 bytes
+struct StatusMsg {              // 15 bytes
   std::int16_t speed_mm_s = 0;  // signed, negative reversing
   std::int16_t steering_mrad = 0;
   WireGear gear = WireGear::kPark;
@@ -56,7 +56,7 @@ struct StatusMsg {  // 15 bytes
 
 enum class AckResult : std::uint8_t { kOk = 0, kRejected = 1, kUnknownType = 2 };
 
-struct AckMsg {  // 3 bytes
+struct AckMsg {          // 3 bytes
   std::uint8_t seq = 0;  // of the acknowledged frame
   MsgType type = MsgType::kCommand;
   AckResult result = AckResult::kOk;
@@ -72,10 +72,14 @@ struct Frame {
 // The payload length of a known message type, -1 for unknown types.
 constexpr int payload_length(MsgType t) {
   switch (t) {
-    case MsgType::kCommand: return 6;
-    case MsgType::kHeartbeat: return 4;
-    case MsgType::kStatus: return 15;
-    case MsgType::kAck: return 3;
+    case MsgType::kCommand:
+      return 6;
+    case MsgType::kHeartbeat:
+      return 4;
+    case MsgType::kStatus:
+      return 15;
+    case MsgType::kAck:
+      return 3;
   }
   return -1;
 }

@@ -18,23 +18,31 @@ namespace {
 
 speed_t baud_constant(int baud) {
   switch (baud) {
-    case 9600: return B9600;
-    case 19200: return B19200;
-    case 38400: return B38400;
-    case 57600: return B57600;
-    case 115200: return B115200;
-    case 230400: return B230400;
-    case 460800: return B460800;
-    case 921600: return B921600;
-    default: return 0;
+    case 9600:
+      return B9600;
+    case 19200:
+      return B19200;
+    case 38400:
+      return B38400;
+    case 57600:
+      return B57600;
+    case 115200:
+      return B115200;
+    case 230400:
+      return B230400;
+    case 460800:
+      return B460800;
+    case 921600:
+      return B921600;
+    default:
+      return 0;
   }
 }
 
 }  // namespace
 
 double monotonic_seconds() {
-  return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch())
-      .count();
+  return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
 }
 
 SerialPort::SerialPort(const std::string& device, int baud) {
@@ -107,13 +115,23 @@ long SerialPort::read(std::uint8_t* data, std::size_t cap, int timeout_ms) {
 
 link::CommandMsg to_wire(const VehicleCommand& c) {
   link::CommandMsg m;
-  m.steering_mrad = static_cast<std::int16_t>(std::clamp(std::lround(c.steering * 1000.0), -32767L, 32767L));
-  m.speed_mm_s = static_cast<std::uint16_t>(std::clamp(std::lround(std::abs(c.speed) * 1000.0), 0L, 65535L));
+  m.steering_mrad =
+      static_cast<std::int16_t>(std::clamp(std::lround(c.steering * 1000.0), -32767L, 32767L));
+  m.speed_mm_s =
+      static_cast<std::uint16_t>(std::clamp(std::lround(std::abs(c.speed) * 1000.0), 0L, 65535L));
   switch (c.gear) {
-    case Gear::kPark: m.gear = link::WireGear::kPark; break;
-    case Gear::kReverse: m.gear = link::WireGear::kReverse; break;
-    case Gear::kNeutral: m.gear = link::WireGear::kNeutral; break;
-    case Gear::kForward: m.gear = link::WireGear::kForward; break;
+    case Gear::kPark:
+      m.gear = link::WireGear::kPark;
+      break;
+    case Gear::kReverse:
+      m.gear = link::WireGear::kReverse;
+      break;
+    case Gear::kNeutral:
+      m.gear = link::WireGear::kNeutral;
+      break;
+    case Gear::kForward:
+      m.gear = link::WireGear::kForward;
+      break;
   }
   m.brake = static_cast<std::uint8_t>(std::clamp(std::lround(c.brake * 255.0), 0L, 255L));
   return m;
@@ -121,10 +139,14 @@ link::CommandMsg to_wire(const VehicleCommand& c) {
 
 Gear from_wire(link::WireGear g) {
   switch (g) {
-    case link::WireGear::kPark: return Gear::kPark;
-    case link::WireGear::kReverse: return Gear::kReverse;
-    case link::WireGear::kNeutral: return Gear::kNeutral;
-    case link::WireGear::kForward: return Gear::kForward;
+    case link::WireGear::kPark:
+      return Gear::kPark;
+    case link::WireGear::kReverse:
+      return Gear::kReverse;
+    case link::WireGear::kNeutral:
+      return Gear::kNeutral;
+    case link::WireGear::kForward:
+      return Gear::kForward;
   }
   return Gear::kPark;
 }

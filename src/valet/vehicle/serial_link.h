@@ -47,8 +47,12 @@ class SerialPort : public Transport {
 class Watchdog {
  public:
   using Clock = std::function<double()>;  // seconds, monotonic
-  explicit Watchdog(Clock clock, double timeout = 0.2) : clock_(std::move(clock)), timeout_(timeout) {}
-  void fed() { last_ = clock_(); armed_ = true; }
+  explicit Watchdog(Clock clock, double timeout = 0.2)
+      : clock_(std::move(clock)), timeout_(timeout) {}
+  void fed() {
+    last_ = clock_();
+    armed_ = true;
+  }
   // True when armed and starved: the caller must brake.
   bool expired() const { return armed_ && clock_() - last_ > timeout_; }
   double now() const { return clock_(); }

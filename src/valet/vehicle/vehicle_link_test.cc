@@ -76,7 +76,7 @@ TEST(Protocol, EveryMessageRoundTrips) {
   AckMsg a2;
   ASSERT_TRUE(decode(got[3], &a2));
   EXPECT_EQ(a2.result, AckResult::kRejected);
-  EXPECT_FALSE(decode(got[3], &c2));  // wrong type
+  EXPECT_FALSE(decode(got[3], &c2));    // wrong type
   EXPECT_EQ(encode(c, 0, buf, 5), 0u);  // does not fit
 }
 
@@ -152,7 +152,8 @@ TEST(Board, AcknowledgesValidatesAndTimesOut) {
   auto feed = [&](const std::vector<std::uint8_t>& bytes, std::uint32_t t) {
     for (std::uint8_t b : bytes) {
       const std::size_t n = board.on_byte(b, t, out, sizeof out);
-      for (std::size_t i = 0; i < n; ++i) host.push(out[i], [&](const Frame& f) { replies.push_back(f); });
+      for (std::size_t i = 0; i < n; ++i)
+        host.push(out[i], [&](const Frame& f) { replies.push_back(f); });
     }
   };
   feed(command_frame(100, 500, 1), 0);
@@ -191,7 +192,8 @@ class MemoryTransport : public Transport {
 TEST(Watchdog, BrakesWhenNoFreshCommandFor200ms) {
   double now = 10.0;
   MemoryTransport tr;
-  SerialVehicle car(tr, [&now] { return now; }, 0.2);
+  SerialVehicle car(
+      tr, [&now] { return now; }, 0.2);
   car.service();  // nothing sent yet: not armed, no brake
   EXPECT_TRUE(tr.written.empty());
   VehicleCommand c;
@@ -257,10 +259,10 @@ class BoardEmulator {
       }
       const CommandMsg a = board.active(t);
       // The emulated car reaches the commanded speed and steering at once.
-      const std::int16_t v = a.brake ? 0
-                             : static_cast<std::int16_t>(a.gear == WireGear::kReverse
-                                                             ? -a.speed_mm_s
-                                                             : a.speed_mm_s);
+      const std::int16_t v =
+          a.brake ? 0
+                  : static_cast<std::int16_t>(a.gear == WireGear::kReverse ? -a.speed_mm_s
+                                                                           : a.speed_mm_s);
       board.set_measured(v, a.steering_mrad, 0);
       if (t - last_status >= 20) {
         w += board.status(t, out + w, sizeof out - w);
