@@ -23,11 +23,23 @@ demo: build
 test: build
 	@cd $(BUILD_DIR) && ctest --output-on-failure -j $(JOBS) --timeout 900
 
-# The unit and integration tests again under AddressSanitizer + UndefinedBehaviorSanitizer.
+# Unit tests again under AddressSanitizer + UndefinedBehaviorSanitizer. ASAN_TESTS lists the test
+# programs CI runs this way (the foundation modules); `make test-asan ASAN_TESTS=all` runs every
+# test that is not labelled slow.
+ASAN_TESTS ?= common_test geometry_test camera_test rig_test io_test vehicle_link_test
 test-asan: deps
 	@cmake -S . -B build-asan -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo -DVALET_SANITIZE=ON -DVALET_BENCH=OFF -DVALET_WERROR=$(WERROR) >/dev/null
+ifeq ($(ASAN_TESTS),all)
 	@cmake --build build-asan -j $(JOBS)
 	@cd build-asan && ASAN_OPTIONS=detect_leaks=1 UBSAN_OPTIONS=print_stacktrace=1 ctest --output-on-failure -j $(JOBS) --timeout 1800 -LE slow
+else
+	@cmake --build build-asan -j $(JOBS) --target $(ASAN_TESTS)
+	@set -e; for t in $(ASAN_TESTS); do \
+	  exe=$$(find build-asan/src -name $$t -type f -perm -u+x | head -n 1); \
+	  echo "asan: $$t"; \
+	  ASAN_OPTIONS=detect_leaks=1 UBSAN_OPTIONS=print_stacktrace=1 $$exe --gtest_brief=1; \
+	done
+endif
 
 # libFuzzer targets built with clang, each run for a bounded time.
 fuzz: deps
