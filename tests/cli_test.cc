@@ -62,7 +62,7 @@ TEST(Cli, HelpListsSubcommands) {
 }
 
 TEST(Cli, RigCheckPassesOnShippedRigs) {
-  for (const auto& name : {"rideon.yaml", "passenger.yaml"}) {
+  for (const auto& name : {"rideon.yaml", "passenger.yaml", "surround-sample.yaml"}) {
     const RunResult r = run("rig check --step 8 --rig " + rig(name));
     EXPECT_EQ(r.code, 0) << r.err;
     EXPECT_NE(r.out.find("minimum turning radius"), std::string::npos);
