@@ -29,8 +29,8 @@ $VALET eval slots --pred "$OUT/slots" --gt "$OUT/recording" --json "$OUT/slots-e
 
 step "5/6 SLAM: the front fisheye through the cubemap, scored against ground truth"
 $VALET slam --recording "$OUT/recording" --out "$OUT/slam"
-$VALET eval traj --est "$OUT/slam/frames.tum" --gt "$OUT/recording/trajectory.tum" --align sim3 \
-  --json "$OUT/slam-eval.json" || echo "(trajectory evaluation unavailable)"
+$VALET eval traj --est "$OUT/slam/frames.tum" --gt "$OUT/slam/groundtruth_front.tum" --align sim3 \
+  --json "$OUT/slam-eval.json"
 
 step "6/6 parking: drive to the first empty bay and park (planner, ground-truth pose)"
 $VALET sim park --scenario "$SCENARIO" --bay auto --method planner --json "$OUT/park.json"
