@@ -2,6 +2,8 @@
 // (closed loop on the simulator with ground-truth localization).
 #include <fmt/format.h>
 
+#include <spdlog/spdlog.h>
+#include <chrono>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
@@ -18,6 +20,7 @@
 #include "valet/motion/kinematic_vehicle.h"
 #include "valet/motion/parking_routine.h"
 #include "valet/motion/planner.h"
+#include "valet/sim/camera_stream.h"
 #include "valet/sim/scenario.h"
 #include "valet/sim/sim_vehicle.h"
 #include "valet/sim/world.h"
@@ -244,9 +247,47 @@ int auto_bay(const camera::VehicleGeometry& g, const std::vector<SE2>& route,
   return best;
 }
 
+// Films a closed-loop run in the background when --record is given: the control loop hands
+// each pose over and goes on; the camera stream draws and writes behind it.
+struct LoopFilm {
+  std::unique_ptr<sim::DriveRecorder> recorder;
+  std::chrono::steady_clock::time_point start = std::chrono::steady_clock::now();
+  double control_seconds = 0;
+
+  LoopFilm(const SimSetup& s, const std::string& out, uint64_t seed) {
+    if (out.empty()) return;
+    sim::RenderOptions ro;
+    ro.seed = seed;
+    sim::RecorderOptions rec;
+    rec.frame_rate = s.scenario.frame_rate;
+    recorder = std::make_unique<sim::DriveRecorder>(*s.world, s.rig, out, ro, rec);
+  }
+  void observe(const sim::SimVehicle& car) {
+    if (recorder) recorder->observe(car.time(), car.pose());
+  }
+  // Marks the end of the control loop, then waits for the frames; logs both times.
+  void finish(const std::string& out, json* j) {
+    control_seconds =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    if (!recorder) return;
+    const int frames = recorder->finish();
+    const double total =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    (*j)["recording"] = {{"dir", out},
+                         {"frames", frames},
+                         {"control_loop_wall_s", control_seconds},
+                         {"until_written_wall_s", total}};
+    spdlog::info(
+        "recorded {} frames to {}: control loop done after {:.2f} s, frames written after "
+        "{:.2f} s",
+        frames, out, control_seconds, total);
+  }
+};
+
 struct ParkArgs {
-  std::string scenario, bay = "auto", method = "planner", rig, json;
+  std::string scenario, bay = "auto", method = "planner", rig, json, record;
   double time_limit = 180;
+  uint64_t seed = 1;
 };
 
 void run_sim_park(const ParkArgs& a) {
@@ -278,7 +319,12 @@ void run_sim_park(const ParkArgs& a) {
 
   std::vector<sim::Obstacle> sim_obs = s.world->obstacles();
   sim::SimVehicle car(g, sim::limits_for(g), s.start, sim_obs);
-  motion::Backend backend{&car, [&car](double dt) { car.step(dt); }};
+  LoopFilm film(s, a.record, a.seed);
+  film.observe(car);
+  motion::Backend backend{&car, [&car, &film](double dt) {
+                            car.step(dt);
+                            film.observe(car);
+                          }};
 
   // Drive the route (the simulator's pure-pursuit route follower, as in `valet sim render`) to
   // where the bay is found, stop, then park.
@@ -301,7 +347,7 @@ void run_sim_park(const ParkArgs& a) {
     if (left <= 0.005) break;
     c.speed = std::min(c.speed, std::sqrt(0.01 + 2.0 * 0.25 * left));
     car.send(c);
-    car.step(dt);
+    backend.advance(dt);
     approach_time += dt;
   }
   for (int i = 0; i < 500 && std::abs(car.speed()) > 1e-4 && !car.state().fault; ++i) {
@@ -310,7 +356,7 @@ void run_sim_park(const ParkArgs& a) {
     stop.gear = vehicle::Gear::kForward;
     stop.steering = car.steering();
     car.send(stop);
-    car.step(dt);
+    backend.advance(dt);
     approach_time += dt;
   }
   motion::ParkOptions opt;
@@ -336,6 +382,7 @@ void run_sim_park(const ParkArgs& a) {
   j["final_pose"] = {
       {"x", fin.pose.x()}, {"y", fin.pose.y()}, {"heading_deg", deg(fin.pose.theta())}};
   j["approach_time_s"] = approach_time;
+  film.finish(a.record, &j);
   write_json(a.json, j);
   fmt::print(
       stderr,
@@ -347,7 +394,8 @@ void run_sim_park(const ParkArgs& a) {
 }
 
 struct FollowArgs {
-  std::string scenario, rig, json;
+  std::string scenario, rig, json, record;
+  uint64_t seed = 1;
 };
 
 void run_sim_follow(const FollowArgs& a) {
@@ -365,7 +413,12 @@ void run_sim_follow(const FollowArgs& a) {
     }
   }
   sim::SimVehicle car(g, sim::limits_for(g), s.start, s.world->obstacles());
-  motion::Backend backend{&car, [&car](double dt) { car.step(dt); }};
+  LoopFilm film(s, a.record, a.seed);
+  film.observe(car);
+  motion::Backend backend{&car, [&car, &film](double dt) {
+                            car.step(dt);
+                            film.observe(car);
+                          }};
   motion::FollowOptions opt;
   opt.obstacles = s.obstacles;
   opt.speed = std::min(s.scenario.route.speed, 0.5 * g.wheelbase / 0.8 * 1.0);
@@ -385,6 +438,7 @@ void run_sim_follow(const FollowArgs& a) {
             {"unreachable_radius_m", r.route_radius},
             {"collision", fin.fault},
             {"time_s", r.time}};
+  film.finish(a.record, &j);
   write_json(a.json, j);
   fmt::print(
       stderr,
@@ -437,6 +491,9 @@ void register_motion(CLI::App& app) {
   park->add_option("--rig", pa->rig, "rig YAML (default: the scenario's)");
   park->add_option("--time-limit", pa->time_limit, "s")->capture_default_str();
   park->add_option("--json", pa->json, "result JSON (default: standard output)");
+  park->add_option("--record", pa->record,
+                   "also film the run into this recording folder (rendered in the background)");
+  park->add_option("--seed", pa->seed, "sensor-noise seed of --record")->capture_default_str();
   park->callback([pa]() { run_sim_park(*pa); });
 
   auto fa = std::make_shared<FollowArgs>();
@@ -445,6 +502,9 @@ void register_motion(CLI::App& app) {
   follow->add_option("--scenario", fa->scenario, "scenario YAML")->required();
   follow->add_option("--rig", fa->rig, "rig YAML (default: the scenario's)");
   follow->add_option("--json", fa->json, "result JSON (default: standard output)");
+  follow->add_option("--record", fa->record,
+                     "also film the run into this recording folder (rendered in the background)");
+  follow->add_option("--seed", fa->seed, "sensor-noise seed of --record")->capture_default_str();
   follow->callback([fa]() { run_sim_follow(*fa); });
 }
 

@@ -9,25 +9,12 @@
 #include "valet/common/error.h"
 #include "valet/common/progress.h"
 #include "valet/io/recording.h"
+#include "valet/sim/camera_stream.h"
 #include "valet/sim/floor.h"
 #include "valet/sim/renderer.h"
 #include "valet/sim/sim_vehicle.h"
 
 namespace valet::sim {
-namespace {
-
-geometry::SE3 to_se3(const geometry::SE2& p) {
-  return geometry::SE3(Eigen::Quaterniond(Eigen::AngleAxisd(p.theta(), Eigen::Vector3d::UnitZ())),
-                       Eigen::Vector3d(p.x(), p.y(), 0));
-}
-
-geometry::SE2 lerp(const geometry::SE2& a, const geometry::SE2& b, double k) {
-  const double dth = geometry::wrap_angle(b.theta() - a.theta());
-  return {a.x() + (b.x() - a.x()) * k, a.y() + (b.y() - a.y()) * k, a.theta() + dth * k};
-}
-
-}  // namespace
-
 DriveResult render_recording(const World& world, const camera::Rig& rig,
                              const std::filesystem::path& out, const DriveOptions& options) {
   const Scenario& s = world.scenario;
@@ -35,7 +22,6 @@ DriveResult render_recording(const World& world, const camera::Rig& rig,
   RenderOptions ro;
   ro.seed = options.seed;
   ro.sensor_effects = options.sensor_effects;
-  Renderer renderer(world, rig, ro);
   const geometry::SE2 start(s.start.x(), s.start.y(), s.start.z());
   SimVehicle car(rig.vehicle, limits_for(rig.vehicle), start, world.obstacles());
   if (car.collides(start)) {
@@ -51,18 +37,22 @@ DriveResult render_recording(const World& world, const camera::Rig& rig,
   if (total <= 0) {
     total = static_cast<int>(std::ceil(goal / (0.8 * s.route.speed) / dt)) + 1;
   }
-  io::RecordingWriter writer(out, rig);
-  writer.set_world(world.gt);
-  Progress progress("sim render", static_cast<size_t>(total));
+  const int stride = std::max(1, options.stride);
+  Progress progress("sim render", static_cast<size_t>((total + stride - 1) / stride));
+  RecorderOptions rec;
+  rec.frame_rate = s.frame_rate;
+  rec.stride = stride;
+  if (s.effects.motion_blur > 1) {
+    rec.blur_samples = s.effects.motion_blur;
+    rec.exposure = std::min(1.0, s.effects.exposure_time / dt) * dt;
+  }
+  rec.on_written = [&progress](int) { progress.tick(); };
+  // The drive runs ahead; the recorder's threads draw and write the frames behind it.
+  DriveRecorder recorder(world, rig, out, ro, rec);
   DriveResult result;
-  std::vector<cv::Mat> images;
-  const int blur = s.effects.motion_blur;
-  geometry::SE2 prev = car.pose();
   for (int i = 0; i < total; ++i) {
     if (i > 0) {
-      prev = car.pose();
-      const auto cmd = follower.command(car.pose(), wb, car.limits().max_steer, car.time());
-      car.send(cmd);
+      car.send(follower.command(car.pose(), wb, car.limits().max_steer, car.time()));
       car.step(dt);
     } else {
       car.send(follower.command(car.pose(), wb, car.limits().max_steer, 0.0));
@@ -71,31 +61,13 @@ DriveResult render_recording(const World& world, const camera::Rig& rig,
       result.collided = true;
       break;
     }
-    if (i % std::max(1, options.stride) != 0) {
-      result.frames = i + 1;
-      progress.tick();
-      if (options.frames <= 0 && follower.progress() >= goal) break;
-      continue;
-    }
-    const auto t0 = std::chrono::steady_clock::now();
-    if (blur > 1 && i > 0) {
-      const double span = std::min(1.0, s.effects.exposure_time / dt);
-      std::vector<geometry::SE2> poses;
-      for (int k = 0; k < blur; ++k)
-        poses.push_back(lerp(prev, car.pose(), 1.0 - span * k / (blur - 1)));
-      renderer.render(poses, i, &images);
-    } else {
-      renderer.render(car.pose(), i, &images);
-    }
-    result.render_seconds +=
-        std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-    writer.add_frame(car.time(), images, to_se3(car.pose()));
-    progress.tick();
+    recorder.observe(car.time(), car.pose());
     result.frames = i + 1;
     if (options.frames <= 0 && follower.progress() >= goal) break;
   }
+  recorder.finish();
   progress.done();
-  writer.close();
+  result.render_seconds = recorder.stream().render_seconds();
   result.distance = car.state().odometer;
   return result;
 }
