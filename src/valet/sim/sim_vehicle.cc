@@ -15,6 +15,8 @@ VehicleLimits limits_for(const camera::VehicleGeometry& g) {
   l.max_decel = 3.0 * k;
   l.max_speed = 8.0 * k;
   l.max_reverse_speed = 2.0 * k;
+  l.coast_decel = 0.5 * l.max_decel;
+  l.substep = 0.01;
   return l;
 }
 
@@ -43,23 +45,10 @@ bool polygons_overlap(const Eigen::Vector2d* a, int na, const Eigen::Vector2d* b
 
 SimVehicle::SimVehicle(const camera::VehicleGeometry& geometry, const VehicleLimits& limits,
                        const geometry::SE2& start, std::vector<Obstacle> obstacles)
-    : geometry_(geometry), limits_(limits), obstacles_(std::move(obstacles)), pose_(start) {}
-
-void SimVehicle::send(const vehicle::VehicleCommand& command) { command_ = command; }
-
-vehicle::VehicleState SimVehicle::state() const {
-  vehicle::VehicleState s;
-  s.timestamp = time_;
-  s.speed = speed_;
-  s.steering = steer_;
-  s.gear = command_.gear;
-  s.odometer = odometer_;
-  s.fault = collided_;
-  if (collided_) s.fault_reason = "collision";
-  s.has_pose = true;
-  s.pose = pose_;
-  return s;
-}
+    : vehicle::Bicycle(geometry.wheelbase, limits, start,
+                       [this](const geometry::SE2& p) { return collides(p); }),
+      geometry_(geometry),
+      obstacles_(std::move(obstacles)) {}
 
 std::array<Eigen::Vector2d, 4> SimVehicle::footprint(const geometry::SE2& pose) const {
   const double f = geometry_.wheelbase + geometry_.front_overhang, r = -geometry_.rear_overhang;
@@ -74,50 +63,6 @@ bool SimVehicle::collides(const geometry::SE2& pose) const {
     if (polygons_overlap(fp.data(), 4, o.data(), 4)) return true;
   }
   return false;
-}
-
-void SimVehicle::step(double dt) {
-  using vehicle::Gear;
-  while (dt > 1e-12) {
-    const double h = std::min(dt, 0.01);
-    dt -= h;
-    time_ += h;
-    // Steering follows the command at a limited rate.
-    const double target = std::clamp(command_.steering, -limits_.max_steer, limits_.max_steer);
-    const double ds =
-        std::clamp(target - steer_, -limits_.max_steer_rate * h, limits_.max_steer_rate * h);
-    steer_ += ds;
-    // Speed: towards the gear's signed target, braking harder when asked to.
-    double want = 0.0;
-    if (command_.gear == Gear::kForward) want = std::min(command_.speed, limits_.max_speed);
-    if (command_.gear == Gear::kReverse)
-      want = -std::min(command_.speed, limits_.max_reverse_speed);
-    if (command_.gear == Gear::kNeutral) want = speed_ * std::exp(-0.2 * h);
-    double rate = limits_.max_accel;
-    const double brake = std::clamp(command_.brake, 0.0, 1.0);
-    if (command_.gear == Gear::kPark) {
-      want = 0;
-      rate = limits_.max_decel;
-    } else if (brake > 0) {
-      want = 0;
-      rate = std::max(1e-3, brake * limits_.max_decel);
-    } else if (std::abs(want) < std::abs(speed_) || want * speed_ < 0) {
-      rate = 0.5 * limits_.max_decel;  // slowing down without the brake pedal
-    }
-    speed_ += std::clamp(want - speed_, -rate * h, rate * h);
-    if (collided_ || std::abs(speed_) < 1e-9) continue;
-    // Exact motion over the step for constant speed and steering: an arc.
-    const double omega = speed_ * std::tan(steer_) / geometry_.wheelbase;
-    const geometry::SE2 next =
-        pose_ * geometry::SE2::exp(Eigen::Vector3d(speed_ * h, 0, omega * h));
-    if (!obstacles_.empty() && collides(next)) {
-      collided_ = true;
-      speed_ = 0;
-      continue;
-    }
-    pose_ = next;
-    odometer_ += std::abs(speed_) * h;
-  }
 }
 
 RouteFollower::RouteFollower(std::vector<Eigen::Vector2d> loop, double lookahead,

@@ -1,5 +1,5 @@
 valet_library(vehicle
-  SOURCES command.cc
+  SOURCES command.cc bicycle.cc
   DEPS valet_geometry)
 
 # The serial link to the car's board (docs/vehicle-protocol.md): the portable protocol and the
