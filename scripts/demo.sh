@@ -32,8 +32,9 @@ $VALET slam --recording "$OUT/recording" --out "$OUT/slam"
 $VALET eval traj --est "$OUT/slam/frames.tum" --gt "$OUT/slam/groundtruth_front.tum" --align sim3 \
   --json "$OUT/slam-eval.json"
 
-step "6/6 parking: drive to the first empty bay and park (planner, ground-truth pose)"
-$VALET sim park --scenario "$SCENARIO" --bay auto --method planner --json "$OUT/park.json"
+step "6/6 parking: drive to the first empty bay and reverse into it (planner, ground-truth pose)"
+$VALET sim park --scenario "$SCENARIO" --bay auto --method planner --entry reverse \
+  --draw "$OUT/park.png" --record "$OUT/park-recording" --json "$OUT/park.json"
 cat "$OUT/park.json"
 
 step "wrote"
@@ -46,4 +47,6 @@ cat <<EOT
   $OUT/slots/               detected slots per frame (JSON and drawings); scores in $OUT/slots-eval.json
   $OUT/slam/                SLAM trajectories (TUM), keyframe graph, map points, top view; $OUT/slam-eval.json
   $OUT/park.json            the parking result: success, final errors, clearance, time
+  $OUT/park.png             the parking drive over the lot's map
+  $OUT/park-recording/      the parking run filmed by the four cameras (rendered in the background)
 EOT

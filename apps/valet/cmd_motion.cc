@@ -9,6 +9,7 @@
 #include <fstream>
 #include <memory>
 #include <nlohmann/json.hpp>
+#include <opencv2/imgcodecs.hpp>
 #include <string>
 #include <vector>
 
@@ -23,6 +24,7 @@
 #include "valet/sim/camera_stream.h"
 #include "valet/sim/scenario.h"
 #include "valet/sim/sim_vehicle.h"
+#include "valet/sim/simulation.h"
 #include "valet/sim/world.h"
 
 namespace valet::cli {
@@ -85,7 +87,23 @@ struct EvalArgs {
   std::uint64_t seed = 1;
   double aisle_factor = 1.0;
   double routine_steer_rate = 0.0;
+  std::string entry = "any";
 };
+
+// --entry: which way the planner may enter a bay (the paper reverses in).
+void apply_entry(const std::string& entry, motion::PlannerConfig* c) {
+  if (entry == "any") {
+    c->allow_forward_in = c->allow_reverse_in = true;
+  } else if (entry == "reverse") {
+    c->allow_forward_in = false;
+    c->allow_reverse_in = true;
+  } else if (entry == "forward") {
+    c->allow_forward_in = true;
+    c->allow_reverse_in = false;
+  } else {
+    throw InputError("--entry: expected any, reverse or forward, got '" + entry + "'");
+  }
+}
 
 void run_eval(const EvalArgs& a) {
   const camera::Rig rig = camera::load_rig(a.rig);
@@ -104,11 +122,9 @@ void run_eval(const EvalArgs& a) {
   motion::ParkOptions opt;
   opt.method = parse_method(a.method);
   opt.routine_steer_rate = a.routine_steer_rate;
-  json out = {{"rig", rig.name},
-              {"method", a.method},
-              {"seed", a.seed},
-              {"count", a.count},
-              {"aisle_factor", a.aisle_factor},
+  apply_entry(a.entry, &opt.planner);
+  json out = {{"rig", rig.name},         {"entry", a.entry}, {"method", a.method},
+              {"seed", a.seed},          {"count", a.count}, {"aisle_factor", a.aisle_factor},
               {"results", json::array()}};
   for (motion::BayType t : types) {
     const motion::EvalSummary s =
@@ -247,45 +263,57 @@ int auto_bay(const camera::VehicleGeometry& g, const std::vector<SE2>& route,
   return best;
 }
 
-// Films a closed-loop run in the background when --record is given: the control loop hands
-// each pose over and goes on; the camera stream draws and writes behind it.
-struct LoopFilm {
+// What a closed-loop run leaves besides its JSON: with --record, a recording filmed in the
+// background (the control loop hands each pose over and goes on; the camera stream draws and
+// writes behind it); with --draw, the drive over the lot's map.
+struct LoopOutputs {
+  const SimSetup& setup;
+  std::string record, draw;
   std::unique_ptr<sim::DriveRecorder> recorder;
+  std::vector<sim::DrivenPose> drive;
   std::chrono::steady_clock::time_point start = std::chrono::steady_clock::now();
-  double control_seconds = 0;
 
-  LoopFilm(const SimSetup& s, const std::string& out, uint64_t seed) {
-    if (out.empty()) return;
+  LoopOutputs(const SimSetup& s, std::string record_dir, std::string draw_png, uint64_t seed)
+      : setup(s), record(std::move(record_dir)), draw(std::move(draw_png)) {
+    if (record.empty()) return;
     sim::RenderOptions ro;
     ro.seed = seed;
     sim::RecorderOptions rec;
     rec.frame_rate = s.scenario.frame_rate;
-    recorder = std::make_unique<sim::DriveRecorder>(*s.world, s.rig, out, ro, rec);
+    recorder = std::make_unique<sim::DriveRecorder>(*s.world, s.rig, record, ro, rec);
   }
   void observe(const sim::SimVehicle& car) {
     if (recorder) recorder->observe(car.time(), car.pose());
+    if (!draw.empty()) drive.push_back({car.pose(), car.speed()});
   }
-  // Marks the end of the control loop, then waits for the frames; logs both times.
-  void finish(const std::string& out, json* j) {
-    control_seconds =
+  // After the control loop: the picture, then wait for the frames and log both times.
+  void finish(json* j) {
+    const double control =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    if (!draw.empty()) {
+      const sim::MapFrame frame = sim::map_frame(*setup.world);
+      cv::Mat img = sim::draw_map(*setup.world, frame.ppm);
+      sim::draw_drive(frame, setup.rig.vehicle, drive, &img);
+      if (!cv::imwrite(draw, img)) throw InputError(draw + ": cannot write the picture");
+      (*j)["picture"] = draw;
+    }
     if (!recorder) return;
     const int frames = recorder->finish();
     const double total =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-    (*j)["recording"] = {{"dir", out},
+    (*j)["recording"] = {{"dir", record},
                          {"frames", frames},
-                         {"control_loop_wall_s", control_seconds},
+                         {"control_loop_wall_s", control},
                          {"until_written_wall_s", total}};
     spdlog::info(
         "recorded {} frames to {}: control loop done after {:.2f} s, frames written after "
         "{:.2f} s",
-        frames, out, control_seconds, total);
+        frames, record, control, total);
   }
 };
 
 struct ParkArgs {
-  std::string scenario, bay = "auto", method = "planner", rig, json, record;
+  std::string scenario, bay = "auto", method = "planner", rig, json, record, draw, entry = "any";
   double time_limit = 180;
   uint64_t seed = 1;
 };
@@ -319,7 +347,7 @@ void run_sim_park(const ParkArgs& a) {
 
   std::vector<sim::Obstacle> sim_obs = s.world->obstacles();
   sim::SimVehicle car(g, sim::limits_for(g), s.start, sim_obs);
-  LoopFilm film(s, a.record, a.seed);
+  LoopOutputs film(s, a.record, a.draw, a.seed);
   film.observe(car);
   motion::Backend backend{&car, [&car, &film](double dt) {
                             car.step(dt);
@@ -362,6 +390,7 @@ void run_sim_park(const ParkArgs& a) {
   motion::ParkOptions opt;
   opt.method = parse_method(a.method);
   opt.time_limit = a.time_limit;
+  apply_entry(a.entry, &opt.planner);
   motion::ParkResult r;
   if (car.state().fault) {
     r.failure = "approach: " + car.state().fault_reason;
@@ -382,7 +411,7 @@ void run_sim_park(const ParkArgs& a) {
   j["final_pose"] = {
       {"x", fin.pose.x()}, {"y", fin.pose.y()}, {"heading_deg", deg(fin.pose.theta())}};
   j["approach_time_s"] = approach_time;
-  film.finish(a.record, &j);
+  film.finish(&j);
   write_json(a.json, j);
   fmt::print(
       stderr,
@@ -394,7 +423,7 @@ void run_sim_park(const ParkArgs& a) {
 }
 
 struct FollowArgs {
-  std::string scenario, rig, json, record;
+  std::string scenario, rig, json, record, draw;
   uint64_t seed = 1;
 };
 
@@ -413,7 +442,7 @@ void run_sim_follow(const FollowArgs& a) {
     }
   }
   sim::SimVehicle car(g, sim::limits_for(g), s.start, s.world->obstacles());
-  LoopFilm film(s, a.record, a.seed);
+  LoopOutputs film(s, a.record, a.draw, a.seed);
   film.observe(car);
   motion::Backend backend{&car, [&car, &film](double dt) {
                             car.step(dt);
@@ -438,7 +467,7 @@ void run_sim_follow(const FollowArgs& a) {
             {"unreachable_radius_m", r.route_radius},
             {"collision", fin.fault},
             {"time_s", r.time}};
-  film.finish(a.record, &j);
+  film.finish(&j);
   write_json(a.json, j);
   fmt::print(
       stderr,
@@ -470,6 +499,8 @@ void register_motion(CLI::App& app) {
           "--routine-steer-rate", ea->routine_steer_rate,
           "paper routine: straighten early for this steering rate, rad/s (0: the paper's rule)")
       ->capture_default_str();
+  eval->add_option("--entry", ea->entry, "planner: enter bays any way, reverse or forward")
+      ->capture_default_str();
   eval->add_option("--json", ea->json, "write the summary here");
   eval->callback([ea]() { run_eval(*ea); });
 
@@ -494,6 +525,9 @@ void register_motion(CLI::App& app) {
   park->add_option("--record", pa->record,
                    "also film the run into this recording folder (rendered in the background)");
   park->add_option("--seed", pa->seed, "sensor-noise seed of --record")->capture_default_str();
+  park->add_option("--draw", pa->draw, "draw the drive over the lot's map (PNG)");
+  park->add_option("--entry", pa->entry, "planner: enter the bay any way, reverse or forward")
+      ->capture_default_str();
   park->callback([pa]() { run_sim_park(*pa); });
 
   auto fa = std::make_shared<FollowArgs>();
@@ -505,6 +539,7 @@ void register_motion(CLI::App& app) {
   follow->add_option("--record", fa->record,
                      "also film the run into this recording folder (rendered in the background)");
   follow->add_option("--seed", fa->seed, "sensor-noise seed of --record")->capture_default_str();
+  follow->add_option("--draw", fa->draw, "draw the drive over the lot's map (PNG)");
   follow->callback([fa]() { run_sim_follow(*fa); });
 }
 

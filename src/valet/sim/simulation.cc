@@ -116,17 +116,61 @@ cv::Mat contact_sheet(const std::vector<std::filesystem::path>& recordings, int 
   return sheet;
 }
 
-cv::Mat draw_map(const World& world, double ppm) {
+MapFrame map_frame(const World& world, double ppm) {
   const Scenario& s = world.scenario;
   const double m = 0.05 * std::max(s.extent[2] - s.extent[0], s.extent[3] - s.extent[1]);
-  const double x0 = s.extent[0] - m, y1 = s.extent[3] + m;
+  MapFrame f;
+  f.x0 = s.extent[0] - m;
+  f.y1 = s.extent[3] + m;
   const double wm = s.extent[2] - s.extent[0] + 2 * m, hm = s.extent[3] - s.extent[1] + 2 * m;
-  if (ppm <= 0) ppm = 1400.0 / std::max(wm, hm);
-  const int W = static_cast<int>(wm * ppm), H = static_cast<int>(hm * ppm);
-  auto px = [&](const Eigen::Vector2d& p) {
-    return cv::Point(static_cast<int>(std::lround((p.x() - x0) * ppm * 8)),
-                     static_cast<int>(std::lround((y1 - p.y()) * ppm * 8)));
+  f.ppm = ppm > 0 ? ppm : 1400.0 / std::max(wm, hm);
+  f.size = cv::Size(static_cast<int>(wm * f.ppm), static_cast<int>(hm * f.ppm));
+  return f;
+}
+
+cv::Point MapFrame::px(const Eigen::Vector2d& p) const {
+  return cv::Point(static_cast<int>(std::lround((p.x() - x0) * ppm * 8)),
+                   static_cast<int>(std::lround((y1 - p.y()) * ppm * 8)));
+}
+
+void draw_drive(const MapFrame& f, const camera::VehicleGeometry& g,
+                const std::vector<DrivenPose>& drive, cv::Mat* map) {
+  constexpr int kShift = 3;
+  if (drive.empty()) return;
+  auto footprint = [&](const geometry::SE2& p, const cv::Scalar& col, int width) {
+    const double fr = g.wheelbase + g.front_overhang, r = -g.rear_overhang, w = g.width / 2;
+    std::vector<cv::Point> poly{f.px(p * Eigen::Vector2d(fr, w)), f.px(p * Eigen::Vector2d(r, w)),
+                                f.px(p * Eigen::Vector2d(r, -w)),
+                                f.px(p * Eigen::Vector2d(fr, -w))};
+    cv::polylines(*map, poly, true, col, width, cv::LINE_AA, kShift);
   };
+  // Footprints at every gear change and about every vehicle length, under the path.
+  double since = 0;
+  for (size_t i = 1; i < drive.size(); ++i) {
+    since += (drive[i].pose.translation() - drive[i - 1].pose.translation()).norm();
+    const bool flip = drive[i].speed * drive[i - 1].speed < 0;
+    if (since > 1.5 * g.length || flip) {
+      footprint(drive[i].pose, cv::Scalar(200, 200, 200), 1);
+      since = 0;
+    }
+  }
+  for (size_t i = 1; i < drive.size(); ++i) {
+    const bool reverse =
+        drive[i].speed < -1e-6 || (drive[i].speed <= 1e-6 && drive[i - 1].speed < 0);
+    cv::line(*map, f.px(drive[i - 1].pose.translation()), f.px(drive[i].pose.translation()),
+             reverse ? cv::Scalar(60, 60, 255) : cv::Scalar(80, 230, 80), 2, cv::LINE_AA, kShift);
+  }
+  footprint(drive.front().pose, cv::Scalar(255, 255, 255), 1);
+  footprint(drive.back().pose, cv::Scalar(0, 255, 255), 2);
+}
+
+cv::Mat draw_map(const World& world, double ppm) {
+  const Scenario& s = world.scenario;
+  const MapFrame frame = map_frame(world, ppm);
+  const double x0 = frame.x0, y1 = frame.y1;
+  ppm = frame.ppm;
+  const int W = frame.size.width, H = frame.size.height;
+  auto px = [&](const Eigen::Vector2d& p) { return frame.px(p); };
   constexpr int kShift = 3;
   // Floor from the baked texture (lit), at about the map's resolution.
   FloorTexture floor(world);

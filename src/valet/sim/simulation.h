@@ -7,6 +7,7 @@
 #include <opencv2/core.hpp>
 
 #include "valet/camera/rig.h"
+#include "valet/geometry/se2.h"
 #include "valet/sim/scenario.h"
 #include "valet/sim/world.h"
 
@@ -39,6 +40,25 @@ cv::Mat contact_sheet(const std::vector<std::filesystem::path>& recordings, int 
                       int thumb_width = 320);
 
 // Top view: floor, bays (occupied ones shaded), arrows, scale line, objects, route, start.
+// (pixels_per_metre 0: about 1400 pixels across.)
 cv::Mat draw_map(const World& world, double pixels_per_metre = 0);
+
+// Where draw_map puts world points: pixel = ((x - x0), (y1 - y)) * ppm; px() is in the 1/8-pixel
+// fixed point of OpenCV's drawing functions with shift 3.
+struct MapFrame {
+  double x0 = 0, y1 = 0, ppm = 1;
+  cv::Size size;
+  cv::Point px(const Eigen::Vector2d& world) const;
+};
+MapFrame map_frame(const World& world, double pixels_per_metre = 0);
+
+// A drive drawn over draw_map's image: forward green, reverse red, footprints at gear changes and
+// about every 1.5 vehicle lengths, the start (white) and the end (yellow).
+struct DrivenPose {
+  geometry::SE2 pose;
+  double speed = 0;  // m/s, negative in reverse
+};
+void draw_drive(const MapFrame& frame, const camera::VehicleGeometry& vehicle,
+                const std::vector<DrivenPose>& drive, cv::Mat* map);
 
 }  // namespace valet::sim
