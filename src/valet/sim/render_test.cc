@@ -234,5 +234,27 @@ TEST(Simulation, RecordingHasFramesPosesAndWorld) {
   fs::remove_all(dir);
 }
 
+TEST(Simulation, DriveIsDrawnWhereTheMapPutsTheWorld) {
+  const World world = build_world(parse_scenario(kPlain, "plain"));
+  const MapFrame f = map_frame(world, 50);
+  EXPECT_EQ(f.size, draw_map(world, 50).size());
+  // Forward 2 m east from (3, 5), then reverse back 1 m.
+  std::vector<DrivenPose> drive;
+  for (int i = 0; i <= 20; ++i) drive.push_back({geometry::SE2(3 + 0.1 * i, 5, 0), 0.5});
+  for (int i = 1; i <= 10; ++i) drive.push_back({geometry::SE2(5 - 0.1 * i, 5.4, 0), -0.5});
+  cv::Mat img(f.size, CV_8UC3, cv::Scalar(0, 0, 0));
+  draw_drive(f, rideon().vehicle, drive, &img);
+  auto at = [&](double x, double y) {
+    const cv::Point p = f.px({x, y});
+    return img.at<cv::Vec3b>(p.y / 8, p.x / 8);
+  };
+  const cv::Vec3b fwd = at(3.5, 5), rev = at(4.2, 5.4), off = at(8, 1);
+  EXPECT_GT(fwd[1], 150);  // green
+  EXPECT_LT(fwd[2], 150);
+  EXPECT_GT(rev[2], 150);  // red
+  EXPECT_LT(rev[1], 150);
+  EXPECT_EQ(off, cv::Vec3b(0, 0, 0));
+}
+
 }  // namespace
 }  // namespace valet::sim
