@@ -33,7 +33,10 @@ if(VALET_BENCH)
   find_package(benchmark REQUIRED)
 endif()
 
-set(VALET_WARNINGS -Wall -Wextra -Wpedantic -Wshadow=local -Wno-deprecated-enum-enum-conversion)
+set(VALET_WARNINGS -Wall -Wextra -Wpedantic -Wno-deprecated-enum-enum-conversion)
+if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
+  list(APPEND VALET_WARNINGS -Wshadow=local)  # GCC's spelling; clang (the fuzz build) has none
+endif()
 if(VALET_WERROR)
   list(APPEND VALET_WARNINGS -Werror)
 endif()

@@ -41,12 +41,25 @@ else
 	done
 endif
 
-# libFuzzer targets built with clang, each run for a bounded time.
+# libFuzzer targets built with clang, each run for FUZZ_SECONDS from a seed corpus: the rig and
+# scenario parsers, the ground-truth files (world.json, TUM), the serial protocol, and the binary
+# LUT and map files.
+FUZZ_SECONDS ?= 30
+FUZZ_TARGETS = fuzz_rig fuzz_scenario fuzz_ground_truth fuzz_protocol fuzz_binary_files
 fuzz: deps
 	@CC=clang CXX=clang++ cmake -S . -B build-fuzz -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo -DVALET_FUZZ=ON -DVALET_BENCH=OFF >/dev/null
-	@cmake --build build-fuzz -j $(JOBS) --target fuzz_rig
-	@mkdir -p build-fuzz/corpus-rig && cp data/rigs/*.yaml build-fuzz/corpus-rig/
-	@build-fuzz/fuzz/fuzz_rig -max_total_time=60 -max_len=8192 build-fuzz/corpus-rig
+	@cmake --build build-fuzz -j $(JOBS) --target $(FUZZ_TARGETS)
+	@rm -rf build-fuzz/corpus && mkdir -p build-fuzz/corpus
+	@for t in $(FUZZ_TARGETS); do mkdir -p build-fuzz/corpus/$$t; \
+	  if [ -d fuzz/corpus/$${t#fuzz_} ]; then cp fuzz/corpus/$${t#fuzz_}/* build-fuzz/corpus/$$t/; fi; done
+	@cp data/rigs/*.yaml build-fuzz/corpus/fuzz_rig/
+	@cp scenarios/*.yaml build-fuzz/corpus/fuzz_scenario/
+	@for t in $(FUZZ_TARGETS); do echo "fuzz: $$t, $(FUZZ_SECONDS) s"; \
+	  if build-fuzz/fuzz/$$t -max_total_time=$(FUZZ_SECONDS) -max_len=16384 -dict=fuzz/valet.dict \
+	      -print_final_stats=1 -artifact_prefix=build-fuzz/$$t- build-fuzz/corpus/$$t \
+	      >build-fuzz/$$t.log 2>&1; then grep -E "number_of_executed_units" build-fuzz/$$t.log; \
+	  else tail -n 40 build-fuzz/$$t.log; echo "fuzz: $$t failed, input in build-fuzz/$$t-*"; exit 1; fi; \
+	done
 
 bench: build
 	@for b in $(BUILD_DIR)/bench/bench_*; do $$b --benchmark_min_time=0.2; done

@@ -1,5 +1,14 @@
-# libFuzzer targets (clang only): `make fuzz` builds and runs them for a bounded time.
-add_executable(fuzz_rig fuzz_rig.cc)
-target_compile_options(fuzz_rig PRIVATE -fsanitize=fuzzer,address,undefined)
-target_link_options(fuzz_rig PRIVATE -fsanitize=fuzzer,address,undefined)
-target_link_libraries(fuzz_rig PRIVATE valet_camera)
+# libFuzzer targets (clang only): `make fuzz` builds and runs them for a bounded time, each from
+# a seed corpus (fuzz/corpus/<name>/ and the shipped files the Makefile copies in).
+function(valet_fuzz NAME)
+  add_executable(${NAME} ${NAME}.cc)
+  target_compile_options(${NAME} PRIVATE -fsanitize=fuzzer,address,undefined)
+  target_link_options(${NAME} PRIVATE -fsanitize=fuzzer,address,undefined)
+  target_link_libraries(${NAME} PRIVATE ${ARGN})
+endfunction()
+
+valet_fuzz(fuzz_rig valet_camera)
+valet_fuzz(fuzz_scenario valet_sim)
+valet_fuzz(fuzz_ground_truth valet_io)
+valet_fuzz(fuzz_protocol valet_vehicle)
+valet_fuzz(fuzz_binary_files valet_surround valet_slam)
