@@ -199,8 +199,18 @@ void run_detect_slots(const SlotArgs& a) {
                 {"center", {avm.frame.center.x(), avm.frame.center.y()}}};
     write_json(fs::path(a.out) / (frame_name(fr.index) + ".json"), j);
     if (a.draw_all) {
-      cv::imwrite((fs::path(a.out) / (frame_name(fr.index) + ".png")).string(),
-                  pc::draw_slots(img, d));
+      cv::Mat vis = pc::draw_slots(img, d);
+      if (rec.world() && rec.has_ground_truth()) {
+        // Ground-truth entrances (magenta) over the detections.
+        const pc::SlotLabels gt = frame_gt(rec, i, avm.frame);
+        for (const auto& e : gt.entrances) {
+          const cv::Point2d p0(e[0].x(), e[0].y()), p1(e[1].x(), e[1].y());
+          cv::line(vis, p0, p1, {255, 0, 255}, 1, cv::LINE_AA);
+          cv::drawMarker(vis, p0, {255, 0, 255}, cv::MARKER_CROSS, 9, 1);
+          cv::drawMarker(vis, p1, {255, 0, 255}, cv::MARKER_CROSS, 9, 1);
+        }
+      }
+      cv::imwrite((fs::path(a.out) / (frame_name(fr.index) + ".png")).string(), vis);
       cv::imwrite((fs::path(a.out) / (frame_name(fr.index) + "_avm.png")).string(), img);
     }
     total += static_cast<int>(d.slots.size());

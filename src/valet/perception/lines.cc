@@ -94,6 +94,7 @@ std::vector<Eigen::Vector2d> positions(const std::vector<LinePoint>& pts, const 
 struct Piece {
   std::vector<int> ids;
   LineSegment seg;
+  double covered = 0;  // summed length of the original pieces (gaps excluded), px
 };
 
 bool make_segment(const std::vector<LinePoint>& pts, const std::vector<int>& ids,
@@ -168,7 +169,9 @@ bool collinear(const LineSegment& a, const LineSegment& b, const LineFitOptions&
   double b0 = a.along(b.p0), b1 = a.along(b.p1);
   if (b0 > b1) std::swap(b0, b1);
   const double gap = std::max(b0 - a.length, -b1);
-  return gap <= opt.merge_gap;
+  // A gap longer than both pieces is not a broken line but a row of unrelated short marks
+  // (glare spots of a row of ceiling lamps line up like a dashed line).
+  return gap <= opt.merge_gap && gap <= std::max(a.length, b.length);
 }
 
 }  // namespace
@@ -179,6 +182,7 @@ std::vector<LineSegment> fit_line_segments(const std::vector<LinePoint>& points,
   for (ScanAxis axis : {ScanAxis::kRows, ScanAxis::kCols}) {
     for (const Chain& c : chain_points(points, axis, opt)) split_chain(points, c, opt, pieces);
   }
+  for (Piece& p : pieces) p.covered = p.seg.length;
   // Greedy merging, longest first, refitting after each merge.
   std::sort(pieces.begin(), pieces.end(),
             [](const Piece& a, const Piece& b) { return a.seg.length > b.seg.length; });
@@ -197,7 +201,10 @@ std::vector<LineSegment> fit_line_segments(const std::vector<LinePoint>& points,
         LineSegment seg;
         if (!make_segment(points, ids, &seg)) continue;
         if (seg.rms > opt.max_deviation) continue;  // would bend a real line
-        pieces[i] = {std::move(ids), seg};
+        // Mostly gaps: a row of unrelated short marks, not one broken line.
+        const double covered = pieces[i].covered + pieces[j].covered;
+        if (covered < opt.min_coverage * seg.length) continue;
+        pieces[i] = {std::move(ids), seg, covered};
         gone[j] = 1;
         merged = true;
       }

@@ -35,6 +35,7 @@ struct LineFitOptions {
   double merge_angle_deg = 4.0;
   double merge_offset = 3.0;  // px, lateral distance for collinear merging
   double merge_gap = 40.0;    // px, longest gap bridged along the line
+  double min_coverage = 0.55;  // a merged line's pieces cover at least this share of it
 };
 
 std::vector<LineSegment> fit_line_segments(const std::vector<LinePoint>& points,

@@ -36,9 +36,44 @@ bool inside(const cv::Mat& roi, const Vector2d& p, int margin) {
   return true;
 }
 
+double sample(const cv::Mat& gray, const Vector2d& p) {
+  const int x = std::clamp(static_cast<int>(std::lround(p.x())), 0, gray.cols - 1);
+  const int y = std::clamp(static_cast<int>(std::lround(p.y())), 0, gray.rows - 1);
+  return gray.at<unsigned char>(y, x);
+}
+
+// Whether paint joins a separating line's end `end` (direction `out`, pointing away from the
+// line) to the crossing `x` with an entrance line: a real junction is painted all the way,
+// while a split line that merely stops near some other line-like mark (a glare streak, a
+// neighbouring marking) leaves floor in between. The paint level is read just inside the
+// line's end, the floor level beside it.
+bool bridged(const cv::Mat& gray, const LineSegment& split, const Vector2d& end,
+             const Vector2d& out, const Vector2d& x) {
+  const double gap = out.dot(x - end);
+  if (gap < 2.0) return true;
+  const double hw = 0.5 * std::max(2.0, split.width);
+  const Vector2d n = split.normal();
+  const Vector2d in = end - out * std::max(2.0, hw);
+  const double paint = sample(gray, in);
+  const double floor_lvl =
+      0.5 * (sample(gray, in + n * (hw + 3.0 + hw)) + sample(gray, in - n * (hw + 3.0 + hw)));
+  if (paint - floor_lvl < 6.0) return true;  // no contrast to judge by
+  const double thr = floor_lvl + 0.3 * (paint - floor_lvl);
+  int n_s = 0, n_bright = 0;
+  for (double t = 1.0; t < gap; t += 1.0) {
+    ++n_s;
+    // Across the line's width: the extrapolated centre line may drift a pixel or two.
+    const Vector2d c = end + out * t;
+    const double v = std::max({sample(gray, c), sample(gray, c + n * (0.5 * hw)),
+                               sample(gray, c - n * (0.5 * hw))});
+    if (v >= thr) ++n_bright;
+  }
+  return n_s == 0 || n_bright >= 0.3 * n_s;
+}
+
 // T or L junctions: a separating line (split) ending on an entrance line.
 std::vector<MarkingPoint> find_junctions(const std::vector<LineSegment>& segs, const Px& px,
-                                         double min_angle_deg) {
+                                         double min_angle_deg, const cv::Mat& gray) {
   std::vector<MarkingPoint> out;
   const double max_cos = std::cos(min_angle_deg * M_PI / 180.0);
   for (int i = 0; i < static_cast<int>(segs.size()); ++i) {
@@ -60,13 +95,16 @@ std::vector<MarkingPoint> find_junctions(const std::vector<LineSegment>& segs, c
       Vector2d split_dir;
       if (ta > -short_tol && ta < over_tol) {
         split_dir = a.dir;
+        if (!bridged(gray, a, a.p0, -a.dir, *x)) continue;
       } else if (ta < a.length + short_tol && ta > a.length - over_tol) {
         split_dir = -a.dir;
+        if (!bridged(gray, a, a.p1, a.dir, *x)) continue;
       } else {
         continue;
       }
       // The split line must reach well away from the entrance line.
       if (a.length < 1.5 * px.tol) continue;
+
       MarkingPoint m;
       m.px = *x;
       m.split_dir = split_dir;
@@ -100,43 +138,79 @@ std::vector<MarkingPoint> find_junctions(const std::vector<LineSegment>& segs, c
   return kept;
 }
 
-// Entrance points from separating lines alone (no entrance line seen): the ends of two
-// parallel lines at bay spacing whose ends line up, taking the end nearer the vehicle.
+// Entrance points from separating lines alone (no entrance line seen): the ends nearer the
+// vehicle of two parallel lines at a bay's spacing (across a perpendicular or angled bay, along
+// a parallel one), where the line through the two ends meets the split lines steeply enough
+// for a bay entrance. Template matching later confirms or rejects the pair.
 std::vector<MarkingPoint> split_only_points(const std::vector<LineSegment>& segs,
                                             const std::vector<MarkingPoint>& junctions,
-                                            const Px& px, const Vector2d& vehicle) {
+                                            const Px& px, const Vector2d& vehicle,
+                                            double min_angle_deg) {
   std::vector<MarkingPoint> out;
   const double cos_tol = std::cos(6.0 * M_PI / 180.0);
+  const double min_sin = std::sin(min_angle_deg * M_PI / 180.0);
   for (int i = 0; i < static_cast<int>(segs.size()); ++i) {
     for (int j = i + 1; j < static_cast<int>(segs.size()); ++j) {
       const LineSegment& a = segs[i];
       const LineSegment& b = segs[j];
       if (a.length < 2.0 * px.tol || b.length < 2.0 * px.tol) continue;
       if (std::abs(a.dir.dot(b.dir)) < cos_tol) continue;
+      // Two lines that are the only evidence of a bay are painted alike.
+      if (std::min(a.contrast, b.contrast) < 0.4 * std::max(a.contrast, b.contrast)) continue;
       const double gap = std::abs(a.offset(b.mid()));
-      if (gap < px.min_w || gap > px.max_w) continue;
+      if (gap < 0.8 * px.min_w) continue;
       // The entrance end of each: the one nearer the vehicle along the line.
       const Vector2d da = (a.p0 - vehicle).squaredNorm() < (a.p1 - vehicle).squaredNorm()
                               ? a.p0 : a.p1;
       const Vector2d db = (b.p0 - vehicle).squaredNorm() < (b.p1 - vehicle).squaredNorm()
                               ? b.p0 : b.p1;
-      if (std::abs(a.along(da) - a.along(db)) > px.tol) continue;
-      bool covered = false;
-      for (const auto& m : junctions) {
-        if ((m.px - da).norm() < 2 * px.tol || (m.px - db).norm() < 2 * px.tol) covered = true;
-      }
-      if (covered) continue;
       const Vector2d sa = ((a.p0 + a.p1) - 2 * da).normalized();
       const Vector2d sb = ((b.p0 + b.p1) - 2 * db).normalized();
-      const Vector2d e = (db - da).normalized();
+      if (sa.dot(sb) < cos_tol) continue;  // the bay lies on the same side for both
+      const Vector2d e = db - da;
+      const double D = e.norm();
+      const double sin_t = std::abs(cross2(e / D, sa));
+      if (sin_t < min_sin) continue;
+      const bool square = sin_t > std::cos(12.0 * M_PI / 180.0);
+      const bool across_ok = gap >= px.min_w && gap <= px.max_w;
+      const bool parallel_ok = square && D >= px.min_par && D <= px.max_par;
+      if (!across_ok && !parallel_ok) continue;
+      // Ends offset along the lines (an angled bay) could be any two unrelated lines: ask for a
+      // row, a third parallel line whose end continues the two at the same spacing.
+      if (!square || !across_ok) {
+        bool row = square;
+        for (int k = 0; k < static_cast<int>(segs.size()) && !row; ++k) {
+          if (k == i || k == j) continue;
+          const LineSegment& c = segs[k];
+          if (c.length < 2.0 * px.tol || std::abs(c.dir.dot(a.dir)) < cos_tol) continue;
+          for (const Vector2d& dc : {c.p0, c.p1}) {
+            if ((dc - (db + e)).norm() < px.tol || (dc - (da - e)).norm() < px.tol) row = true;
+          }
+        }
+        if (!row) continue;
+      }
       for (int k = 0; k < 2; ++k) {
+        // An end that already makes a junction with an entrance line keeps that point.
+        const Vector2d& end = k == 0 ? da : db;
+        const int seg = k == 0 ? i : j;
+        bool covered = false;
+        for (const auto& m : junctions) {
+          if (m.split == seg && (m.px - end).norm() < 2 * px.tol) covered = true;
+        }
+        if (covered) continue;
         MarkingPoint m;
         m.px = k == 0 ? da : db;
         m.split_dir = k == 0 ? sa : sb;
-        m.entrance_dir = e;
+        m.entrance_dir = e / D;
         m.has_entrance_line = false;
         m.split = k == 0 ? i : j;
-        out.push_back(m);
+        // One point per line end.
+        bool dup = false;
+        for (const auto& q : out) {
+          dup = dup || (q.split == m.split && (q.px - m.px).norm() < 1.0 &&
+                        std::abs(q.entrance_dir.dot(m.entrance_dir)) > std::cos(8.0 * M_PI / 180));
+        }
+        if (!dup) out.push_back(m);
       }
     }
   }
@@ -183,15 +257,17 @@ cv::Mat slot_roi_mask(const cv::Size& size, const cv::Rect& vehicle, double stri
 
 SlotDetectorOptions scaled_slot_options(double vehicle_length_m, double vehicle_width_m,
                                         SlotDetectorOptions o) {
-  const double kl = vehicle_length_m / 4.8, kw = vehicle_width_m / 1.8;
+  // The lot scales with the vehicle's width against a PS2.0-class car's 1.85 m (bays, painted
+  // lines, the cars parked in them), as the simulator's generator and the surround module's
+  // default AVM scale it.
+  const double k = vehicle_width_m > 0 ? vehicle_width_m / 1.85 : vehicle_length_m / 4.8;
   for (double* v : {&o.line_width_m, &o.min_line_width_m, &o.max_line_width_m, &o.min_segment_m,
                     &o.junction_tolerance_m, &o.min_parallel_length_m, &o.max_parallel_length_m,
-                    &o.perpendicular_depth_m}) {
-    *v *= kl;
+                    &o.perpendicular_depth_m, &o.min_bay_width_m, &o.max_bay_width_m,
+                    &o.parallel_depth_m, &o.roi_strip_m}) {
+    *v *= k;
   }
-  for (double* v : {&o.min_bay_width_m, &o.max_bay_width_m, &o.parallel_depth_m}) *v *= kw;
-  o.roi_strip_m *= kl;
-  o.lot_scale *= kl;
+  o.lot_scale *= k;
   return o;
 }
 
@@ -245,14 +321,14 @@ SlotDetection SlotDetector::detect(const cv::Mat& image, const AvmFrame& frame) 
   det.lines = fit_line_segments(lf.points, fit);
   const auto& segs = det.lines;
 
-  std::vector<MarkingPoint> pts = find_junctions(segs, px, opt_.min_split_angle_deg);
+  std::vector<MarkingPoint> pts = find_junctions(segs, px, opt_.min_split_angle_deg, gray);
   Vector2d vehicle_px(gray.cols / 2.0, gray.rows / 2.0);
   if (!opt_.vehicle_mask.empty()) {
     vehicle_px = Vector2d(opt_.vehicle_mask.x + opt_.vehicle_mask.width / 2.0,
                           opt_.vehicle_mask.y + opt_.vehicle_mask.height / 2.0);
   }
   {
-    auto extra = split_only_points(segs, pts, px, vehicle_px);
+    auto extra = split_only_points(segs, pts, px, vehicle_px, opt_.min_split_angle_deg);
     pts.insert(pts.end(), extra.begin(), extra.end());
   }
   det.candidates = pts;
@@ -278,10 +354,10 @@ SlotDetection SlotDetector::detect(const cv::Mat& image, const AvmFrame& frame) 
       if (cross2(eu, s) <= 0) continue;
       const double sin_t = cross2(eu, s);
       if (sin_t < min_sin) continue;
-      if (a.has_entrance_line && b.has_entrance_line) {
-        if (std::abs(eu.dot(a.entrance_dir)) < std::cos(12.0 * M_PI / 180.0)) continue;
-        if (std::abs(eu.dot(b.entrance_dir)) < std::cos(12.0 * M_PI / 180.0)) continue;
-      }
+      // The entrance runs along each point's entrance line (or, for a point from split lines
+      // alone, along the row of line ends it was found in).
+      if (std::abs(eu.dot(a.entrance_dir)) < std::cos(12.0 * M_PI / 180.0)) continue;
+      if (std::abs(eu.dot(b.entrance_dir)) < std::cos(12.0 * M_PI / 180.0)) continue;
       const double theta = std::atan2(sin_t, eu.dot(s));
       const double across = D * sin_t;
       const bool square = std::abs(theta - M_PI / 2) < 12.0 * M_PI / 180.0;

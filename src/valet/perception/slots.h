@@ -78,9 +78,9 @@ struct SlotDetectorOptions {
   double lot_scale = 1.0;
 };
 
-// The metric options scaled to a vehicle: the defaults are for a full-size car (PS2.0's,
-// 4.8 m x 1.8 m); a smaller vehicle (the ride-on car) parks in a lot scaled to it, so bay sizes
-// follow its width and length and painted lines its length.
+// The metric options scaled to a vehicle: the defaults are for a full-size lot (PS2.0's); a
+// smaller vehicle (the ride-on car) parks in a lot scaled to it, so every size (bays, painted
+// lines, tolerances) follows its width against a PS2.0-class car's 1.85 m.
 SlotDetectorOptions scaled_slot_options(double vehicle_length_m, double vehicle_width_m,
                                         SlotDetectorOptions base = {});
 

@@ -129,9 +129,13 @@ TEST(AvmGeometry, Defaults) {
   small.vehicle.wheelbase = 0.8;
   small.vehicle.front_overhang = 0.22;
   small.vehicle.rear_overhang = 0.18;
+  small.vehicle.width = 0.75;
+  small.vehicle.max_steer = 25.0 * M_PI / 180.0;
   const AvmGeometry s = default_avm_geometry(small);
   EXPECT_EQ(s.width(), 600);
-  EXPECT_NEAR(s.extent_width, 2.5, 1e-12);
+  EXPECT_EQ(s.height(), 600);
+  // Lot scale 0.75 / 1.85; half an aisle of 2 r_min + width plus half a 2.03 m bay: 3.1 m.
+  EXPECT_NEAR(s.extent_width, 6.5, 1e-12);
   EXPECT_NEAR(s.center.x(), 0.42, 1e-12);
 }
 
