@@ -24,7 +24,8 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   BoardEndpoint board;
   std::uint8_t out[4 * kMaxFrame];
   for (std::size_t i = 0; i < size; ++i) {
-    const std::size_t n = board.on_byte(data[i], static_cast<std::uint32_t>(i * 7), out, sizeof out);
+    const std::size_t n =
+        board.on_byte(data[i], static_cast<std::uint32_t>(i * 7), out, sizeof out);
     if (n > sizeof out) __builtin_trap();
   }
   board.active(static_cast<std::uint32_t>(size * 7));

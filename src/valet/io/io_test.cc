@@ -115,6 +115,22 @@ TEST(Recording, BadFoldersGiveOneClearLine) {
   EXPECT_EQ(error_of([&] { r.frame(0); }),
             (dir / "x.png").string() + ": missing or unreadable image");
   EXPECT_THROW(r.frame(5), InputError);
+  // Each bad line is named with what is wrong in it.
+  const std::string head = "frame,timestamp,front,rear,left,right\n0,0,a,b,c,d\n";
+  const std::string csv_name = (dir / "frames.csv").string();
+  const std::pair<std::string, std::string> cases[] = {
+      {"1x,0.1,a,b,c,d", "line 3: bad frame index '1x'"},
+      {"-1,0.1,a,b,c,d", "line 3: bad frame index '-1'"},
+      {"1,nan,a,b,c,d", "line 3: bad timestamp 'nan'"},
+      {"1,0.1s,a,b,c,d", "line 3: bad timestamp '0.1s'"},
+      {"1,-0.5,a,b,c,d", "line 3: timestamp -0.5 goes back in time (previous 0)"},
+      {"1,0.1,a,../b,c,d", "line 3: image path '../b' must be relative to the folder"},
+      {"1,0.1,a,/etc/b,c,d", "line 3: image path '/etc/b' must be relative to the folder"},
+  };
+  for (const auto& [line, why] : cases) {
+    std::ofstream(dir / "frames.csv") << head << line << "\n";
+    EXPECT_EQ(error_of([&] { RecordingReader bad(dir); }), csv_name + ": " + why) << line;
+  }
   fs::remove_all(dir);
 }
 

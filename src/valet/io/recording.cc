@@ -2,6 +2,7 @@
 
 #include <fmt/format.h>
 
+#include <cmath>
 #include <fstream>
 #include <iomanip>
 #include <nlohmann/json.hpp>
@@ -305,14 +306,36 @@ RecordingReader::RecordingReader(const fs::path& dir) : dir_(dir) {
                                    cells.size(), header.size()));
     }
     FrameEntry e;
+    size_t used_i = 0, used_t = 0;
     try {
-      e.index = std::stoi(cells[0]);
-      e.timestamp = std::stod(cells[1]);
+      e.index = std::stoi(cells[0], &used_i);
+      e.timestamp = std::stod(cells[1], &used_t);
     } catch (const std::exception&) {
+      used_i = used_t = 0;
+    }
+    if (used_i == 0 || used_i != cells[0].size() || e.index < 0) {
       throw InputError(
-          fmt::format("{}: line {}: bad frame index or timestamp", csv_path.string(), n));
+          fmt::format("{}: line {}: bad frame index '{}'", csv_path.string(), n, cells[0]));
+    }
+    if (used_t == 0 || used_t != cells[1].size() || !std::isfinite(e.timestamp)) {
+      throw InputError(
+          fmt::format("{}: line {}: bad timestamp '{}'", csv_path.string(), n, cells[1]));
+    }
+    if (!frames_.empty() && e.timestamp < frames_.back().timestamp) {
+      throw InputError(fmt::format("{}: line {}: timestamp {} goes back in time (previous {})",
+                                   csv_path.string(), n, cells[1], frames_.back().timestamp));
     }
     e.images.assign(cells.begin() + 2, cells.end());
+    for (const auto& img : e.images) {
+      // Relative and inside the folder, so a recording can be moved and never reads elsewhere.
+      const fs::path ip(img);
+      bool escapes = ip.is_absolute() || img.empty();
+      for (const auto& part : ip) escapes = escapes || part == "..";
+      if (escapes) {
+        throw InputError(fmt::format("{}: line {}: image path '{}' must be relative to the folder",
+                                     csv_path.string(), n, img));
+      }
+    }
     frames_.push_back(e);
   }
   const fs::path gt = dir_ / "groundtruth";
