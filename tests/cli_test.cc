@@ -1,6 +1,7 @@
 // Runs `valet` as a user would and checks exit codes and what it prints.
 #include <gtest/gtest.h>
 
+#include <sys/wait.h>
 #include <algorithm>
 #include <array>
 #include <cstdio>
@@ -8,7 +9,6 @@
 #include <fstream>
 #include <sstream>
 #include <string>
-#include <sys/wait.h>
 
 namespace {
 
@@ -37,7 +37,9 @@ RunResult run(const std::string& args) {
   return r;
 }
 
-std::string rig(const std::string& name) { return std::string(VALET_SOURCE_DIR) + "/data/rigs/" + name; }
+std::string rig(const std::string& name) {
+  return std::string(VALET_SOURCE_DIR) + "/data/rigs/" + name;
+}
 
 std::string write_temp(const std::string& name, const std::string& text) {
   const auto path = std::filesystem::temp_directory_path() / name;
@@ -59,6 +61,18 @@ TEST(Cli, HelpListsSubcommands) {
   const RunResult sub = run("rig check --help");
   EXPECT_EQ(sub.code, 0);
   EXPECT_NE(sub.out.find("--rig"), std::string::npos);
+  const RunResult v = run("--version");
+  EXPECT_EQ(v.code, 0);
+  EXPECT_EQ(v.out.rfind("valet ", 0), 0u) << v.out;
+}
+
+TEST(Cli, ParkEntryMustBeKnown) {
+  const RunResult r = run("sim park --scenario " + std::string(VALET_SOURCE_DIR) +
+                          "/scenarios/rideon-indoor.yaml --entry sideways");
+  EXPECT_EQ(r.code, 2);
+  EXPECT_NE(r.err.find("--entry: expected any, reverse or forward, got 'sideways'"),
+            std::string::npos)
+      << r.err;
 }
 
 TEST(Cli, RigCheckPassesOnShippedRigs) {

@@ -219,7 +219,7 @@ void run(const AvmArgs& a) {
 void register_avm(CLI::App& app) {
   auto a = std::make_shared<AvmArgs>();
   auto* cmd = app.add_subcommand(
-      "avm", "Surround views by look-up table: AVM bird's-eye view, cubemap, perspective");
+      "avm", "surround views by look-up table: AVM bird's-eye view, cubemap, perspective");
   cmd->add_option("--rig", a->rig, "rig YAML file (default: the recording's rig.yaml)");
   for (const auto& n : camera::required_cameras()) {
     cmd->add_option_function<std::string>(

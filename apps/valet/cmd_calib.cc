@@ -109,7 +109,7 @@ void run_calibrate(const CalibrateArgs& a) {
 }  // namespace
 
 void register_rig_import(CLI::App& rig) {
-  auto* cmd = rig.add_subcommand("import", "Build a rig from another tool's calibration files");
+  auto* cmd = rig.add_subcommand("import", "build a rig from another tool's calibration files");
   auto a = std::make_shared<ImportArgs>();
   cmd->add_option("--format", a->format, "surround-sample | ocam | woodscape")
       ->required()
@@ -127,9 +127,9 @@ void register_rig_import(CLI::App& rig) {
 }
 
 void register_calibrate(CLI::App& app) {
-  auto* cal = app.add_subcommand("calibrate", "Camera calibration");
+  auto* cal = app.add_subcommand("calibrate", "camera calibration");
   cal->require_subcommand(1);
-  auto* cmd = cal->add_subcommand("intrinsics", "Intrinsic calibration from checkerboard images");
+  auto* cmd = cal->add_subcommand("intrinsics", "intrinsic calibration from checkerboard images");
   auto a = std::make_shared<CalibrateArgs>();
   cmd->add_option("--images", a->images, "folder of checkerboard images")->required();
   cmd->add_option("--board", a->board, "inner corners COLSxROWS, e.g. 9x6")->required();

@@ -10,12 +10,12 @@
 namespace valet::cli {
 
 void register_rig(CLI::App& app) {
-  auto* rig_cmd = app.add_subcommand("rig", "Rig files: check, import");
+  auto* rig_cmd = app.add_subcommand("rig", "rig files: check, import");
   rig_cmd->require_subcommand(1);
 
   register_rig_import(*rig_cmd);
 
-  auto* check = rig_cmd->add_subcommand("check", "Load a rig and print its cameras and vehicle");
+  auto* check = rig_cmd->add_subcommand("check", "load a rig and print its cameras and vehicle");
   auto path = std::make_shared<std::string>();
   auto step = std::make_shared<int>(2);
   check->add_option("--rig", *path, "rig YAML file")->required();

@@ -12,6 +12,7 @@
 int main(int argc, char** argv) {
   CLI::App app{"Valet: camera-only autonomous valet parking with four fisheye cameras"};
   app.require_subcommand(1);
+  app.set_version_flag("--version", std::string("valet ") + VALET_VERSION);
   std::string log_level = "info";
   bool quiet = false;
   app.add_option("--log-level", log_level, "trace, debug, info, warn, error, critical or off")
