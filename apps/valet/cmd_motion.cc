@@ -7,9 +7,11 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <limits>
 #include <memory>
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -21,11 +23,15 @@
 #include "valet/motion/kinematic_vehicle.h"
 #include "valet/motion/parking_routine.h"
 #include "valet/motion/planner.h"
+#include "valet/perception/slots.h"
+#include "valet/perception/templates.h"
 #include "valet/sim/camera_stream.h"
 #include "valet/sim/scenario.h"
 #include "valet/sim/sim_vehicle.h"
 #include "valet/sim/simulation.h"
 #include "valet/sim/world.h"
+#include "valet/surround/lut.h"
+#include "valet/surround/views.h"
 
 namespace valet::cli {
 namespace {
@@ -312,6 +318,137 @@ struct LoopOutputs {
   }
 };
 
+// Finds an empty bay with the cameras alone, as the paper does: the four cameras are rendered at
+// the car's pose, merged into the rig's default AVM through the look-up table, and the slot
+// detector reads it. A slot becomes the bay once it was seen empty in `confirm` looks at the same
+// place (in the world, through the car's pose: the simulator's here, SLAM's on the car).
+struct CameraBayFinder {
+  struct Candidate {
+    Bay bay;
+    int hits = 0;
+  };
+  sim::Renderer renderer;
+  surround::Lut lut;
+  perception::AvmFrame frame;
+  perception::TemplateDatabase db = perception::TemplateDatabase::generate();
+  std::unique_ptr<perception::SlotDetector> detector;
+  std::vector<Candidate> candidates;
+  int looks = 0, confirm = 3;
+
+  CameraBayFinder(const SimSetup& s, uint64_t seed)
+      : renderer(*s.world, s.rig, [seed] {
+          sim::RenderOptions ro;
+          ro.seed = seed;
+          return ro;
+        }()) {
+    surround::AvmOptions opt;
+    opt.geometry = surround::default_avm_geometry(s.rig);
+    lut = surround::build_avm_lut(s.rig, opt);
+    frame.width = opt.geometry.width();
+    frame.height = opt.geometry.height();
+    frame.px_per_m = opt.geometry.ppm;
+    frame.center = opt.geometry.center;
+    detector = std::make_unique<perception::SlotDetector>(
+        perception::scaled_slot_options(s.rig.vehicle.length, s.rig.vehicle.width), &db);
+    rig = &s.rig;
+  }
+
+  // One look; the bay once confirmed.
+  std::optional<Bay> look(const SE2& pose) {
+    std::vector<cv::Mat> images;
+    renderer.render(pose, looks++, &images);
+    std::vector<cv::Mat> src;
+    for (const auto& h : lut.header().sources) {
+      for (size_t c = 0; c < rig->cameras.size(); ++c) {
+        if (rig->cameras[c].name == h.name) src.push_back(images[c]);
+      }
+    }
+    const perception::SlotDetection det = detector->detect(lut.apply(src), frame);
+    for (const perception::Slot& slot : det.slots) {
+      if (slot.occupied) continue;
+      Bay b;
+      for (int i = 0; i < 4; ++i) b.corners[i] = pose * slot.corners_m[i];
+      if (!motion::parse_bay_type(perception::slot_type_name(slot.type), &b.type)) continue;
+      Candidate* match = nullptr;
+      for (Candidate& c : candidates) {
+        const double d = (c.bay.entrance_mid() - b.entrance_mid()).norm();
+        if (d < 0.25 * b.entrance_width() && c.bay.axis().dot(b.axis()) > std::cos(0.26)) {
+          match = &c;
+        }
+      }
+      if (!match) {
+        candidates.push_back({b, 1});
+        continue;
+      }
+      // A running mean of the corners: each look refines the bay.
+      ++match->hits;
+      for (int i = 0; i < 4; ++i) {
+        match->bay.corners[i] += (b.corners[i] - match->bay.corners[i]) / match->hits;
+      }
+      if (match->hits >= confirm) return match->bay;
+    }
+    return std::nullopt;
+  }
+
+  const camera::Rig* rig = nullptr;
+};
+
+// A camera-found bay judged against the ground truth: the nearest true bay, the corner error, and
+// the paper's rule and the heading target on the true bay.
+json judge_against_truth(const camera::VehicleGeometry& g, const std::vector<Bay>& truth,
+                         const Bay& found, const SE2& final_pose, motion::ParkResult* r) {
+  const Bay* best = nullptr;
+  double best_d = 1e300;
+  for (const Bay& t : truth) {
+    const double d = (t.center() - found.center()).norm();
+    if (d < best_d) {
+      best_d = d;
+      best = &t;
+    }
+  }
+  json j = {{"type", motion::bay_type_name(found.type)},
+            {"corners", json::array()},
+            {"source", "cameras"}};
+  for (const auto& c : found.corners) j["corners"].push_back({c.x(), c.y()});
+  if (!best || best_d > 0.5 * best->entrance_width()) {
+    r->success = r->paper_rule = false;
+    r->failure = "the cameras' bay is not a bay of the lot";
+    j["id"] = -1;
+    return j;
+  }
+  double corner_error = 0;
+  for (int i = 0; i < 4; ++i) {
+    // The entrance corners pair up in either order.
+    corner_error =
+        std::max(corner_error, std::min((best->corners[i] - found.corners[i]).norm(),
+                                        (best->corners[i ^ 1] - found.corners[i]).norm()));
+  }
+  j["id"] = best->id;
+  j["true_type"] = motion::bay_type_name(best->type);
+  j["occupied"] = best->occupied;
+  j["corner_error_m"] = corner_error;
+  const motion::BayError e = motion::bay_error(g, final_pose, *best);
+  r->lateral_error = e.lateral;
+  r->longitudinal_error = e.longitudinal;
+  r->heading_error = e.heading;
+  r->margin = motion::bay_margin(g, final_pose, *best);
+  r->required_margin = motion::required_margin(g, *best);
+  const bool moved_ok = r->failure.empty() || r->failure == "not far enough inside the bay" ||
+                        r->failure == "heading error too large";
+  r->paper_rule = moved_ok && !r->collision && !best->occupied && r->margin >= r->required_margin;
+  r->success = r->paper_rule && std::abs(e.heading) <= 1.5 * M_PI / 180;
+  if (best->occupied) {
+    r->failure = "the cameras took an occupied bay for empty";
+  } else if (moved_ok && !r->success) {
+    r->failure = r->collision                     ? "collision"
+                 : r->margin < r->required_margin ? "not far enough inside the true bay"
+                                                  : "heading error too large on the true bay";
+  } else if (r->success) {
+    r->failure.clear();
+  }
+  return j;
+}
+
 struct ParkArgs {
   std::string scenario, bay = "auto", method = "planner", rig, json, record, draw, entry = "any";
   double time_limit = 180;
@@ -326,16 +463,17 @@ void run_sim_park(const ParkArgs& a) {
   if (route.empty()) throw InputError(a.scenario + ": route: needs at least two waypoints");
   const std::vector<SE2> lap = route;
   route.insert(route.end(), lap.begin() + 1, lap.end());
+  const bool by_cameras = a.bay == "cameras";
   int k = -1;
   if (a.bay == "auto") {
     k = auto_bay(g, route, s.bays);
     if (k < 0) throw InputError(a.scenario + ": no empty bay beside the route");
-  } else {
+  } else if (!by_cameras) {
     int id = 0;
     try {
       id = std::stoi(a.bay);
     } catch (const std::exception&) {
-      throw InputError("--bay: expected a bay id or auto, got '" + a.bay + "'");
+      throw InputError("--bay: expected a bay id, auto or cameras, got '" + a.bay + "'");
     }
     for (size_t i = 0; i < s.bays.size(); ++i) {
       if (s.bays[i].id == id) k = static_cast<int>(i);
@@ -343,7 +481,12 @@ void run_sim_park(const ParkArgs& a) {
     if (k < 0) throw InputError(a.scenario + ": no bay with id " + a.bay);
     if (s.bays[k].occupied) throw InputError(a.scenario + ": bay " + a.bay + " is occupied");
   }
-  const Bay& bay = s.bays[k];
+  // With --bay cameras the bay is not known yet: the slot detector finds it on the way.
+  Bay bay = k >= 0 ? s.bays[k] : Bay{};
+  std::unique_ptr<CameraBayFinder> finder;
+  if (by_cameras) finder = std::make_unique<CameraBayFinder>(s, a.seed);
+  motion::PlannerConfig entry_check;
+  apply_entry(a.entry, &entry_check);  // a bad --entry fails before the drive
 
   std::vector<sim::Obstacle> sim_obs = s.world->obstacles();
   sim::SimVehicle car(g, sim::limits_for(g), s.start, sim_obs);
@@ -356,27 +499,48 @@ void run_sim_park(const ParkArgs& a) {
 
   // Drive the route (the simulator's pure-pursuit route follower, as in `valet sim render`) to
   // where the bay is found, stop, then park.
-  const size_t cut = found_index(g, route, bay);
-  double cut_s = 0;
-  for (size_t i = 1; i <= cut; ++i)
-    cut_s += (route[i].translation() - route[i - 1].translation()).norm();
-  spdlog::debug("bay {} found at route point {} of {} ({:.2f} m): ({:.2f}, {:.2f}, {:.1f} deg)",
-                bay.id, cut, route.size(), cut_s, route[cut].x(), route[cut].y(),
-                deg(route[cut].theta()));
+  auto stop_distance = [&](const Bay& b) {
+    const size_t cut = found_index(g, route, b);
+    double d = 0;
+    for (size_t i = 1; i <= cut; ++i)
+      d += (route[i].translation() - route[i - 1].translation()).norm();
+    spdlog::debug("bay found at route point {} of {} ({:.2f} m): ({:.2f}, {:.2f}, {:.1f} deg)", cut,
+                  route.size(), d, route[cut].x(), route[cut].y(), deg(route[cut].theta()));
+    return d;
+  };
+  double cut_s = by_cameras ? std::numeric_limits<double>::infinity() : stop_distance(bay);
   const double lookahead = s.scenario.route.lookahead > 0 ? s.scenario.route.lookahead
                                                           : 1.5 * g.wheelbase + 0.5 * g.width;
   sim::RouteFollower driver(s.scenario.route.waypoints, lookahead, s.scenario.route.speed);
-  double approach_time = 0;
+  double approach_time = 0, next_look = 0;
   const double dt = 0.02;
+  bool found = !by_cameras;
   while (approach_time < a.time_limit && !car.state().fault) {
+    if (!found && approach_time + 1e-9 >= next_look) {
+      // The cameras look at the camera rate; the car keeps driving while nothing is confirmed.
+      next_look += 1.0 / s.scenario.frame_rate;
+      if (const auto b = finder->look(car.pose())) {
+        bay = *b;
+        found = true;
+        // Drive on to the usual starting point when it is just ahead, else park from here
+        // (the planner needs no particular start).
+        const double d = stop_distance(bay), now = driver.progress();
+        cut_s = d >= now && d - now < 3 * g.length ? d : now;
+        spdlog::info("cameras: empty {} bay confirmed after {} looks at t = {:.1f} s",
+                     motion::bay_type_name(bay.type), finder->looks, approach_time);
+      }
+    }
     vehicle::VehicleCommand c = driver.command(car.pose(), g.wheelbase, g.max_steer, approach_time);
     // Slow down into the stop so the car halts on the spot.
     const double left = cut_s - driver.progress();
     if (left <= 0.005) break;
-    c.speed = std::min(c.speed, std::sqrt(0.01 + 2.0 * 0.25 * left));
+    if (std::isfinite(left)) c.speed = std::min(c.speed, std::sqrt(0.01 + 2.0 * 0.25 * left));
     car.send(c);
     backend.advance(dt);
     approach_time += dt;
+  }
+  if (!found) {
+    throw InputError(a.scenario + ": the cameras confirmed no empty bay within --time-limit");
   }
   for (int i = 0; i < 500 && std::abs(car.speed()) > 1e-4 && !car.state().fault; ++i) {
     vehicle::VehicleCommand stop;
@@ -404,10 +568,17 @@ void run_sim_park(const ParkArgs& a) {
     r.success = false;
     if (r.failure.empty() || r.failure == "collision") r.failure = "simulator: " + fin.fault_reason;
   }
+  json truth;
+  if (by_cameras) truth = judge_against_truth(g, s.bays, bay, fin.pose, &r);
   json j = park_json(r);
   j["scenario"] = s.scenario.name;
   j["rig"] = s.rig.name;
   j["bay"] = {{"id", bay.id}, {"type", motion::bay_type_name(bay.type)}};
+  if (by_cameras) {
+    j["bay"] = truth;
+    j["camera_looks"] = finder->looks;
+  }
+
   j["final_pose"] = {
       {"x", fin.pose.x()}, {"y", fin.pose.y()}, {"heading_deg", deg(fin.pose.theta())}};
   j["approach_time_s"] = approach_time;
@@ -515,7 +686,9 @@ void register_motion(CLI::App& app) {
   CLI::App* park =
       sim->add_subcommand("park", "drive the route to a bay and park, ground-truth pose");
   park->add_option("--scenario", pa->scenario, "scenario YAML")->required();
-  park->add_option("--bay", pa->bay, "bay id, or auto: the first empty bay along the route")
+  park->add_option("--bay", pa->bay,
+                   "bay id; auto: the first empty bay along the route (ground truth); cameras: "
+                   "the first empty bay the slot detector confirms on the AVM")
       ->capture_default_str();
   park->add_option("--method", pa->method, "paper (five-step routine) or planner")
       ->capture_default_str();
