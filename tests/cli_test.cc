@@ -4,9 +4,11 @@
 #include <sys/wait.h>
 #include <algorithm>
 #include <array>
+#include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <nlohmann/json.hpp>
 #include <sstream>
 #include <string>
 
@@ -64,6 +66,21 @@ TEST(Cli, HelpListsSubcommands) {
   const RunResult v = run("--version");
   EXPECT_EQ(v.code, 0);
   EXPECT_EQ(v.out.rfind("valet ", 0), 0u) << v.out;
+}
+
+// The whole parking chain on camera input: render the four cameras, AVM, slot detection, then
+// plan and drive into the bay the detector confirmed; judged on the lot's true bay.
+TEST(Cli, ParksInABayTheCamerasFound) {
+  const RunResult r = run("--quiet sim park --scenario " + std::string(VALET_SOURCE_DIR) +
+                          "/scenarios/rideon-indoor.yaml --bay cameras --entry reverse");
+  ASSERT_EQ(r.code, 0) << r.err;
+  const auto j = nlohmann::json::parse(r.out);
+  EXPECT_TRUE(j.at("success").get<bool>()) << r.out;
+  EXPECT_EQ(j.at("bay").at("source"), "cameras");
+  EXPECT_GE(j.at("bay").at("id").get<int>(), 0);
+  EXPECT_FALSE(j.at("bay").at("occupied").get<bool>());
+  EXPECT_LT(j.at("bay").at("corner_error_m").get<double>(), 0.05);
+  EXPECT_LT(std::abs(j.at("heading_error_deg").get<double>()), 1.5);
 }
 
 TEST(Cli, ParkEntryMustBeKnown) {
