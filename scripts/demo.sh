@@ -32,8 +32,8 @@ $VALET slam --recording "$OUT/recording" --out "$OUT/slam"
 $VALET eval traj --est "$OUT/slam/frames.tum" --gt "$OUT/slam/groundtruth_front.tum" --align sim3 \
   --json "$OUT/slam-eval.json"
 
-step "6/6 parking: drive to the first empty bay and reverse into it (planner, ground-truth pose)"
-$VALET sim park --scenario "$SCENARIO" --bay auto --method planner --entry reverse \
+step "6/6 parking: drive until the cameras find an empty bay, reverse into it (planner)"
+$VALET sim park --scenario "$SCENARIO" --bay cameras --method planner --entry reverse \
   --draw "$OUT/park.png" --record "$OUT/park-recording" --json "$OUT/park.json"
 cat "$OUT/park.json"
 
