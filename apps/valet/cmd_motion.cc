@@ -11,6 +11,7 @@
 #include <memory>
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
 #include <optional>
 #include <string>
 #include <vector>
@@ -277,6 +278,7 @@ struct LoopOutputs {
   std::string record, draw;
   std::unique_ptr<sim::DriveRecorder> recorder;
   std::vector<sim::DrivenPose> drive;
+  std::optional<Bay> found;  // a bay the cameras found: drawn in cyan
   std::chrono::steady_clock::time_point start = std::chrono::steady_clock::now();
 
   LoopOutputs(const SimSetup& s, std::string record_dir, std::string draw_png, uint64_t seed)
@@ -299,6 +301,11 @@ struct LoopOutputs {
     if (!draw.empty()) {
       const sim::MapFrame frame = sim::map_frame(*setup.world);
       cv::Mat img = sim::draw_map(*setup.world, frame.ppm);
+      if (found) {
+        std::vector<cv::Point> poly;
+        for (const auto& c : found->corners) poly.push_back(frame.px(c));
+        cv::polylines(img, poly, true, cv::Scalar(255, 255, 0), 2, cv::LINE_AA, 3);
+      }
       sim::draw_drive(frame, setup.rig.vehicle, drive, &img);
       if (!cv::imwrite(draw, img)) throw InputError(draw + ": cannot write the picture");
       (*j)["picture"] = draw;
@@ -522,6 +529,7 @@ void run_sim_park(const ParkArgs& a) {
       if (const auto b = finder->look(car.pose())) {
         bay = *b;
         found = true;
+        film.found = bay;
         // Drive on to the usual starting point when it is just ahead, else park from here
         // (the planner needs no particular start).
         const double d = stop_distance(bay), now = driver.progress();
