@@ -57,8 +57,12 @@ void BM_CubemapRender(benchmark::State& state) {
 BENCHMARK(BM_CubemapRender)->Arg(256)->Unit(benchmark::kMillisecond);
 
 // Per-frame tracking on a synthetic ring lot (features precomputed, ~900 per frame); keyframe
-// insertion and the synchronous local mapping are included where they happen.
+// insertion included. Local mapping and loop closing run in the mapping thread: with arg 1
+// (deterministic) tracking waits for them at every keyframe (wall time includes them, the CPU
+// column, this thread's, does not); with arg 0 it goes on while they run.
 void BM_TrackSyntheticFrame(benchmark::State& state) {
+  slam::SlamOptions opt;
+  opt.deterministic = state.range(0) != 0;
   const slam::SyntheticWorld world = slam::make_ring_world(7.0, 13.0, 3000, 2000, 11);
   auto geom = std::make_shared<slam::CubemapGeometry>(256);
   slam::ObserveOptions oo;
@@ -70,12 +74,13 @@ void BM_TrackSyntheticFrame(benchmark::State& state) {
     feats.push_back(slam::observe_world(world, slam::ring_camera_pose(10, 0.4, 0.436, 0.25 * i),
                                         *geom, oo, rng));
   }
-  auto slam = std::make_unique<slam::Slam>(geom);
+  auto slam = std::make_unique<slam::Slam>(geom, opt);
   int i = 0;
   for (auto _ : state) {
     if (i == frames) {
       state.PauseTiming();
-      slam = std::make_unique<slam::Slam>(geom);
+      slam.reset();
+      slam = std::make_unique<slam::Slam>(geom, opt);
       i = 0;
       state.ResumeTiming();
     }
@@ -83,7 +88,7 @@ void BM_TrackSyntheticFrame(benchmark::State& state) {
     ++i;
   }
 }
-BENCHMARK(BM_TrackSyntheticFrame)->Unit(benchmark::kMillisecond)->Iterations(400);
+BENCHMARK(BM_TrackSyntheticFrame)->Arg(1)->Arg(0)->Unit(benchmark::kMillisecond)->Iterations(400);
 
 }  // namespace
 

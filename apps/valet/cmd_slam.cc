@@ -36,7 +36,7 @@ using geometry::Sim3;
 
 struct SlamArgs {
   std::string recording, out, map_in, map_out, camera = "front";
-  bool localize_only = false, timing = false, no_floor_scale = false;
+  bool localize_only = false, timing = false, no_floor_scale = false, deterministic = false;
   int face_size = 256, max_frames = 0, features = 1500;
   std::vector<int> scale_frames;  // two frame indices
   double scale_distance = 0;      // metres between them
@@ -100,6 +100,7 @@ void run_slam(const SlamArgs& a) {
   auto geometry = std::make_shared<slam::CubemapGeometry>(a.face_size, cam.model.get());
   slam::SlamOptions opt;
   opt.localize_only = a.localize_only;
+  opt.deterministic = a.deterministic;
   opt.extractor.num_features = a.features;
   opt.seed = a.seed;
   slam::Slam slam(geometry, opt);
@@ -165,6 +166,7 @@ void run_slam(const SlamArgs& a) {
     progress.tick();
   }
   progress.done();
+  slam.wait_for_mapping();
   if (!a.localize_only && slam.map().num_keyframes() > 2) slam.global_ba(15);
 
   // Metric scale: a known distance between two frames wins; else the floor under the camera.
@@ -238,6 +240,7 @@ void run_slam(const SlamArgs& a) {
   summary["points"] = slam.map().num_points();
   summary["loops"] = slam.loops().size();
   summary["metric"] = meta.metric;
+  summary["deterministic"] = a.deterministic;
   summary["scale"] = scale_info;
   summary["cpu_ms_per_frame"] = {{"median", percentile(track_ms, 0.5)},
                           {"p90", percentile(track_ms, 0.9)},
@@ -273,8 +276,8 @@ void run_slam(const SlamArgs& a) {
                 summary["eval_sim3"]["scale_error_percent"].get<double>());
   }
   if (a.timing) {
-    std::printf("slam: CPU time per frame (extraction + tracking + mapping, one thread): median "
-                "%.1f ms, p90 %.1f ms, max %.1f ms\n",
+    std::printf("slam: tracking-thread CPU time per frame (extraction + tracking; mapping has "
+                "its own thread): median %.1f ms, p90 %.1f ms, max %.1f ms\n",
                 percentile(track_ms, 0.5), percentile(track_ms, 0.9), percentile(track_ms, 1.0));
   }
 }
@@ -312,6 +315,8 @@ void register_slam(CLI::App& app) {
   s->add_option("--map-out", a->map_out, "save the map here");
   s->add_flag("--localize-only", a->localize_only, "track against --map-in without changing it");
   s->add_flag("--timing", a->timing, "print per-frame tracking times");
+  s->add_flag("--deterministic", a->deterministic,
+              "tracking waits for the mapping thread at every keyframe (reproducible results)");
   s->add_option("--camera", a->camera, "rig camera to use")->capture_default_str();
   s->add_option("--face-size", a->face_size, "cubemap face size, px")->capture_default_str();
   s->add_option("--features", a->features, "ORB features per frame")->capture_default_str();

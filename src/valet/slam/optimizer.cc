@@ -77,8 +77,11 @@ ceres::Solver::Options solver_options(int iterations, bool sparse) {
 }
 
 // Shared by local and global BA: optimizes the given keyframes (moving or fixed) and points.
+// `lock` (when it owns the map mutex) is released for the solve and taken back for the
+// write-back.
 int bundle_adjust(Map& map, const std::set<int64_t>& moving, const std::set<int64_t>& fixed,
-                  const std::set<int64_t>& points, const BaOptions& opt) {
+                  const std::set<int64_t>& points, const BaOptions& opt,
+                  std::unique_lock<std::mutex>& lock) {
   std::map<int64_t, PoseParams> poses;
   for (int64_t id : moving) poses.emplace(id, PoseParams(map.keyframe(id)->T_cw));
   for (int64_t id : fixed) poses.emplace(id, PoseParams(map.keyframe(id)->T_cw));
@@ -120,12 +123,17 @@ int bundle_adjust(Map& map, const std::set<int64_t>& moving, const std::set<int6
   ceres::Solver::Options so = solver_options(opt.iterations, true);
   if (poses.size() <= 60) so.linear_solver_type = ceres::DENSE_SCHUR;
   ceres::Solver::Summary summary;
+  if (lock.owns_lock()) lock.unlock();
   ceres::Solve(so, &problem, &summary);
+  if (lock.mutex() != nullptr && !lock.owns_lock()) lock.lock();
 
   for (int64_t id : moving) {
-    if (!map.keyframe(id)->fixed) map.keyframe(id)->T_cw = poses.at(id).pose();
+    KeyFrame* kf = map.keyframe(id);
+    if (kf != nullptr && !kf->fixed) kf->T_cw = poses.at(id).pose();
   }
-  for (auto& [pid, x] : X) map.point(pid)->position = x;
+  for (auto& [pid, x] : X) {
+    if (MapPoint* p = map.point(pid)) p->position = x;
+  }
   // Remove the observations that stayed outliers.
   int removed = 0;
   for (const Obs& o : obs) {
@@ -220,7 +228,13 @@ int optimize_pose(const std::vector<PoseObservation>& obs, SE3* T_cw, std::vecto
   return count;
 }
 
+static std::unique_lock<std::mutex> lock_map(const BaOptions& opt) {
+  return opt.map_mutex ? std::unique_lock<std::mutex>(*opt.map_mutex)
+                       : std::unique_lock<std::mutex>();
+}
+
 int local_bundle_adjustment(Map& map, int64_t kf_id, const BaOptions& opt) {
+  auto lock = lock_map(opt);
   if (map.keyframe(kf_id) == nullptr) return 0;
   std::set<int64_t> moving{kf_id};
   for (int64_t c : map.covisible(kf_id, opt.max_local_keyframes)) moving.insert(c);
@@ -254,10 +268,11 @@ int local_bundle_adjustment(Map& map, int64_t kf_id, const BaOptions& opt) {
       moving.erase(moving.begin());
     }
   }
-  return bundle_adjust(map, moving, fixed, points, opt);
+  return bundle_adjust(map, moving, fixed, points, opt, lock);
 }
 
 int global_bundle_adjustment(Map& map, const BaOptions& opt) {
+  auto lock = lock_map(opt);
   std::set<int64_t> moving, fixed, points;
   for (const auto& [id, kf] : map.keyframes()) moving.insert(id);
   if (!moving.empty()) {
@@ -265,7 +280,7 @@ int global_bundle_adjustment(Map& map, const BaOptions& opt) {
     moving.erase(moving.begin());
   }
   for (const auto& [id, p] : map.points()) points.insert(id);
-  return bundle_adjust(map, moving, fixed, points, opt);
+  return bundle_adjust(map, moving, fixed, points, opt, lock);
 }
 
 double map_cost(const Map& map, const BaOptions& opt) {

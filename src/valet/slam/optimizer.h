@@ -5,6 +5,7 @@
 // any field of view.
 #include <cstdint>
 #include <map>
+#include <mutex>
 #include <set>
 #include <vector>
 
@@ -40,6 +41,10 @@ struct BaOptions {
   std::vector<double> level_scale{1.0};  // pyramid scale per level
   int max_local_keyframes = 15;  // the strongest covisible keyframes move in local BA
   int max_fixed_keyframes = 10;
+  // With the mapping thread: the map's mutex. The BA then takes it to read the problem and to
+  // write the result back, and solves without it, so tracking goes on meanwhile. Keyframes or
+  // points removed during the solve are skipped on write-back. The caller must not hold it.
+  std::mutex* map_mutex = nullptr;
 };
 
 // Local bundle adjustment around keyframe `kf`: it and its covisible keyframes move, the other

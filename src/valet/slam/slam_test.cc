@@ -137,6 +137,50 @@ TEST(TwoView, RefusesPureRotation) {
   EXPECT_FALSE(two_view(b1, b2).has_value());
 }
 
+// The outdoor lot's first frames: a forward-looking camera 0.4 m above an open floor, most
+// matches on buildings tens of metres away, the car just starting to move. With pixel-level
+// noise (1-pixel angle of a 256 px cubemap face) a baseline of a couple of centimetres is below
+// the noise: the five-point solution then trades translation for a wrong rotation and invents
+// parallax (rideon-outdoor initialized on such a pair and drifted by 17 %). The pair must be
+// refused; once the car has moved enough it must be accepted with the right motion.
+TEST(TwoView, RefusesABaselineBelowTheNoiseOutdoorsAndAcceptsAGoodOne) {
+  std::mt19937 rng(4);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  const double pitch = 0.45;  // camera looks down a little
+  const Eigen::Matrix3d R_cw =
+      Eigen::AngleAxisd(pitch, Eigen::Vector3d::UnitX()).toRotationMatrix();  // OpenCV axes
+  std::vector<Eigen::Vector3d> pts;
+  for (int i = 0; i < 400; ++i) {  // far: skyline 20-60 m ahead and to the sides
+    const double d = 40 + 20 * u(rng);
+    pts.push_back(Eigen::Vector3d(d * u(rng), -2.0 - 3.0 * (u(rng) + 1.0), d));
+  }
+  for (int i = 0; i < 150; ++i) {  // the floor 0.4 m below, 0.5-2.5 m ahead and around
+    pts.push_back(Eigen::Vector3d(1.5 * u(rng), 0.4, 1.5 + 1.0 * u(rng)));
+  }
+  const double sigma = 0.35 * M_PI / 180.0 / 3.0;  // bearing noise, rad (a third of a pixel)
+  auto run = [&](double baseline) {
+    const SE3 T1(Eigen::Quaterniond(R_cw), Eigen::Vector3d::Zero());
+    const SE3 T2(Eigen::Quaterniond(R_cw), -R_cw * Eigen::Vector3d(0, 0, baseline));
+    Bearings b1, b2;
+    for (const auto& X : pts) {
+      b1.push_back(observe(T1, X, sigma, rng));
+      b2.push_back(observe(T2, X, sigma, rng));
+    }
+    TwoViewOptions tv;
+    tv.max_angle_error = 3.0 * 0.35 * 1.2 * M_PI / 180.0;  // as tracking sets it (3 sigma, level 1)
+    return std::make_pair(two_view(b1, b2, tv), T2 * T1.inverse());
+  };
+  // 3 cm: the version without the checks accepted this pair with a 3 degree rotation error.
+  const auto [tiny, T_tiny] = run(0.03);
+  EXPECT_FALSE(tiny.has_value()) << "rotation error "
+                                 << (tiny ? rotation_error_deg(tiny->T_21, T_tiny) : 0.0);
+  const auto [good, T_good] = run(0.5);
+  ASSERT_TRUE(good.has_value());
+  EXPECT_LT(rotation_error_deg(good->T_21, T_good), 0.3);
+  EXPECT_LT(rad2deg(angle_between(good->T_21.translation(), T_good.translation())), 3.0);
+  EXPECT_GE(good->parallax_inliers, 50);
+}
+
 TEST(AbsolutePose, RecoversPoseFromBearings) {
   std::mt19937 rng(4);
   const auto pts = random_points(150, rng);

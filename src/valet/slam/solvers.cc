@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <functional>
 #include <random>
 
 #include <Eigen/SVD>
@@ -127,6 +128,62 @@ void refine_two_view(const Bearings& b1, const Bearings& b2, const std::vector<i
   }
 }
 
+namespace {
+
+// Rotation R minimizing sum |b2_i - R b1_i|^2 over idx (Kabsch).
+Eigen::Matrix3d kabsch(const Bearings& b1, const Bearings& b2, const std::vector<int>& idx) {
+  Eigen::Matrix3d H = Eigen::Matrix3d::Zero();
+  for (int i : idx) H += b2[i] * b1[i].transpose();
+  Eigen::JacobiSVD<Eigen::Matrix3d> svd(H, Eigen::ComputeFullU | Eigen::ComputeFullV);
+  Eigen::Matrix3d D = Eigen::Matrix3d::Identity();
+  if ((svd.matrixU() * svd.matrixV().transpose()).determinant() < 0) D(2, 2) = -1;
+  return svd.matrixU() * D * svd.matrixV().transpose();
+}
+
+}  // namespace
+
+int rotation_only_inliers(const Bearings& b1, const Bearings& b2, double max_angle_error,
+                          int iterations, Eigen::Matrix3d* R_out) {
+  const int n = static_cast<int>(std::min(b1.size(), b2.size()));
+  if (n < 2) return 0;
+  const double min_cos = std::cos(max_angle_error);
+  auto count = [&](const Eigen::Matrix3d& R, std::vector<int>* in) {
+    int c = 0;
+    for (int i = 0; i < n; ++i) {
+      if ((R * b1[i]).dot(b2[i]) >= min_cos) {
+        ++c;
+        if (in) in->push_back(i);
+      }
+    }
+    return c;
+  };
+  std::mt19937 rng(7);
+  std::uniform_int_distribution<int> pick(0, n - 1);
+  int best = count(Eigen::Matrix3d::Identity(), nullptr);
+  Eigen::Matrix3d best_R = Eigen::Matrix3d::Identity();
+  for (int it = 0; it < iterations; ++it) {
+    const int a = pick(rng), b = pick(rng);
+    if (a == b) continue;
+    const Eigen::Matrix3d R = kabsch(b1, b2, {a, b});
+    const int c = count(R, nullptr);
+    if (c > best) {
+      best = c;
+      best_R = R;
+    }
+  }
+  for (int round = 0; round < 2 && best >= 2; ++round) {
+    std::vector<int> in;
+    count(best_R, &in);
+    const Eigen::Matrix3d R = kabsch(b1, b2, in);
+    const int c = count(R, nullptr);
+    if (c < best) break;
+    best = c;
+    best_R = R;
+  }
+  if (R_out) *R_out = best_R;
+  return best;
+}
+
 std::optional<TwoViewResult> two_view(const Bearings& b1, const Bearings& b2,
                                       const TwoViewOptions& opt) {
   namespace gv = opengv;
@@ -177,9 +234,26 @@ std::optional<TwoViewResult> two_view(const Bearings& b1, const Bearings& b2,
     parallax.push_back(angle_between(*X, *X - T_12.translation()) * 180.0 / M_PI);
   }
   if (res.num_triangulated < opt.min_triangulated) return std::nullopt;
-  std::nth_element(parallax.begin(), parallax.begin() + parallax.size() / 2, parallax.end());
+  // Degenerate baseline: a rotation alone explains the matches about as well.
+  Eigen::Matrix3d R_rot;
+  res.rotation_inliers = rotation_only_inliers(b1, b2, opt.max_angle_error, 64, &R_rot);
+  const double min_cos = std::cos(opt.max_angle_error);
+  for (std::size_t i = 0; i < b1.size(); ++i) {
+    if (res.inlier[i] && (R_rot * b1[i]).dot(b2[i]) < min_cos) ++res.parallax_inliers;
+  }
+  if (res.parallax_inliers < opt.min_triangulated) return std::nullopt;
+  // Where many points show no parallax (far away), the solution's rotation must explain them
+  // too: a wrong rotation traded against the translation (small baselines) moves them along
+  // their epipolar lines and gives them a parallax they do not have.
+  if (res.rotation_inliers >= opt.min_triangulated) {
+    const Eigen::Matrix3d R_21 = T_21.rotation();
+    int explained = 0;
+    for (std::size_t i = 0; i < b1.size(); ++i) explained += (R_21 * b1[i]).dot(b2[i]) >= min_cos;
+    if (explained < opt.min_rotation_agreement * res.rotation_inliers) return std::nullopt;
+  }
+  std::sort(parallax.begin(), parallax.end(), std::greater<>());
   res.median_parallax_deg = parallax[parallax.size() / 2];
-  if (res.median_parallax_deg < opt.min_parallax_deg) return std::nullopt;
+  if (parallax[opt.min_triangulated - 1] < opt.min_parallax_deg) return std::nullopt;
   return res;
 }
 

@@ -29,8 +29,17 @@ struct TwoViewOptions {
   double max_angle_error = 0.004;   // RANSAC inlier threshold on the sphere, rad
   int ransac_iterations = 500;
   int min_inliers = 60;
-  double min_parallax_deg = 1.0;    // median parallax of triangulated inliers
+  // At least min_triangulated points need this parallax (ORB-SLAM's rule: far points, which
+  // dominate outdoors, may have none, but the near ones must).
+  double min_parallax_deg = 1.0;
   int min_triangulated = 50;
+  // Also min_triangulated inliers must be ones a pure rotation cannot explain within the
+  // inlier threshold: otherwise the baseline is below the noise and the five-point solution's
+  // "parallax" comes from a wrong rotation (the rotation-translation ambiguity of small
+  // baselines).
+  // When a pure rotation explains at least min_triangulated matches (far points), the
+  // solution's own rotation must explain this fraction as many.
+  double min_rotation_agreement = 0.8;
 };
 
 struct TwoViewResult {
@@ -39,7 +48,14 @@ struct TwoViewResult {
   std::vector<bool> inlier;            // per correspondence: an inlier with a valid point
   int num_triangulated = 0;
   double median_parallax_deg = 0;
+  int rotation_inliers = 0;     // matches a pure rotation explains within max_angle_error
+  int parallax_inliers = 0;     // inliers it does not explain
 };
+
+// Best pure rotation b2 ≈ R b1 (RANSAC over two-point Kabsch, refined on its inliers); returns
+// the inlier count within max_angle_error.
+int rotation_only_inliers(const Bearings& b1, const Bearings& b2, double max_angle_error,
+                          int iterations = 64, Eigen::Matrix3d* R = nullptr);
 
 // Robust (Huber) two-view bundle adjustment of T_21 with unit baseline on correspondences idx.
 void refine_two_view(const Bearings& b1, const Bearings& b2, const std::vector<int>& idx,

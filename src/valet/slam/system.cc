@@ -26,7 +26,71 @@ Slam::Slam(std::shared_ptr<const ImageGeometry> geometry, const SlamOptions& opt
       opt_(opt),
       extractor_(geometry_, opt.extractor),
       places_(opt.place),
-      rng_state_(opt.seed) {}
+      rng_state_(opt.seed) {
+  worker_ = std::thread([this] { mapping_loop(); });
+}
+
+Slam::~Slam() {
+  {
+    const std::lock_guard<std::mutex> q(queue_mutex_);
+    stop_ = true;
+  }
+  queue_cv_.notify_all();
+  worker_.join();
+}
+
+void Slam::mapping_loop() {
+  for (;;) {
+    QueuedKeyFrame q{};
+    {
+      std::unique_lock<std::mutex> lk(queue_mutex_);
+      queue_cv_.wait(lk, [&] { return stop_ || !queue_.empty(); });
+      if (queue_.empty()) return;  // stopping, nothing left
+      q = queue_.front();
+      queue_.pop_front();
+      busy_ = true;
+    }
+    process_keyframe(q.id, q.frame_index);
+    {
+      const std::lock_guard<std::mutex> lk(queue_mutex_);
+      busy_ = false;
+    }
+    idle_cv_.notify_all();
+  }
+}
+
+void Slam::wait_for_mapping() {
+  std::unique_lock<std::mutex> lk(queue_mutex_);
+  idle_cv_.wait(lk, [&] { return queue_.empty() && !busy_; });
+}
+
+void Slam::wait_idle(std::unique_lock<std::mutex>& map_lock) {
+  map_lock.unlock();
+  wait_for_mapping();
+  map_lock.lock();
+}
+
+void Slam::process_keyframe(int64_t kf, int frame_index) {
+  std::unique_lock<std::mutex> lock(map_mutex_);
+  if (map_.keyframe(kf) == nullptr) return;
+  cull_points(kf);
+  create_points(kf);
+  fuse_neighbours(kf);
+  map_.update_connections(kf);
+  if (map_.num_keyframes() > 2) {
+    lock.unlock();
+    BaOptions ba = ba_options(opt_.local_ba_iterations);
+    ba.map_mutex = &map_mutex_;
+    local_bundle_adjustment(map_, kf, ba);
+    lock.lock();
+  }
+  if (map_.keyframe(kf) == nullptr) return;
+  cull_keyframes(kf);
+  if (const KeyFrame* k = map_.keyframe(kf)) places_.add(kf, k->bow);
+  if (opt_.loop_closing && map_.keyframe(kf) != nullptr) {
+    detect_and_close_loop(kf, frame_index, lock);
+  }
+}
 
 double Slam::sigma(int octave) const {
   const auto& s = extractor_.pyramid().scale;
@@ -53,7 +117,23 @@ FrameResult Slam::track(Features features, double timestamp, int index) {
   if (f.features.grid_empty()) f.features.build_grid();
   f.points.assign(f.features.size(), kNone);
   f.outlier.assign(f.features.size(), false);
+  std::unique_lock<std::mutex> lock(map_mutex_);
+  FrameResult r = track_locked(f, lock);
+  // The last frame's pose relative to its reference keyframe: a loop correction in the mapping
+  // thread moves the keyframe, and the next prediction starts from there.
+  last_ref_ = kNone;
+  if (last_ && r.state == TrackState::kTracking && r.reference_keyframe != kNone) {
+    if (auto T_ref = pose_of(r.reference_keyframe)) {
+      last_ref_ = r.reference_keyframe;
+      T_last_ref_ = last_->T_cw * T_ref->inverse();
+    }
+  }
+  return r;
+}
 
+FrameResult Slam::track_locked(Frame& f, std::unique_lock<std::mutex>& lock) {
+  const int index = f.index;
+  const double timestamp = f.timestamp;
   FrameResult r;
   r.index = index;
   r.timestamp = timestamp;
@@ -70,6 +150,14 @@ FrameResult Slam::track(Features features, double timestamp, int index) {
     return r;
   }
 
+  if (map_generation_ != seen_generation_) {
+    // A loop was closed since the last frame: re-anchor it on its (corrected) reference.
+    seen_generation_ = map_generation_;
+    r.loop_closed = true;
+    if (last_ && last_ref_ != kNone) {
+      if (auto T_ref = pose_of(last_ref_)) last_->T_cw = T_last_ref_ * *T_ref;
+    }
+  }
   bool ok = false;
   if (state_ == TrackState::kTracking) {
     ok = velocity_ && track_motion_model(f);
@@ -91,6 +179,7 @@ FrameResult Slam::track(Features features, double timestamp, int index) {
     r.state = state_;
     // A map lost right after initialization is not worth relocalizing against: start over.
     if (!opt_.localize_only && map_.num_keyframes() <= 4 && loops_.empty()) {
+      wait_idle(lock);
       spdlog::debug("slam: lost at frame {} with {} keyframes, reinitializing", index,
                     map_.num_keyframes());
       map_.clear();
@@ -109,13 +198,22 @@ FrameResult Slam::track(Features features, double timestamp, int index) {
   if (!opt_.localize_only && need_keyframe(f)) {
     const int64_t kf = insert_keyframe(f);
     r.new_keyframe = kf;
-    local_mapping(kf);
-    if (opt_.loop_closing && map_.keyframe(kf) != nullptr) {
-      const SE3 before = map_.keyframe(kf)->T_cw;
-      if (detect_and_close_loop(kf, index)) {
+    std::size_t queued = 0;
+    {
+      const std::lock_guard<std::mutex> q(queue_mutex_);
+      queue_.push_back({kf, index});
+      queued = queue_.size();
+    }
+    queue_cv_.notify_one();
+    // Deterministic: wait for local mapping and loop closing of this keyframe. Otherwise only
+    // when the mapping thread falls behind.
+    if (opt_.deterministic || static_cast<int>(queued) > opt_.max_queued_keyframes) {
+      wait_idle(lock);
+      if (map_generation_ != seen_generation_) {
+        seen_generation_ = map_generation_;
         r.loop_closed = true;
         // The frame moves with its keyframe.
-        f.T_cw = map_.keyframe(kf)->T_cw * before.inverse() * f.T_cw;
+        if (const KeyFrame* k = map_.keyframe(kf)) f.T_cw = k->T_cw;
       }
     }
   }
@@ -362,16 +460,6 @@ int64_t Slam::insert_keyframe(const Frame& f) {
   return kf->id;
 }
 
-void Slam::local_mapping(int64_t kf) {
-  cull_points(kf);
-  create_points(kf);
-  fuse_neighbours(kf);
-  map_.update_connections(kf);
-  if (map_.num_keyframes() > 2) local_bundle_adjustment(map_, kf, ba_options(opt_.local_ba_iterations));
-  cull_keyframes(kf);
-  if (const KeyFrame* k = map_.keyframe(kf)) places_.add(kf, k->bow);
-}
-
 void Slam::cull_points(int64_t kf) {
   std::vector<int64_t> keep;
   for (int64_t pid : recent_points_) {
@@ -535,7 +623,8 @@ void Slam::cull_keyframes(int64_t kf_id) {
   }
 }
 
-bool Slam::detect_and_close_loop(int64_t kf_id, int frame_index) {
+bool Slam::detect_and_close_loop(int64_t kf_id, int frame_index,
+                                 std::unique_lock<std::mutex>& lock) {
   KeyFrame* kf = map_.keyframe(kf_id);
   if (kf == nullptr || kf_id < opt_.loop_min_gap) return false;
   if (last_loop_kf_ != kNone && kf_id - last_loop_kf_ < 10) return false;
@@ -630,7 +719,14 @@ bool Slam::detect_and_close_loop(int64_t kf_id, int frame_index) {
     kf->loop_edges.insert(cand_id);
     cand->loop_edges.insert(kf_id);
     optimize_essential_graph(map_, cand_id, non_corrected, corrected, links);
-    if (opt_.global_ba_after_loop) global_bundle_adjustment(map_, ba_options(10));
+    ++map_generation_;
+    if (opt_.global_ba_after_loop) {
+      lock.unlock();
+      BaOptions ba = ba_options(10);
+      ba.map_mutex = &map_mutex_;
+      global_bundle_adjustment(map_, ba);
+      lock.lock();
+    }
     LoopEvent ev;
     ev.frame_index = frame_index;
     ev.keyframe = kf_id;
@@ -681,6 +777,8 @@ bool Slam::relocalize(Frame& f) {
 }
 
 void Slam::set_map(Map map) {
+  wait_for_mapping();
+  const std::lock_guard<std::mutex> lock(map_mutex_);
   map_ = std::move(map);
   places_ = PlaceRecognizer(opt_.place);
   for (const auto& [id, kf] : map_.keyframes()) {
@@ -695,9 +793,13 @@ void Slam::set_map(Map map) {
   init_ref_.reset();
   recent_points_.clear();
   culled_.clear();
+  last_ref_ = kNone;
+  seen_generation_ = map_generation_;
 }
 
 void Slam::apply_scale(double s) {
+  wait_for_mapping();
+  const std::lock_guard<std::mutex> lock(map_mutex_);
   map_.transform(Sim3(s, Eigen::Quaterniond::Identity(), Eigen::Vector3d::Zero()));
   if (last_) last_->T_cw = SE3(last_->T_cw.quaternion(), last_->T_cw.translation() * s);
   if (velocity_) velocity_ = SE3(velocity_->quaternion(), velocity_->translation() * s);
@@ -707,6 +809,11 @@ void Slam::apply_scale(double s) {
 }
 
 std::optional<SE3> Slam::keyframe_pose(int64_t id) const {
+  const std::lock_guard<std::mutex> lock(map_mutex_);
+  return pose_of(id);
+}
+
+std::optional<SE3> Slam::pose_of(int64_t id) const {
   SE3 T;  // T_id_current
   for (int hops = 0; hops < 10000; ++hops) {
     if (const KeyFrame* kf = map_.keyframe(id)) return T * kf->T_cw;
@@ -718,6 +825,10 @@ std::optional<SE3> Slam::keyframe_pose(int64_t id) const {
   return std::nullopt;
 }
 
-void Slam::global_ba(int iterations) { global_bundle_adjustment(map_, ba_options(iterations)); }
+void Slam::global_ba(int iterations) {
+  wait_for_mapping();
+  const std::lock_guard<std::mutex> lock(map_mutex_);
+  global_bundle_adjustment(map_, ba_options(iterations));
+}
 
 }  // namespace valet::slam

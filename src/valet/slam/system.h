@@ -4,15 +4,22 @@
 // keyframe culling, local bundle adjustment), loop closing (place recognition, Sim(3)
 // verification, pose graph, global BA) and relocalization, on bearings from any ImageGeometry.
 //
-// Local mapping and loop closing run synchronously after each keyframe insertion, in the
-// tracking thread: results are then deterministic for a given input and seed, which the tests
-// and the evaluation rely on. (ORB-SLAM runs them in threads; doing so here is future work, see
-// docs/slam.md.)
+// Threads (docs/slam.md): tracking runs in the caller's thread; local mapping and loop closing
+// run in a mapping thread that takes the keyframes tracking inserts from a queue, ORB-SLAM
+// style. One mutex guards the map: tracking holds it while it tracks a frame, the mapping
+// thread for each of its steps, and the bundle adjustments release it while Ceres solves.
+// With `deterministic`, tracking waits at every keyframe until the mapping thread has finished
+// with it (local mapping, then loop closing): results are then reproducible for a given input
+// and seed (every RANSAC is seeded), which the tests and the evaluation figures rely on.
+#include <condition_variable>
 #include <cstdint>
+#include <deque>
 #include <map>
 #include <memory>
+#include <mutex>
 #include <optional>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include <opencv2/core.hpp>
@@ -51,6 +58,10 @@ struct SlamOptions {
   int loop_min_inliers = 40;
   bool global_ba_after_loop = true;
   bool localize_only = false;  // track against a loaded map, never change it
+  // Tracking waits for the mapping thread at every keyframe (reproducible results). Without
+  // it, tracking only waits when keyframes pile up (max_queued_keyframes).
+  bool deterministic = true;
+  int max_queued_keyframes = 2;
   uint32_t seed = 1;
 };
 
@@ -79,12 +90,18 @@ struct LoopEvent {
 class Slam {
  public:
   Slam(std::shared_ptr<const ImageGeometry> geometry, const SlamOptions& opt = {});
+  ~Slam();  // stops the mapping thread (queued keyframes are still processed)
+  Slam(const Slam&) = delete;
+  Slam& operator=(const Slam&) = delete;
 
   // Grey 8-bit image of the geometry's size.
   FrameResult track_image(const cv::Mat& image, double timestamp, int index);
   // Features made elsewhere (tests, other front ends); bearings and descriptors filled.
   FrameResult track(Features features, double timestamp, int index);
 
+  // Blocks until the mapping thread has processed every queued keyframe. map() and loops() are
+  // safe to read after it while no frame is being tracked.
+  void wait_for_mapping();
   Map& map() { return map_; }
   const Map& map() const { return map_; }
   const std::vector<LoopEvent>& loops() const { return loops_; }
@@ -93,6 +110,7 @@ class Slam {
   const SlamOptions& options() const { return opt_; }
   TrackState state() const { return state_; }
 
+  // The following wait for the mapping thread first.
   // Replaces the map (loaded from a file): rebuilds the place database; tracking starts by
   // relocalizing.
   void set_map(Map map);
@@ -122,12 +140,17 @@ class Slam {
   int optimize_frame(Frame& f);
   bool need_keyframe(const Frame& f) const;
   int64_t insert_keyframe(const Frame& f);
-  void local_mapping(int64_t kf);
+  FrameResult track_locked(Frame& f, std::unique_lock<std::mutex>& lock);
+  std::optional<geometry::SE3> pose_of(int64_t id) const;  // keyframe_pose(), map locked
+  // Mapping thread: local mapping of a queued keyframe, then loop closing.
+  void process_keyframe(int64_t kf, int frame_index);
+  void mapping_loop();
+  void wait_idle(std::unique_lock<std::mutex>& map_lock);
   void cull_points(int64_t kf);
   void create_points(int64_t kf);
   void fuse_neighbours(int64_t kf);
   void cull_keyframes(int64_t kf);
-  bool detect_and_close_loop(int64_t kf, int frame_index);
+  bool detect_and_close_loop(int64_t kf, int frame_index, std::unique_lock<std::mutex>& lock);
   std::vector<int64_t> local_points(const Frame& f, std::vector<int64_t>* local_kfs) const;
   double sigma(int octave) const;
   BaOptions ba_options(int iterations) const;
@@ -151,6 +174,23 @@ class Slam {
   std::vector<LoopEvent> loops_;
   int64_t last_loop_kf_ = kNone;
   uint32_t rng_state_;
+
+  // Threads. map_mutex_ guards everything above; queue_mutex_ the queue and the busy flag.
+  mutable std::mutex map_mutex_;
+  std::mutex queue_mutex_;
+  std::condition_variable queue_cv_, idle_cv_;
+  struct QueuedKeyFrame {
+    int64_t id;
+    int frame_index;
+  };
+  std::deque<QueuedKeyFrame> queue_;
+  bool busy_ = false, stop_ = false;
+  // Bumped by every loop correction; the tracker then re-anchors its last frame on its
+  // reference keyframe (last_ref_, T_last_ref_) before predicting the next pose.
+  int map_generation_ = 0, seen_generation_ = 0;
+  int64_t last_ref_ = kNone;
+  geometry::SE3 T_last_ref_;
+  std::thread worker_;
 };
 
 }  // namespace valet::slam
