@@ -459,6 +459,7 @@ json judge_against_truth(const camera::VehicleGeometry& g, const std::vector<Bay
 struct ParkArgs {
   std::string scenario, bay = "auto", method = "planner", rig, json, record, draw, entry = "any";
   double time_limit = 180;
+  double find_after = 0;  // m driven before the cameras start looking
   uint64_t seed = 1;
 };
 
@@ -523,7 +524,7 @@ void run_sim_park(const ParkArgs& a) {
   const double dt = 0.02;
   bool found = !by_cameras;
   while (approach_time < a.time_limit && !car.state().fault) {
-    if (!found && approach_time + 1e-9 >= next_look) {
+    if (!found && driver.progress() >= a.find_after && approach_time + 1e-9 >= next_look) {
       // The cameras look at the camera rate; the car keeps driving while nothing is confirmed.
       next_look += 1.0 / s.scenario.frame_rate;
       if (const auto b = finder->look(car.pose())) {
@@ -596,9 +597,9 @@ void run_sim_park(const ParkArgs& a) {
       stderr,
       "bay {} ({}): {} - lateral {:.3f} m, heading {:.2f} deg, border {:.3f} m (need {:.3f}), "
       "{} gear changes, {:.1f} s{}\n",
-      bay.id, motion::bay_type_name(bay.type), r.success ? "parked" : "FAILED", r.lateral_error,
-      deg(r.heading_error), r.margin, r.required_margin, r.gear_changes, r.time,
-      r.failure.empty() ? "" : " (" + r.failure + ")");
+      by_cameras ? truth.value("id", -1) : bay.id, motion::bay_type_name(bay.type),
+      r.success ? "parked" : "FAILED", r.lateral_error, deg(r.heading_error), r.margin,
+      r.required_margin, r.gear_changes, r.time, r.failure.empty() ? "" : " (" + r.failure + ")");
 }
 
 struct FollowArgs {
@@ -707,6 +708,9 @@ void register_motion(CLI::App& app) {
                    "also film the run into this recording folder (rendered in the background)");
   park->add_option("--seed", pa->seed, "sensor-noise seed of --record")->capture_default_str();
   park->add_option("--draw", pa->draw, "draw the drive over the lot's map (PNG)");
+  park->add_option("--find-after", pa->find_after,
+                   "--bay cameras: metres along the route before the cameras start looking")
+      ->capture_default_str();
   park->add_option("--entry", pa->entry, "planner: enter the bay any way, reverse or forward")
       ->capture_default_str();
   park->callback([pa]() { run_sim_park(*pa); });
