@@ -43,6 +43,10 @@ endif()
 if(VALET_SANITIZE)
   add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
   add_link_options(-fsanitize=address,undefined)
+  if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
+    # GCC 12's flow analysis under ASan flags libstdc++'s own <regex> and <functional> internals.
+    list(APPEND VALET_WARNINGS -Wno-maybe-uninitialized)
+  endif()
 endif()
 
 if(VALET_FUZZ)
