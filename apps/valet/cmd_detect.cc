@@ -289,7 +289,9 @@ nlohmann::json run_arrows(const ArrowArgs& a) {
       const Eigen::Matrix3d dR = p0.pose.rotation().transpose() * p1.pose.rotation();
       const double yaw = std::atan2(dR(1, 0), dR(0, 0));
       const double dt = std::max(1e-3, p1.t - p0.t);
-      turning = std::abs(yaw / dt) > 10.0 * M_PI / 180.0;
+      // Lot corners are driven as gentle arcs (the simulator: 6-9 deg/s for the ride-on car);
+      // anything above 4 deg/s is a turn.
+      turning = std::abs(yaw / dt) > 4.0 * M_PI / 180.0;
     }
     std::optional<pc::ArrowDirection> reading;
     if (!arrows.empty()) reading = arrows.front().direction;
@@ -416,7 +418,7 @@ void run_eval_arrows(const EvalArrowArgs& a) {
   }
   std::map<int, int> by_index;
   for (int i = 0; i < rec.frame_count(); ++i) by_index[rec.entry(i).index] = i;
-  int right = 0, total = 0;
+  int right = 0, total = 0, turn_right = 0, turns = 0;
   try {
     for (const auto& c : j.at("commands")) {
       const int idx = c.at("frame").get<int>();
@@ -436,12 +438,18 @@ void run_eval_arrows(const EvalArrowArgs& a) {
         }
       }
       right += expect == cmd ? 1 : 0;
+      if (cmd == "left" || cmd == "right") {
+        ++turns;
+        turn_right += expect == cmd ? 1 : 0;
+      }
     }
   } catch (const nlohmann::json::exception& e) {
     throw InputError(a.pred + ": " + e.what());
   }
   fmt::print("confirmed commands: {} correct of {} ({:.1f} %)\n", right, total,
              total ? 100.0 * right / total : 100.0);
+  fmt::print("confirmed turn commands (left/right): {} correct of {} ({:.1f} %)\n", turn_right,
+             turns, turns ? 100.0 * turn_right / turns : 100.0);
 }
 
 }  // namespace

@@ -49,6 +49,14 @@ void find_extrema(const float* r, const float* thr, int n, std::vector<Extremum>
   out.clear();
   int x = 0;
   while (x < n) {
+    // Most samples are below the threshold: skip them eight at a time (branch-free blocks).
+    while (x + 8 <= n) {
+      int any = 0;
+      for (int k = 0; k < 8; ++k) any |= std::abs(r[x + k]) > thr[x + k] ? 1 : 0;
+      if (any) break;
+      x += 8;
+    }
+    if (x >= n) break;
     const int sign = r[x] > thr[x] ? 1 : (r[x] < -thr[x] ? -1 : 0);
     if (sign == 0) {
       ++x;
@@ -105,20 +113,17 @@ void pair_extrema(const std::vector<Extremum>& ext, const LineFilterOptions& opt
 // temporaries.
 double scan(const cv::Mat& image, const cv::Mat& mask_image, const LineFilterOptions& opt,
             bool transposed, std::vector<LinePoint>& out) {
-  // Scan line y: image row y, or image column y gathered into a buffer (no transposed copy).
-  const int rows = transposed ? image.cols : image.rows;
-  const int cols = transposed ? image.rows : image.cols;
-  std::vector<unsigned char> lbuf(cols), mbuf(cols);
-  auto line = [&](int y) -> const unsigned char* {
-    if (!transposed) return image.ptr<unsigned char>(y);
-    for (int x = 0; x < cols; ++x) lbuf[x] = image.at<unsigned char>(x, y);
-    return lbuf.data();
-  };
+  // Scan line y: row y of the image, or of its transpose for the vertical filter (one
+  // cache-friendly transpose instead of gathering every column).
+  cv::Mat img = image, msk = mask_image;
+  if (transposed) {
+    cv::transpose(image, img);
+    if (!mask_image.empty()) cv::transpose(mask_image, msk);
+  }
+  const int rows = img.rows, cols = img.cols;
+  auto line = [&](int y) -> const unsigned char* { return img.ptr<unsigned char>(y); };
   auto mline = [&](int y) -> const unsigned char* {
-    if (mask_image.empty()) return nullptr;
-    if (!transposed) return mask_image.ptr<unsigned char>(y);
-    for (int x = 0; x < cols; ++x) mbuf[x] = mask_image.at<unsigned char>(x, y);
-    return mbuf.data();
+    return msk.empty() ? nullptr : msk.ptr<unsigned char>(y);
   };
   const int tile = std::max(32, std::min(rows, cols) / 4);
   const int tx_n = (cols + tile - 1) / tile, ty_n = (rows + tile - 1) / tile;
@@ -126,9 +131,9 @@ double scan(const cv::Mat& image, const cv::Mat& mask_image, const LineFilterOpt
   std::vector<int> sum, bad;
   std::vector<std::vector<float>> samples(tx_n * ty_n);
   const int step = std::max(1, opt.step);
-  for (int y = 0; y < rows; y += 3 * step) {
+  for (int y = 0; y < rows; y += 4 * step) {
     response_row(line(y), mline(y), cols, opt.window, r.data(), sum, bad);
-    for (int x = 0; x < cols; x += 2) {
+    for (int x = 0; x < cols; x += 3) {
       if (r[x] != 0.f) samples[(y / tile) * tx_n + x / tile].push_back(std::abs(r[x]));
     }
   }

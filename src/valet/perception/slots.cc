@@ -104,6 +104,9 @@ std::vector<MarkingPoint> find_junctions(const std::vector<LineSegment>& segs, c
       }
       // The split line must reach well away from the entrance line.
       if (a.length < 1.5 * px.tol) continue;
+      // Both lines are painted alike: a far fainter "entrance line" is some other mark (a
+      // glare streak, a stain's edge, texture).
+      if (std::min(a.contrast, b.contrast) < 0.4 * std::max(a.contrast, b.contrast)) continue;
 
       MarkingPoint m;
       m.px = *x;
@@ -298,9 +301,10 @@ SlotDetection SlotDetector::detect(const cv::Mat& image, const AvmFrame& frame) 
   cv::Mat roi = slot_roi_mask(gray.size(), opt_.vehicle_mask, opt_.roi_strip_m * ppm);
   cv::Mat dark = gray <= 2;
   if (cv::countNonZero(dark) > 0) {
+    // Opening (5 x 5) then growing by 2 px: one erosion and one 9 x 9 dilation.
     cv::Mat open;
-    cv::morphologyEx(dark, open, cv::MORPH_OPEN, cv::getStructuringElement(cv::MORPH_RECT, {5, 5}));
-    cv::dilate(open, open, cv::getStructuringElement(cv::MORPH_RECT, {5, 5}));
+    cv::erode(dark, open, cv::getStructuringElement(cv::MORPH_RECT, {5, 5}));
+    cv::dilate(open, open, cv::getStructuringElement(cv::MORPH_RECT, {9, 9}));
     roi.setTo(0, open);
   }
 
@@ -455,8 +459,9 @@ SlotDetection SlotDetector::detect(const cv::Mat& image, const AvmFrame& frame) 
       // target image of the template matching.
       cv::Mat Minv;
       cv::invertAffineTransform(M, Minv);
-      const int ss = 8;
+      const int ss = 4;
       cv::Mat big(kPatch * ss, kPatch * ss, CV_8U, cv::Scalar(0));
+      const double big_size = kPatch * ss;
       auto to_big = [&](const Vector2d& p) {
         const double c = Minv.at<double>(0, 0) * p.x() + Minv.at<double>(0, 1) * p.y() +
                          Minv.at<double>(0, 2);
@@ -465,6 +470,17 @@ SlotDetection SlotDetector::detect(const cv::Mat& image, const AvmFrame& frame) 
         return cv::Point2d((c + 0.5) * ss, (r + 0.5) * ss);
       };
       for (const auto& sg : segs) {
+        {
+          // Segments wholly on one side of the patch cannot touch it.
+          const cv::Point2d q0 = to_big(sg.p0), q1 = to_big(sg.p1);
+          const double pad = 0.5 * std::max(2.0, sg.width) * ss * kPatch /
+                             std::min(span * h.D, span * depth) + 2.0;
+          if ((q0.x < -pad && q1.x < -pad) || (q0.y < -pad && q1.y < -pad) ||
+              (q0.x > big_size + pad && q1.x > big_size + pad) ||
+              (q0.y > big_size + pad && q1.y > big_size + pad)) {
+            continue;
+          }
+        }
         const Vector2d hw = 0.5 * std::max(2.0, sg.width) * sg.normal();
         const Vector2d he = 0.5 * std::max(2.0, sg.width) * sg.dir;
         std::vector<cv::Point> q;
