@@ -36,7 +36,8 @@ using geometry::Sim3;
 
 struct SlamArgs {
   std::string recording, out, map_in, map_out, camera = "front";
-  bool localize_only = false, timing = false, no_floor_scale = false, deterministic = false;
+  bool localize_only = false, timing = false, no_floor_scale = false, deterministic = false,
+       no_floor_prior = false;
   int face_size = 256, max_frames = 0, features = 1500;
   std::vector<int> scale_frames;  // two frame indices
   double scale_distance = 0;      // metres between them
@@ -101,6 +102,10 @@ void run_slam(const SlamArgs& a) {
   slam::SlamOptions opt;
   opt.localize_only = a.localize_only;
   opt.deterministic = a.deterministic;
+  // The floor prior holds the camera at its (unknown-scale) height above the floor it sees.
+  if (!a.no_floor_prior) {
+    opt.up_in_camera = cam.T_vehicle_camera.rotation().transpose() * Eigen::Vector3d::UnitZ();
+  }
   opt.extractor.num_features = a.features;
   opt.seed = a.seed;
   slam::Slam slam(geometry, opt);
@@ -325,6 +330,8 @@ void register_slam(CLI::App& app) {
       ->expected(2);
   s->add_option("--scale-distance", a->scale_distance, "metres between --scale-frames");
   s->add_flag("--no-floor-scale", a->no_floor_scale, "leave the map unscaled without a distance");
+  s->add_flag("--no-floor-prior", a->no_floor_prior,
+              "no camera-height prior in the bundle adjustments (scale may drift)");
   s->add_option("--blackout", a->blackout, "frames FIRST LAST replaced by black (tests)")->expected(2);
   s->add_option("--seed", a->seed, "random seed")->capture_default_str();
   s->callback([a]() { run_slam(*a); });

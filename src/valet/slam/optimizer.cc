@@ -45,6 +45,22 @@ struct BearingError {
   double inv_sigma;
 };
 
+// The camera's height above a floor point, against the map's floor height.
+struct FloorHeightError {
+  FloorHeightError(const Eigen::Vector3d& up, double h, double sigma) : up(up), h(h), inv(1 / sigma) {}
+  template <typename T>
+  bool operator()(const T* q, const T* t, const T* X, T* r) const {
+    const Eigen::Map<const Eigen::Quaternion<T>> Q(q);
+    const Eigen::Map<const Eigen::Matrix<T, 3, 1>> tt(t), XX(X);
+    const Eigen::Matrix<T, 3, 1> pc = Q * XX + tt;
+    const T height = -(T(up(0)) * pc(0) + T(up(1)) * pc(1) + T(up(2)) * pc(2));
+    r[0] = (height - T(h)) * T(inv);
+    return true;
+  }
+  Eigen::Vector3d up;
+  double h, inv;
+};
+
 struct PoseParams {
   double q[4];
   double t[3];
@@ -107,6 +123,19 @@ int bundle_adjust(Map& map, const std::set<int64_t>& moving, const std::set<int6
       problem.AddResidualBlock(cost, new ceres::HuberLoss(huber), it->second.q, it->second.t,
                                X[pid].data());
       obs.push_back({kf_id, pid, idx});
+      if (opt.floor_height > 0 && !fixed.count(kf_id)) {
+        const Eigen::Vector3d& b = kf->features.bearings[idx];
+        const Eigen::Vector3d up = opt.up_in_camera.normalized();
+        if (b.dot(-up) >= std::cos(opt.floor_cone_deg * M_PI / 180.0)) {
+          const double height = -up.dot(kf->T_cw * p->position);
+          if (std::abs(height - opt.floor_height) < opt.floor_gate * opt.floor_height) {
+            auto* fc = new ceres::AutoDiffCostFunction<FloorHeightError, 1, 4, 3, 3>(
+                new FloorHeightError(up, opt.floor_height, opt.floor_sigma * opt.floor_height));
+            problem.AddResidualBlock(fc, new ceres::HuberLoss(1.0), it->second.q, it->second.t,
+                                     X[pid].data());
+          }
+        }
+      }
     }
   }
   if (obs.empty()) return 0;

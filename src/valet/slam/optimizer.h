@@ -45,6 +45,17 @@ struct BaOptions {
   // write the result back, and solves without it, so tracking goes on meanwhile. Keyframes or
   // points removed during the solve are skipped on write-back. The caller must not hold it.
   std::mutex* map_mutex = nullptr;
+  // Floor prior (docs/slam.md): an observation seen within floor_cone_deg of straight down
+  // whose point lies within floor_gate of floor_height below the camera adds a residual
+  // (height - floor_height) / (floor_sigma * floor_height) on the camera's height above the
+  // point, along the rig's up direction in the camera frame. It ties the scale to the camera
+  // height (known from the rig) and so stops scale drift where few near points are seen.
+  // floor_height <= 0: off.
+  Eigen::Vector3d up_in_camera = -Eigen::Vector3d::UnitY();
+  double floor_height = 0;  // map units
+  double floor_cone_deg = 60;
+  double floor_gate = 0.25;  // fraction of floor_height
+  double floor_sigma = 0.05;  // fraction of floor_height
 };
 
 // Local bundle adjustment around keyframe `kf`: it and its covisible keyframes move, the other

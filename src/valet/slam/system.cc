@@ -77,6 +77,7 @@ void Slam::process_keyframe(int64_t kf, int frame_index) {
   create_points(kf);
   fuse_neighbours(kf);
   map_.update_connections(kf);
+  estimate_floor_height();
   if (map_.num_keyframes() > 2) {
     lock.unlock();
     BaOptions ba = ba_options(opt_.local_ba_iterations);
@@ -102,7 +103,38 @@ BaOptions Slam::ba_options(int iterations) const {
   o.iterations = iterations;
   o.sigma_pixel_angle = geometry_->pixel_angle();
   o.level_scale = extractor_.pyramid().scale;
+  if (opt_.up_in_camera) {
+    o.up_in_camera = *opt_.up_in_camera;
+    o.floor_height = floor_height_;
+  }
   return o;
+}
+
+void Slam::estimate_floor_height() {
+  if (!opt_.up_in_camera || floor_height_ > 0 ||
+      static_cast<int>(map_.num_keyframes()) < opt_.floor_prior_keyframes) {
+    return;
+  }
+  const Eigen::Vector3d up = opt_.up_in_camera->normalized();
+  const double min_cos = std::cos(BaOptions().floor_cone_deg * M_PI / 180.0);
+  std::vector<double> per_kf;
+  for (const auto& [id, kf] : map_.keyframes()) {
+    std::vector<double> h;
+    for (std::size_t i = 0; i < kf->points.size(); ++i) {
+      const MapPoint* p = map_.point(kf->points[i]);
+      if (p == nullptr || kf->features.bearings[i].dot(-up) < min_cos) continue;
+      const double height = -up.dot(kf->T_cw * p->position);
+      if (height > 0) h.push_back(height);
+    }
+    if (h.size() < 5) continue;
+    std::nth_element(h.begin(), h.begin() + h.size() / 2, h.end());
+    per_kf.push_back(h[h.size() / 2]);
+  }
+  if (static_cast<int>(per_kf.size()) < opt_.floor_prior_keyframes / 2) return;
+  std::nth_element(per_kf.begin(), per_kf.begin() + per_kf.size() / 2, per_kf.end());
+  floor_height_ = per_kf[per_kf.size() / 2];
+  spdlog::debug("slam: floor height {:.4f} map units from {} keyframes", floor_height_,
+                per_kf.size());
 }
 
 FrameResult Slam::track_image(const cv::Mat& image, double timestamp, int index) {
@@ -180,6 +212,7 @@ FrameResult Slam::track_locked(Frame& f, std::unique_lock<std::mutex>& lock) {
     // A map lost right after initialization is not worth relocalizing against: start over.
     if (!opt_.localize_only && map_.num_keyframes() <= 4 && loops_.empty()) {
       wait_idle(lock);
+      floor_height_ = 0;
       spdlog::debug("slam: lost at frame {} with {} keyframes, reinitializing", index,
                     map_.num_keyframes());
       map_.clear();
@@ -795,12 +828,14 @@ void Slam::set_map(Map map) {
   culled_.clear();
   last_ref_ = kNone;
   seen_generation_ = map_generation_;
+  floor_height_ = 0;
 }
 
 void Slam::apply_scale(double s) {
   wait_for_mapping();
   const std::lock_guard<std::mutex> lock(map_mutex_);
   map_.transform(Sim3(s, Eigen::Quaterniond::Identity(), Eigen::Vector3d::Zero()));
+  floor_height_ *= s;
   if (last_) last_->T_cw = SE3(last_->T_cw.quaternion(), last_->T_cw.translation() * s);
   if (velocity_) velocity_ = SE3(velocity_->quaternion(), velocity_->translation() * s);
   for (auto& [id, link] : culled_) {

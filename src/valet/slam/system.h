@@ -61,6 +61,12 @@ struct SlamOptions {
   // Tracking waits for the mapping thread at every keyframe (reproducible results). Without
   // it, tracking only waits when keyframes pile up (max_queued_keyframes).
   bool deterministic = true;
+  // The floor's upward normal in the camera frame (from the rig). When set, once
+  // floor_prior_keyframes keyframes exist the map's floor height (median camera height above
+  // the points seen near straight down, map units) is fixed, and every bundle adjustment holds
+  // the camera at that height above the floor points it sees (BaOptions::floor_height).
+  std::optional<Eigen::Vector3d> up_in_camera;
+  int floor_prior_keyframes = 10;
   int max_queued_keyframes = 2;
   uint32_t seed = 1;
 };
@@ -174,6 +180,8 @@ class Slam {
   std::vector<LoopEvent> loops_;
   int64_t last_loop_kf_ = kNone;
   uint32_t rng_state_;
+  double floor_height_ = 0;  // map units, 0 until estimated
+  void estimate_floor_height();
 
   // Threads. map_mutex_ guards everything above; queue_mutex_ the queue and the busy flag.
   mutable std::mutex map_mutex_;
