@@ -224,6 +224,7 @@ struct ArrowArgs {
   std::string recording, camera = "front", json, draw, view = "top";
   int frames = 10, suspend = 30;
   double hfov = 100;
+  double turn_rate = 6.0;  // deg/s
 };
 
 // Front view of each frame (a perspective undistortion of the front camera), arrow readings per
@@ -289,9 +290,8 @@ nlohmann::json run_arrows(const ArrowArgs& a) {
       const Eigen::Matrix3d dR = p0.pose.rotation().transpose() * p1.pose.rotation();
       const double yaw = std::atan2(dR(1, 0), dR(0, 0));
       const double dt = std::max(1e-3, p1.t - p0.t);
-      // Lot corners are driven as gentle arcs (the simulator: 6-9 deg/s for the ride-on car);
-      // anything above 4 deg/s is a turn.
-      turning = std::abs(yaw / dt) > 4.0 * M_PI / 180.0;
+      // Lot corners are driven as gentle arcs (the simulator: 6-9 deg/s for the ride-on car).
+      turning = std::abs(yaw / dt) > a.turn_rate * M_PI / 180.0;
     }
     std::optional<pc::ArrowDirection> reading;
     if (!arrows.empty()) reading = arrows.front().direction;
@@ -495,6 +495,9 @@ void register_detect(CLI::App& app) {
   arrows->add_option("--json", aa->json, "output JSON (default: standard output)");
   arrows->add_option("--draw", aa->draw, "folder for the front views with the arrows drawn");
   arrows->add_option("--frames", aa->frames, "consecutive frames to confirm a command")
+      ->capture_default_str();
+  arrows->add_option("--turn-rate", aa->turn_rate,
+                     "with ground truth: yaw rate (deg/s) above which the vehicle is turning")
       ->capture_default_str();
   arrows->add_option("--suspend", aa->suspend,
                      "frames suspended after a command when the turn is not known")
