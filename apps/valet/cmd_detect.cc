@@ -52,7 +52,8 @@ std::vector<int> parse_ints(const std::string& s, size_t n, const std::string& w
   } catch (const std::exception&) {
     v.clear();
   }
-  if (v.size() != n) throw InputError(what + ": expected " + std::to_string(n) + " integers, got '" + s + "'");
+  if (v.size() != n)
+    throw InputError(what + ": expected " + std::to_string(n) + " integers, got '" + s + "'");
   return v;
 }
 
@@ -261,8 +262,8 @@ nlohmann::json run_arrows(const ArrowArgs& a) {
     for (const auto& s : lut.header().sources) {
       auto it = fr.images.find(s.name);
       if (it == fr.images.end()) {
-        throw InputError(fmt::format("{}: frame {}: camera '{}' missing", a.recording, fr.index,
-                                     s.name));
+        throw InputError(
+            fmt::format("{}: frame {}: camera '{}' missing", a.recording, fr.index, s.name));
       }
       src.push_back(it->second);
     }
@@ -302,7 +303,8 @@ nlohmann::json run_arrows(const ArrowArgs& a) {
     if (!arrows.empty()) fj["center"] = {arrows.front().center.x(), arrows.front().center.y()};
     frames.push_back(fj);
     if (cmd) {
-      commands.push_back({{"frame", fr.index}, {"timestamp", fr.timestamp},
+      commands.push_back({{"frame", fr.index},
+                          {"timestamp", fr.timestamp},
                           {"command", pc::arrow_direction_name(*cmd)}});
       if (!rec.has_ground_truth()) suspend_left = a.suspend;
     }
@@ -461,16 +463,19 @@ void register_detect(CLI::App& app) {
   auto sa = std::make_shared<SlotArgs>();
   CLI::App* slots = detect->add_subcommand("slots", "parking slots on an AVM image or a recording");
   slots->add_option("--image", sa->image, "AVM image (bird's-eye view)");
-  slots->add_option("--px-per-m", sa->ppm, "AVM resolution, pixels per metre")->capture_default_str();
+  slots->add_option("--px-per-m", sa->ppm, "AVM resolution, pixels per metre")
+      ->capture_default_str();
   slots->add_option("--mask-vehicle", sa->mask, "vehicle footprint to ignore: x0,y0,x1,y1 (px)");
   slots->add_option("--json", sa->json, "output JSON (default: standard output)");
   slots->add_option("--draw", sa->draw, "output image with the detections drawn");
   slots->add_option("--recording", sa->recording, "recording folder (AVM built from its rig)");
   slots->add_option("--out", sa->out, "output folder: one <frame>.json per frame");
-  slots->add_flag("--draw-all", sa->draw_all, "with --recording: also write <frame>.png (drawn) and <frame>_avm.png");
+  slots->add_flag("--draw-all", sa->draw_all,
+                  "with --recording: also write <frame>.png (drawn) and <frame>_avm.png");
   slots->add_option("--templates", sa->templates, "template database folder (default: built-in)");
-  slots->add_option("--avm-scale", sa->avm_scale,
-                    "with --recording: AVM extent times this (same pixel size)")
+  slots
+      ->add_option("--avm-scale", sa->avm_scale,
+                   "with --recording: AVM extent times this (same pixel size)")
       ->capture_default_str();
   slots->add_option("--roi-strip", sa->strip,
                     "search only strips this wide (m) beside the vehicle mask (0: everywhere)");
@@ -496,11 +501,13 @@ void register_detect(CLI::App& app) {
   arrows->add_option("--draw", aa->draw, "folder for the front views with the arrows drawn");
   arrows->add_option("--frames", aa->frames, "consecutive frames to confirm a command")
       ->capture_default_str();
-  arrows->add_option("--turn-rate", aa->turn_rate,
-                     "with ground truth: yaw rate (deg/s) above which the vehicle is turning")
+  arrows
+      ->add_option("--turn-rate", aa->turn_rate,
+                   "with ground truth: yaw rate (deg/s) above which the vehicle is turning")
       ->capture_default_str();
-  arrows->add_option("--suspend", aa->suspend,
-                     "frames suspended after a command when the turn is not known")
+  arrows
+      ->add_option("--suspend", aa->suspend,
+                   "frames suspended after a command when the turn is not known")
       ->capture_default_str();
   arrows->callback([aa]() {
     const nlohmann::json j = run_arrows(*aa);
@@ -516,8 +523,8 @@ void register_detect(CLI::App& app) {
 
   auto region0 = std::make_shared<std::string>(), region1 = std::make_shared<std::string>();
   auto srec = std::make_shared<std::string>();
-  CLI::App* scale = detect->add_subcommand("scale-line",
-                                           "frames at which the scale line crosses two AVM regions");
+  CLI::App* scale = detect->add_subcommand(
+      "scale-line", "frames at which the scale line crosses two AVM regions");
   scale->add_option("--recording", *srec, "recording folder")->required();
   scale->add_option("--region0", *region0, "first AVM region x,y,w,h (px)")->required();
   scale->add_option("--region1", *region1, "second AVM region x,y,w,h (px)")->required();

@@ -62,8 +62,8 @@ std::vector<Chain> chain_points(const std::vector<LinePoint>& pts, ScanAxis axis
         }
         const double pred = coord_b(last) + slope * da;
         const double d = std::abs(coord_b(p) - pred);
-        const double tol = ch.size() >= 4 ? opt.link_tolerance * std::sqrt(da)
-                                          : opt.link_tolerance + 1.0 * da;
+        const double tol =
+            ch.size() >= 4 ? opt.link_tolerance * std::sqrt(da) : opt.link_tolerance + 1.0 * da;
         const double wr = p.width / std::max(0.5f, last.width);
         if (d <= tol && wr < 2.0 && wr > 0.5 && d < best_d) {
           best_d = d;

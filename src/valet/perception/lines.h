@@ -33,8 +33,8 @@ struct LineFitOptions {
   double max_deviation = 2.0;   // px, split a chain where the fit is worse than this
   double min_length = 24.0;     // px, shortest segment kept
   double merge_angle_deg = 4.0;
-  double merge_offset = 3.0;  // px, lateral distance for collinear merging
-  double merge_gap = 40.0;    // px, longest gap bridged along the line
+  double merge_offset = 3.0;   // px, lateral distance for collinear merging
+  double merge_gap = 40.0;     // px, longest gap bridged along the line
   double min_coverage = 0.55;  // a merged line's pieces cover at least this share of it
 };
 

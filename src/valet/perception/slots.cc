@@ -64,8 +64,8 @@ bool bridged(const cv::Mat& gray, const LineSegment& split, const Vector2d& end,
     ++n_s;
     // Across the line's width: the extrapolated centre line may drift a pixel or two.
     const Vector2d c = end + out * t;
-    const double v = std::max({sample(gray, c), sample(gray, c + n * (0.5 * hw)),
-                               sample(gray, c - n * (0.5 * hw))});
+    const double v = std::max(
+        {sample(gray, c), sample(gray, c + n * (0.5 * hw)), sample(gray, c - n * (0.5 * hw))});
     if (v >= thr) ++n_bright;
   }
   return n_s == 0 || n_bright >= 0.3 * n_s;
@@ -163,10 +163,10 @@ std::vector<MarkingPoint> split_only_points(const std::vector<LineSegment>& segs
       const double gap = std::abs(a.offset(b.mid()));
       if (gap < 0.8 * px.min_w) continue;
       // The entrance end of each: the one nearer the vehicle along the line.
-      const Vector2d da = (a.p0 - vehicle).squaredNorm() < (a.p1 - vehicle).squaredNorm()
-                              ? a.p0 : a.p1;
-      const Vector2d db = (b.p0 - vehicle).squaredNorm() < (b.p1 - vehicle).squaredNorm()
-                              ? b.p0 : b.p1;
+      const Vector2d da =
+          (a.p0 - vehicle).squaredNorm() < (a.p1 - vehicle).squaredNorm() ? a.p0 : a.p1;
+      const Vector2d db =
+          (b.p0 - vehicle).squaredNorm() < (b.p1 - vehicle).squaredNorm() ? b.p0 : b.p1;
       const Vector2d sa = ((a.p0 + a.p1) - 2 * da).normalized();
       const Vector2d sb = ((b.p0 + b.p1) - 2 * db).normalized();
       if (sa.dot(sb) < cos_tol) continue;  // the bay lies on the same side for both
@@ -231,9 +231,12 @@ struct Hypothesis {
 
 const char* slot_type_name(SlotType t) {
   switch (t) {
-    case SlotType::kPerpendicular: return "perpendicular";
-    case SlotType::kParallel: return "parallel";
-    case SlotType::kAngled: return "angled";
+    case SlotType::kPerpendicular:
+      return "perpendicular";
+    case SlotType::kParallel:
+      return "parallel";
+    case SlotType::kAngled:
+      return "angled";
   }
   return "perpendicular";
 }
@@ -291,10 +294,10 @@ SlotDetection SlotDetector::detect(const cv::Mat& image, const AvmFrame& frame) 
   const double ppm = frame.px_per_m;
   // Pixels per full-size-lot metre, for the fixed tolerances below.
   const double lot_ppm = ppm * opt_.lot_scale;
-  Px px{opt_.junction_tolerance_m * ppm,     opt_.min_bay_width_m * ppm,
-        opt_.max_bay_width_m * ppm,          opt_.min_parallel_length_m * ppm,
-        opt_.max_parallel_length_m * ppm,    opt_.perpendicular_depth_m * ppm,
-        opt_.parallel_depth_m * ppm,         ppm};
+  Px px{opt_.junction_tolerance_m * ppm,  opt_.min_bay_width_m * ppm,
+        opt_.max_bay_width_m * ppm,       opt_.min_parallel_length_m * ppm,
+        opt_.max_parallel_length_m * ppm, opt_.perpendicular_depth_m * ppm,
+        opt_.parallel_depth_m * ppm,      ppm};
 
   // ROI: the requested region minus pixels no camera saw (black), grown a little so their
   // border is never read as a painted edge.
@@ -451,8 +454,8 @@ SlotDetection SlotDetector::detect(const cv::Mat& image, const AvmFrame& frame) 
       const double span = 1.0 + 2.0 * kMargin;
       // Patch pixel (c, r) -> AVM: a + u * D * eu + v * depth * n.
       const double su = span * h.D / kPatch, sv = span * depth / kPatch;
-      const Vector2d o = a.px + (-kMargin * h.D) * eu + (-kMargin * depth) * n +
-                         0.5 * su * eu + 0.5 * sv * n;
+      const Vector2d o =
+          a.px + (-kMargin * h.D) * eu + (-kMargin * depth) * n + 0.5 * su * eu + 0.5 * sv * n;
       cv::Mat M = (cv::Mat_<double>(2, 3) << su * eu.x(), sv * n.x(), o.x(), su * eu.y(),
                    sv * n.y(), o.y());
       // The detected line segments drawn straight into the patch frame (8x supersampled): the
@@ -463,18 +466,19 @@ SlotDetection SlotDetector::detect(const cv::Mat& image, const AvmFrame& frame) 
       cv::Mat big(kPatch * ss, kPatch * ss, CV_8U, cv::Scalar(0));
       const double big_size = kPatch * ss;
       auto to_big = [&](const Vector2d& p) {
-        const double c = Minv.at<double>(0, 0) * p.x() + Minv.at<double>(0, 1) * p.y() +
-                         Minv.at<double>(0, 2);
-        const double r = Minv.at<double>(1, 0) * p.x() + Minv.at<double>(1, 1) * p.y() +
-                         Minv.at<double>(1, 2);
+        const double c =
+            Minv.at<double>(0, 0) * p.x() + Minv.at<double>(0, 1) * p.y() + Minv.at<double>(0, 2);
+        const double r =
+            Minv.at<double>(1, 0) * p.x() + Minv.at<double>(1, 1) * p.y() + Minv.at<double>(1, 2);
         return cv::Point2d((c + 0.5) * ss, (r + 0.5) * ss);
       };
       for (const auto& sg : segs) {
         {
           // Segments wholly on one side of the patch cannot touch it.
           const cv::Point2d q0 = to_big(sg.p0), q1 = to_big(sg.p1);
-          const double pad = 0.5 * std::max(2.0, sg.width) * ss * kPatch /
-                             std::min(span * h.D, span * depth) + 2.0;
+          const double pad =
+              0.5 * std::max(2.0, sg.width) * ss * kPatch / std::min(span * h.D, span * depth) +
+              2.0;
           if ((q0.x < -pad && q1.x < -pad) || (q0.y < -pad && q1.y < -pad) ||
               (q0.x > big_size + pad && q1.x > big_size + pad) ||
               (q0.y > big_size + pad && q1.y > big_size + pad)) {
@@ -484,14 +488,14 @@ SlotDetection SlotDetector::detect(const cv::Mat& image, const AvmFrame& frame) 
         const Vector2d hw = 0.5 * std::max(2.0, sg.width) * sg.normal();
         const Vector2d he = 0.5 * std::max(2.0, sg.width) * sg.dir;
         std::vector<cv::Point> q;
-        const std::array<Vector2d, 4> corners = {Vector2d(sg.p0 - he + hw),
-                                                 Vector2d(sg.p1 + he + hw),
-                                                 Vector2d(sg.p1 + he - hw),
-                                                 Vector2d(sg.p0 - he - hw)};
+        const std::array<Vector2d, 4> corners = {
+            Vector2d(sg.p0 - he + hw), Vector2d(sg.p1 + he + hw), Vector2d(sg.p1 + he - hw),
+            Vector2d(sg.p0 - he - hw)};
         for (const Vector2d& c : corners) {
           const cv::Point2d b2 = to_big(c);
           // Far-off corners are clamped; fillConvexPoly clips the rest.
-          q.emplace_back(cvRound(std::clamp(b2.x, -1e5, 1e5)), cvRound(std::clamp(b2.y, -1e5, 1e5)));
+          q.emplace_back(cvRound(std::clamp(b2.x, -1e5, 1e5)),
+                         cvRound(std::clamp(b2.y, -1e5, 1e5)));
         }
         cv::fillConvexPoly(big, q, cv::Scalar(255));
       }
@@ -523,12 +527,13 @@ SlotDetection SlotDetector::detect(const cv::Mat& image, const AvmFrame& frame) 
     // (vehicle mask, image border), is reported occupied.
     {
       const double vis = std::min(depth, 3.0 * lot_ppm);
-      auto bay_pt = [&](double u, double v) { return a.px + u * h.D * eu + v * s * vis / std::sin(h.theta); };
-      std::vector<cv::Point> inner = {
-          cv::Point2d(bay_pt(0.15, 0.1).x(), bay_pt(0.15, 0.1).y()),
-          cv::Point2d(bay_pt(0.85, 0.1).x(), bay_pt(0.85, 0.1).y()),
-          cv::Point2d(bay_pt(0.85, 0.95).x(), bay_pt(0.85, 0.95).y()),
-          cv::Point2d(bay_pt(0.15, 0.95).x(), bay_pt(0.15, 0.95).y())};
+      auto bay_pt = [&](double u, double v) {
+        return a.px + u * h.D * eu + v * s * vis / std::sin(h.theta);
+      };
+      std::vector<cv::Point> inner = {cv::Point2d(bay_pt(0.15, 0.1).x(), bay_pt(0.15, 0.1).y()),
+                                      cv::Point2d(bay_pt(0.85, 0.1).x(), bay_pt(0.85, 0.1).y()),
+                                      cv::Point2d(bay_pt(0.85, 0.95).x(), bay_pt(0.85, 0.95).y()),
+                                      cv::Point2d(bay_pt(0.15, 0.95).x(), bay_pt(0.15, 0.95).y())};
       const double fl = 0.6 * lot_ppm / vis;
       std::vector<cv::Point> floor = {
           cv::Point2d(bay_pt(0.1, -fl).x(), bay_pt(0.1, -fl).y()),
@@ -691,8 +696,7 @@ cv::Mat draw_slots(const cv::Mat& image, const SlotDetection& det) {
   for (const auto& s : det.slots) {
     const cv::Scalar col = s.occupied ? cv::Scalar(0, 0, 255) : cv::Scalar(0, 220, 0);
     for (int i = 0; i < 4; ++i) {
-      cv::line(out, P(s.corners[i]), P(s.corners[(i + 1) % 4]), col, i == 0 ? 3 : 1,
-               cv::LINE_AA);
+      cv::line(out, P(s.corners[i]), P(s.corners[(i + 1) % 4]), col, i == 0 ? 3 : 1, cv::LINE_AA);
     }
     cv::putText(out, cv::format("%.2f", s.score), P(0.5 * (s.corners[0] + s.corners[2])),
                 cv::FONT_HERSHEY_SIMPLEX, 0.4, col, 1);

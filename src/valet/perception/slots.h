@@ -22,9 +22,9 @@ const char* slot_type_name(SlotType t);
 std::optional<SlotType> slot_type_from_name(const std::string& s);
 
 struct MarkingPoint {
-  Eigen::Vector2d px;          // AVM pixels
-  Eigen::Vector2d split_dir;   // unit, along the separating line into the slot
-  Eigen::Vector2d entrance_dir;  // unit, along the entrance line (arbitrary sign)
+  Eigen::Vector2d px;             // AVM pixels
+  Eigen::Vector2d split_dir;      // unit, along the separating line into the slot
+  Eigen::Vector2d entrance_dir;   // unit, along the entrance line (arbitrary sign)
   bool has_entrance_line = true;  // false: inferred from the separating line's end alone
   int split = -1, entrance = -1;  // segment indices
 };
@@ -33,7 +33,7 @@ struct Slot {
   // Entrance-left, entrance-right (as seen driving in), back-right, back-left, AVM pixels.
   std::array<Eigen::Vector2d, 4> corners;
   std::array<Eigen::Vector2d, 4> corners_m;  // the same in the vehicle frame, metres
-  std::array<int, 2> points{-1, -1};          // indices into marking_points
+  std::array<int, 2> points{-1, -1};         // indices into marking_points
   SlotType type = SlotType::kPerpendicular;
   bool occupied = false;
   bool base_line = false;  // a painted base line was seen (otherwise inferred)
@@ -45,7 +45,7 @@ struct Slot {
 struct SlotDetection {
   std::vector<MarkingPoint> marking_points;
   std::vector<Slot> slots;
-  std::vector<LineSegment> lines;  // all fitted segments (for drawing and debugging)
+  std::vector<LineSegment> lines;        // all fitted segments (for drawing and debugging)
   std::vector<MarkingPoint> candidates;  // every junction before slot pairing (debugging)
   int line_points = 0;
 };
@@ -53,18 +53,18 @@ struct SlotDetection {
 struct SlotDetectorOptions {
   LineFilterOptions filter;  // window and widths are set from the metric values below
   LineFitOptions fit;
-  double line_width_m = 0.15;      // nominal painted line width
+  double line_width_m = 0.15;  // nominal painted line width
   double min_line_width_m = 0.04, max_line_width_m = 0.40;
-  double min_segment_m = 0.45;     // shortest separating/entrance line piece
+  double min_segment_m = 0.45;  // shortest separating/entrance line piece
   // Slot spacing along the entrance: perpendicular/angled (measured across the bay) and
   // parallel bays.
   double min_bay_width_m = 1.9, max_bay_width_m = 3.6;
   double min_parallel_length_m = 4.2, max_parallel_length_m = 7.8;
   double perpendicular_depth_m = 5.0, parallel_depth_m = 2.4;  // when no base line is seen
-  double min_split_angle_deg = 30;  // split lines meet the entrance at least this steeply
+  double min_split_angle_deg = 30;     // split lines meet the entrance at least this steeply
   double junction_tolerance_m = 0.35;  // split-line end to entrance-line distance
-  int scan_step = 2;               // line filter on every 2nd row/column (speed)
-  double min_score = 0.45;         // template score to accept a slot
+  int scan_step = 2;                   // line filter on every 2nd row/column (speed)
+  double min_score = 0.45;             // template score to accept a slot
   bool use_templates = true;
   // Vehicle footprint in the AVM (px), masked out; empty: none.
   cv::Rect vehicle_mask;
@@ -73,7 +73,7 @@ struct SlotDetectorOptions {
   // Occupancy.
   double occupied_edge_density = 0.10;  // fraction of strong-gradient pixels inside the bay
   double occupied_edge_ratio = 2.5;     // ... relative to the floor just outside it
-  double occupied_fraction = 0.10;  // share of bay pixels unlike the floor's colour
+  double occupied_fraction = 0.10;      // share of bay pixels unlike the floor's colour
   // Size of the lot relative to a full-size one (scaled_slot_options sets it).
   double lot_scale = 1.0;
 };
