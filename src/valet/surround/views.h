@@ -33,8 +33,8 @@ struct AvmGeometry {
 
 // The default geometry of a rig: PS2.0's 10 m x 10 m at 60 px/m (600 x 600) around the vehicle's
 // footprint centre for passenger cars; smaller vehicles (under 3 m long, e.g. the ride-on car)
-// get the same 600 x 600 image with extent and resolution scaled by length / 4.8 m (PS2.0's
-// car), so the scene around the vehicle looks as it would around a full-size car.
+// park in a lot scaled to their width and get a 600 x 600 image wide enough to reach across
+// half their aisle and into the bays beside it (6.5 m at 92.3 px/m for the ride-on rig).
 AvmGeometry default_avm_geometry(const camera::Rig& rig);
 
 // How the ground is mapped into a camera.
