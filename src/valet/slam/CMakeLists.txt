@@ -29,3 +29,9 @@ if(TARGET valet_surround)
     SOURCES cubemap_consistency_test.cc
     DEPS valet_slam valet_surround)
 endif()
+
+# A short rendered recording of the outdoor lot through the whole pipeline (about 30 s). The
+# simulator and recording modules are added after this one; CMake resolves them at generation.
+valet_test(slam_outdoor_test
+  SOURCES outdoor_test.cc
+  DEPS valet_slam valet_surround valet_sim valet_io)
