@@ -61,8 +61,8 @@ TEST(SlamOutdoor, FirstFramesOfTheOutdoorLotTrackWithMetricFloorScale) {
     cv::Mat grey;
     cv::cvtColor(fs_.images.at("front"), grey, cv::COLOR_BGR2GRAY);
     const cv::Mat srcs[1] = {grey};
-    const FrameResult r = slam.track_image(lut.apply(std::span<const cv::Mat>(srcs, 1)),
-                                           fs_.timestamp, fs_.index);
+    const FrameResult r =
+        slam.track_image(lut.apply(std::span<const cv::Mat>(srcs, 1)), fs_.timestamp, fs_.index);
     if (r.state == TrackState::kTracking) {
       const auto T_ref = slam.keyframe_pose(r.reference_keyframe);
       ASSERT_TRUE(T_ref.has_value());
