@@ -28,7 +28,7 @@ $VALET detect slots --recording "$OUT/recording" --out "$OUT/slots" --draw-all
 $VALET eval slots --pred "$OUT/slots" --gt "$OUT/recording" --json "$OUT/slots-eval.json"
 
 step "5/6 SLAM: the front fisheye through the cubemap, scored against ground truth"
-$VALET slam --recording "$OUT/recording" --out "$OUT/slam"
+$VALET slam --recording "$OUT/recording" --out "$OUT/slam" --deterministic
 $VALET eval traj --est "$OUT/slam/frames.tum" --gt "$OUT/slam/groundtruth_front.tum" --align sim3 \
   --json "$OUT/slam-eval.json"
 
