@@ -40,7 +40,7 @@ for rig in "${RIGS[@]}"; do
 done
 {
   echo "runs $runs, parked $parked, no bay confirmed $nobay, occupied taken for empty $occupied"
-  grep -o 'corner error [0-9.e+-]*' "$OUT/runs.txt" | awk '{print $3}' | sort -g |
+  grep -o 'corner error [0-9][0-9.e+-]*' "$OUT/runs.txt" | awk '{print $3}' | sort -g |
     awk '{a[NR] = $1} END {
       if (NR == 0) exit
       p = int(0.9 * NR + 0.5); if (p < 1) p = 1
