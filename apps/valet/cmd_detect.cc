@@ -13,6 +13,7 @@
 #include <string>
 #include <vector>
 
+#include "avm_source.h"
 #include "commands.h"
 #include "eval_common.h"
 #include "valet/common/error.h"
@@ -67,42 +68,6 @@ void write_json(const fs::path& path, const nlohmann::json& j) {
 pc::TemplateDatabase load_templates(const std::string& dir) {
   if (dir.empty()) return pc::TemplateDatabase::generate();
   return pc::TemplateDatabase::load(dir);
-}
-
-// The AVM of a recording: the surround module's default geometry for its rig.
-struct AvmSource {
-  surround::AvmGeometry geometry;
-  surround::Lut lut;
-  pc::AvmFrame frame;
-  cv::Mat render(const io::FrameSet& fs_) const {
-    std::vector<cv::Mat> src;
-    for (const auto& s : lut.header().sources) {
-      auto it = fs_.images.find(s.name);
-      if (it == fs_.images.end()) {
-        throw InputError(fmt::format("frame {}: camera '{}' missing", fs_.index, s.name));
-      }
-      src.push_back(it->second);
-    }
-    return lut.apply(src);
-  }
-};
-
-// `extent_scale` widens the rig's default AVM (same pixel size, coarser resolution): the
-// simulated lots put bay entrances just beyond the default 10 m x 10 m.
-AvmSource make_avm(const io::RecordingReader& rec, double extent_scale = 1.0) {
-  AvmSource a;
-  surround::AvmOptions opt;
-  opt.geometry = surround::default_avm_geometry(rec.rig());
-  opt.geometry.extent_width *= extent_scale;
-  opt.geometry.extent_height *= extent_scale;
-  opt.geometry.ppm /= extent_scale;
-  a.geometry = opt.geometry;
-  a.lut = surround::build_avm_lut(rec.rig(), opt);
-  a.frame.width = a.geometry.width();
-  a.frame.height = a.geometry.height();
-  a.frame.px_per_m = a.geometry.ppm;
-  a.frame.center = a.geometry.center;
-  return a;
 }
 
 // Ground-truth slot labels of one frame of a simulated recording: the world's bays projected
@@ -180,7 +145,7 @@ void run_detect_slots(const SlotArgs& a) {
     throw InputError("detect slots: give --image (with --json) or --recording with --out");
   }
   io::RecordingReader rec(a.recording);
-  const AvmSource avm = make_avm(rec, a.avm_scale);
+  const AvmSource avm = make_avm(rec.rig(), a.avm_scale);
   // The lot is scaled to the rig's vehicle.
   const pc::SlotDetector rec_det(
       pc::scaled_slot_options(rec.rig().vehicle.length, rec.rig().vehicle.width, opt), &db);
@@ -189,7 +154,7 @@ void run_detect_slots(const SlotArgs& a) {
   int total = 0;
   for (int i = 0; i < rec.frame_count(); ++i) {
     const io::FrameSet fr = rec.frame(i);
-    const cv::Mat img = avm.render(fr);
+    const cv::Mat img = avm.render(fr.images, fr.index);
     const auto d = rec_det.detect(img, avm.frame);
     nlohmann::json j = pc::slots_to_json(d, avm.frame);
     j["frame"] = fr.index;
@@ -531,14 +496,14 @@ void register_detect(CLI::App& app) {
   scale->callback([srec, region0, region1]() {
     const auto r0 = parse_ints(*region0, 4, "--region0"), r1 = parse_ints(*region1, 4, "--region1");
     io::RecordingReader rec(*srec);
-    const AvmSource avm = make_avm(rec);
+    const AvmSource avm = make_avm(rec.rig());
     pc::LineFilterOptions lf;
     lf.window = std::max(3, static_cast<int>(std::lround(0.15 * avm.frame.px_per_m)));
     lf.max_width = 0.4 * avm.frame.px_per_m;
     pc::ScaleLineMonitor mon({r0[0], r0[1], r0[2], r0[3]}, {r1[0], r1[1], r1[2], r1[3]}, lf);
     for (int i = 0; i < rec.frame_count(); ++i) {
       const io::FrameSet fr = rec.frame(i);
-      for (const auto& c : mon.update(avm.render(fr), fr.index, fr.timestamp)) {
+      for (const auto& c : mon.update(avm.render(fr.images, fr.index), fr.index, fr.timestamp)) {
         fmt::print("region {}: frame {} (t = {:.3f} s)\n", c.region, c.frame, c.time);
       }
     }

@@ -8,6 +8,7 @@
 #include <filesystem>
 #include <fstream>
 #include <limits>
+#include <map>
 #include <memory>
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
@@ -16,6 +17,7 @@
 #include <string>
 #include <vector>
 
+#include "avm_source.h"
 #include "commands.h"
 #include "valet/camera/rig.h"
 #include "valet/common/error.h"
@@ -31,8 +33,6 @@
 #include "valet/sim/sim_vehicle.h"
 #include "valet/sim/simulation.h"
 #include "valet/sim/world.h"
-#include "valet/surround/lut.h"
-#include "valet/surround/views.h"
 
 namespace valet::cli {
 namespace {
@@ -335,26 +335,20 @@ struct CameraBayFinder {
     int hits = 0;
   };
   sim::Renderer renderer;
-  surround::Lut lut;
-  perception::AvmFrame frame;
+  AvmSource avm;
   perception::TemplateDatabase db = perception::TemplateDatabase::generate();
   std::unique_ptr<perception::SlotDetector> detector;
   std::vector<Candidate> candidates;
   int looks = 0, confirm = 3;
 
   CameraBayFinder(const SimSetup& s, uint64_t seed)
-      : renderer(*s.world, s.rig, [seed] {
-          sim::RenderOptions ro;
-          ro.seed = seed;
-          return ro;
-        }()) {
-    surround::AvmOptions opt;
-    opt.geometry = surround::default_avm_geometry(s.rig);
-    lut = surround::build_avm_lut(s.rig, opt);
-    frame.width = opt.geometry.width();
-    frame.height = opt.geometry.height();
-    frame.px_per_m = opt.geometry.ppm;
-    frame.center = opt.geometry.center;
+      : renderer(*s.world, s.rig,
+                 [seed] {
+                   sim::RenderOptions ro;
+                   ro.seed = seed;
+                   return ro;
+                 }()),
+        avm(make_avm(s.rig)) {
     detector = std::make_unique<perception::SlotDetector>(
         perception::scaled_slot_options(s.rig.vehicle.length, s.rig.vehicle.width), &db);
     rig = &s.rig;
@@ -364,13 +358,10 @@ struct CameraBayFinder {
   std::optional<Bay> look(const SE2& pose) {
     std::vector<cv::Mat> images;
     renderer.render(pose, looks++, &images);
-    std::vector<cv::Mat> src;
-    for (const auto& h : lut.header().sources) {
-      for (size_t c = 0; c < rig->cameras.size(); ++c) {
-        if (rig->cameras[c].name == h.name) src.push_back(images[c]);
-      }
-    }
-    const perception::SlotDetection det = detector->detect(lut.apply(src), frame);
+    std::map<std::string, cv::Mat> by_name;
+    for (size_t c = 0; c < rig->cameras.size(); ++c) by_name[rig->cameras[c].name] = images[c];
+    const perception::SlotDetection det =
+        detector->detect(avm.render(by_name, looks - 1), avm.frame);
     for (const perception::Slot& slot : det.slots) {
       if (slot.occupied) continue;
       Bay b;
@@ -440,8 +431,7 @@ json judge_against_truth(const camera::VehicleGeometry& g, const std::vector<Bay
   r->heading_error = e.heading;
   r->margin = motion::bay_margin(g, final_pose, *best);
   r->required_margin = motion::required_margin(g, *best);
-  const bool moved_ok = r->failure.empty() || r->failure == "not far enough inside the bay" ||
-                        r->failure == "heading error too large";
+  const bool moved_ok = r->completed;
   r->paper_rule = moved_ok && !r->collision && !best->occupied && r->margin >= r->required_margin;
   r->success = r->paper_rule && std::abs(e.heading) <= 1.5 * M_PI / 180;
   if (best->occupied) {

@@ -186,6 +186,7 @@ ParkResult park(const camera::VehicleGeometry& g, const Backend& backend, const 
     ok = false;
     if (res.failure.empty()) res.failure = "vehicle fault: " + run.state().fault_reason;
   }
+  res.completed = ok;
   const SE2 fin = run.state().pose;
   const BayError e = bay_error(g, fin, bay);
   res.lateral_error = e.lateral;

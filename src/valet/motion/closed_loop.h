@@ -40,6 +40,7 @@ struct ParkResult {
   bool success = false;     // the paper's rule, no collision, and the heading target
   bool paper_rule = false;  // the paper's rule alone: inside by the margin, no collision
   bool planned = false;
+  bool completed = false;   // the manoeuvre ran to its end (judged against the bay after that)
   std::string method;       // paper | planner
   std::string plan_method;  // reeds_shepp | hybrid_astar
   std::string failure;
