@@ -92,6 +92,14 @@ TEST(Cli, ParkEntryMustBeKnown) {
       << r.err;
 }
 
+TEST(Cli, ParkBayMustBeAnIdAutoOrCameras) {
+  const RunResult r = run("sim park --scenario " + std::string(VALET_SOURCE_DIR) +
+                          "/scenarios/rideon-indoor.yaml --bay left");
+  EXPECT_EQ(r.code, 2);
+  EXPECT_NE(r.err.find("--bay: expected a bay id, auto or cameras, got 'left'"), std::string::npos)
+      << r.err;
+}
+
 TEST(Cli, RigCheckPassesOnShippedRigs) {
   for (const auto& name : {"rideon.yaml", "passenger.yaml", "surround-sample.yaml"}) {
     const RunResult r = run("rig check --step 8 --rig " + rig(name));
