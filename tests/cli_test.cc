@@ -151,3 +151,38 @@ TEST(Cli, UnknownLogLevelAndUsageErrorsExitTwo) {
 }
 
 }  // namespace
+
+// `eval traj --errors`: every associated pose after the alignment, so a user sees where the
+// error grows. An estimate that is the truth scaled, rotated and moved aligns to zero error
+// under Sim(3); one with a stalled stretch shows the error exactly there.
+TEST(Cli, EvalTrajWritesPerPoseErrors) {
+  std::ostringstream gt, est;
+  for (int i = 0; i < 40; ++i) {
+    const double t = 0.1 * i, x = 0.05 * i, y = 0.002 * i * i;
+    gt << t << ' ' << x << ' ' << y << " 0.46 0 0 0 1\n";
+    // Yaw 90 degrees, scale 0.5, offset; frames 35-39 stall at frame 34's position.
+    const int k = std::min(i, 34);
+    const double ex = 0.05 * k, ey = 0.002 * k * k;
+    est << t << ' ' << 1.0 - 0.5 * ey << ' ' << 2.0 + 0.5 * ex << " 0.23 0 0 0.7071068 0.7071068\n";
+  }
+  const std::string g = write_temp("valet_cli_gt.tum", gt.str());
+  const std::string e = write_temp("valet_cli_est.tum", est.str());
+  const std::string csv = (std::filesystem::temp_directory_path() / "valet_cli_err.csv").string();
+  const RunResult r = run("eval traj --est " + e + " --gt " + g + " --errors " + csv);
+  ASSERT_EQ(r.code, 0) << r.err;
+  std::istringstream lines(slurp(csv));
+  std::string line;
+  std::getline(lines, line);
+  EXPECT_EQ(line.rfind("# timestamp,", 0), 0u) << line;
+  int n = 0;
+  double early = 0, late = 0;
+  while (std::getline(lines, line)) {
+    if (line.empty()) continue;
+    const double err = std::stod(line.substr(line.rfind(',') + 1));
+    (n < 20 ? early : late) = std::max(n < 20 ? early : late, err);
+    ++n;
+  }
+  EXPECT_EQ(n, 40);
+  EXPECT_GT(late, 0.2);           // the stall shows at the end
+  EXPECT_LT(early, 0.25 * late);  // and pulls the alignment only a little elsewhere
+}

@@ -1,14 +1,16 @@
 // `valet slam`: CubemapSLAM-style mapping / localization on a recording's front camera, and
 // `valet eval traj`: trajectory errors against ground truth. Formats: docs/slam.md.
 #include <algorithm>
-#include <ctime>
 #include <cstdio>
+#include <ctime>
 #include <filesystem>
 #include <fstream>
 #include <memory>
+#include <sstream>
 #include <string>
 #include <vector>
 
+#include <fmt/format.h>
 #include <nlohmann/json.hpp>
 #include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
@@ -46,7 +48,7 @@ struct SlamArgs {
 };
 
 struct EvalTrajArgs {
-  std::string est, gt, align = "sim3", json;
+  std::string est, gt, align = "sim3", json, errors;
   double rpe_delta = 1.0, max_dt = 0.02;
 };
 
@@ -71,10 +73,14 @@ double percentile(std::vector<double> v, double q) {
 }
 
 nlohmann::json errors_json(const slam::TrajectoryErrors& e) {
-  return {{"matched", e.matched},         {"path_length_m", e.path_length},
-          {"ate_rmse", e.ate_rmse},       {"ate_max", e.ate_max},
-          {"ate_percent", e.ate_percent}, {"rpe_trans_rmse", e.rpe_trans_rmse},
-          {"rpe_rot_rmse_deg", e.rpe_rot_rmse_deg}, {"scale", e.scale},
+  return {{"matched", e.matched},
+          {"path_length_m", e.path_length},
+          {"ate_rmse", e.ate_rmse},
+          {"ate_max", e.ate_max},
+          {"ate_percent", e.ate_percent},
+          {"rpe_trans_rmse", e.rpe_trans_rmse},
+          {"rpe_rot_rmse_deg", e.rpe_rot_rmse_deg},
+          {"scale", e.scale},
           {"scale_error_percent", e.scale_error_percent}};
 }
 
@@ -96,9 +102,11 @@ void run_slam(const SlamArgs& a) {
   cv::setNumThreads(1);
 
   // The surround module's LUT turns the front fisheye into the five-face cubemap; SLAM works on
-  // the same layout's bearings (masked by the fisheye's field of view).
+  // the same layout's bearings (masked by the fisheye's field of view and the car's own body).
   const surround::Lut lut = surround::build_cubemap_lut(rig, a.camera, a.face_size);
   auto geometry = std::make_shared<slam::CubemapGeometry>(a.face_size, cam.model.get());
+  geometry->mask_out(
+      [&](const Eigen::Vector3d& b) { return slam::sees_own_body(cam, rig.vehicle, b); });
   slam::SlamOptions opt;
   opt.localize_only = a.localize_only;
   opt.deterministic = a.deterministic;
@@ -144,7 +152,8 @@ void run_slam(const SlamArgs& a) {
     const io::FrameSet fs_ = rec.frame(i);
     auto it = fs_.images.find(a.camera);
     if (it == fs_.images.end()) {
-      throw InputError(a.recording + ": frame " + std::to_string(i) + ": no '" + a.camera + "' image");
+      throw InputError(a.recording + ": frame " + std::to_string(i) + ": no '" + a.camera +
+                       "' image");
     }
     cv::Mat grey;
     cv::cvtColor(it->second, grey, cv::COLOR_BGR2GRAY);
@@ -161,7 +170,8 @@ void run_slam(const SlamArgs& a) {
     FrameLog fl{fs_.index, fs_.timestamp, r, SE3(), ms};
     if (r.state == slam::TrackState::kTracking) {
       if (first_tracked < 0) first_tracked = i;
-      if (auto T_ref = slam.keyframe_pose(r.reference_keyframe)) fl.T_c_ref = r.T_cw * T_ref->inverse();
+      if (auto T_ref = slam.keyframe_pose(r.reference_keyframe))
+        fl.T_c_ref = r.T_cw * T_ref->inverse();
     } else if (first_tracked >= 0) {
       ++lost;
     }
@@ -200,8 +210,10 @@ void run_slam(const SlamArgs& a) {
       fo.up_in_camera = cam.T_vehicle_camera.rotation().transpose() * Eigen::Vector3d::UnitZ();
       if (auto fsc = slam::scale_from_floor(slam.map(), fo)) {
         s = fsc->scale;
-        scale_info = {{"method", "floor"},          {"scale", s},
-                      {"inliers", fsc->inliers},    {"candidates", fsc->candidates},
+        scale_info = {{"method", "floor"},
+                      {"scale", s},
+                      {"inliers", fsc->inliers},
+                      {"candidates", fsc->candidates},
                       {"camera_height_m", fo.camera_height}};
       } else {
         scale_info = {{"method", "none"}, {"reason", "no floor plane found"}};
@@ -220,16 +232,31 @@ void run_slam(const SlamArgs& a) {
   for (const FrameLog& f : log) {
     if (auto T = frame_pose(f)) frames.push_back({f.t, T->inverse()});
   }
-  for (const auto& [id, kf] : slam.map().keyframes()) kfs.push_back({kf->timestamp, kf->T_cw.inverse()});
+  for (const auto& [id, kf] : slam.map().keyframes())
+    kfs.push_back({kf->timestamp, kf->T_cw.inverse()});
   const fs::path out(a.out);
   slam::write_tum(frames, (out / "frames.tum").string());
   slam::write_tum(kfs, (out / "keyframes.tum").string());
   write_text(out / "keyframes.json", slam::keyframe_graph_json(slam.map(), meta.metric));
   slam::write_points_ply(slam.map(), out / "map_points.ply");
   write_text(out / "loops.json", slam::loop_events_json(slam.loops(), slam.map()));
+  {
+    // Per frame: what tracking did, for finding where and why a run went wrong.
+    std::ostringstream t;
+    t << "# index,timestamp,state,tracked,new_keyframe,reference_keyframe,relocalized,"
+         "loop_closed,cpu_ms\n";
+    for (const FrameLog& f : log) {
+      t << f.index << ',' << fmt::format("{:.6f}", f.t) << ',' << slam::track_state_name(f.r.state)
+        << ',' << f.r.tracked << ',' << f.r.new_keyframe << ',' << f.r.reference_keyframe << ','
+        << int(f.r.relocalized) << ',' << int(f.r.loop_closed) << ',' << fmt::format("{:.2f}", f.ms)
+        << '\n';
+    }
+    write_text(out / "tracking.csv", t.str());
+  }
   // Top view on the floor plane: the rig's up direction averaged over the keyframes.
   Eigen::Vector3d up = Eigen::Vector3d::Zero();
-  const Eigen::Vector3d up_c = cam.T_vehicle_camera.rotation().transpose() * Eigen::Vector3d::UnitZ();
+  const Eigen::Vector3d up_c =
+      cam.T_vehicle_camera.rotation().transpose() * Eigen::Vector3d::UnitZ();
   for (const auto& [id, kf] : slam.map().keyframes()) up += kf->T_cw.rotation().transpose() * up_c;
   if (up.norm() < 1e-9) up = -Eigen::Vector3d::UnitY();
   cv::imwrite((out / "topview.png").string(), slam::draw_top_view(slam.map(), frames, up));
@@ -248,8 +275,8 @@ void run_slam(const SlamArgs& a) {
   summary["deterministic"] = a.deterministic;
   summary["scale"] = scale_info;
   summary["cpu_ms_per_frame"] = {{"median", percentile(track_ms, 0.5)},
-                          {"p90", percentile(track_ms, 0.9)},
-                          {"max", percentile(track_ms, 1.0)}};
+                                 {"p90", percentile(track_ms, 0.9)},
+                                 {"max", percentile(track_ms, 1.0)}};
   if (rec.has_ground_truth()) {
     for (int i = 0; i < n; ++i) {
       const auto poses = rec.camera_poses(i);
@@ -269,10 +296,11 @@ void run_slam(const SlamArgs& a) {
     }
   }
   write_text(out / "summary.json", summary.dump(1));
-  std::printf("slam: %d frames, %zu tracked (%d lost after init, %d relocalizations), %zu "
-              "keyframes, %zu points, %zu loops%s\n",
-              n, frames.size(), lost, relocalized, slam.map().num_keyframes(),
-              slam.map().num_points(), slam.loops().size(), meta.metric ? ", metric" : "");
+  std::printf(
+      "slam: %d frames, %zu tracked (%d lost after init, %d relocalizations), %zu "
+      "keyframes, %zu points, %zu loops%s\n",
+      n, frames.size(), lost, relocalized, slam.map().num_keyframes(), slam.map().num_points(),
+      slam.loops().size(), meta.metric ? ", metric" : "");
   if (summary.contains("eval_sim3")) {
     std::printf("slam: ATE %.3f (%.2f %% of %.1f m, sim3-aligned), scale error %.2f %%\n",
                 summary["eval_sim3"]["ate_rmse"].get<double>(),
@@ -281,9 +309,10 @@ void run_slam(const SlamArgs& a) {
                 summary["eval_sim3"]["scale_error_percent"].get<double>());
   }
   if (a.timing) {
-    std::printf("slam: tracking-thread CPU time per frame (extraction + tracking; mapping has "
-                "its own thread): median %.1f ms, p90 %.1f ms, max %.1f ms\n",
-                percentile(track_ms, 0.5), percentile(track_ms, 0.9), percentile(track_ms, 1.0));
+    std::printf(
+        "slam: tracking-thread CPU time per frame (extraction + tracking; mapping has "
+        "its own thread): median %.1f ms, p90 %.1f ms, max %.1f ms\n",
+        percentile(track_ms, 0.5), percentile(track_ms, 0.9), percentile(track_ms, 1.0));
   }
 }
 
@@ -301,19 +330,33 @@ void run_eval_traj(const EvalTrajArgs& a) {
   const auto est = slam::read_tum(a.est);
   const auto gt = slam::read_tum(a.gt);
   const auto e = slam::evaluate_trajectory(est, gt, al, a.rpe_delta, a.max_dt);
-  std::printf("poses matched     %d\npath length       %.3f m\nATE RMSE          %.4f (%.3f %% of "
-              "the path)\nATE max           %.4f\nRPE trans RMSE    %.4f per %.2f m\nRPE rot RMSE "
-              "     %.3f deg\nscale             %.4f (error %.2f %%)\n",
-              e.matched, e.path_length, e.ate_rmse, e.ate_percent, e.ate_max, e.rpe_trans_rmse,
-              a.rpe_delta, e.rpe_rot_rmse_deg, e.scale, e.scale_error_percent);
+  std::printf(
+      "poses matched     %d\npath length       %.3f m\nATE RMSE          %.4f (%.3f %% of "
+      "the path)\nATE max           %.4f\nRPE trans RMSE    %.4f per %.2f m\nRPE rot RMSE "
+      "     %.3f deg\nscale             %.4f (error %.2f %%)\n",
+      e.matched, e.path_length, e.ate_rmse, e.ate_percent, e.ate_max, e.rpe_trans_rmse, a.rpe_delta,
+      e.rpe_rot_rmse_deg, e.scale, e.scale_error_percent);
   if (!a.json.empty()) write_text(a.json, errors_json(e).dump(1));
+  if (!a.errors.empty()) {
+    // Per pose, after the alignment: where along the run the error grows.
+    std::ostringstream t;
+    t << "# timestamp,gt_x,gt_y,gt_z,est_x,est_y,est_z,error_m\n";
+    for (const auto& [pe, pg] : slam::associate(est, gt, a.max_dt)) {
+      const Eigen::Vector3d g = pg.T_world_body.translation();
+      const Eigen::Vector3d x = e.alignment * pe.T_world_body.translation();
+      t << fmt::format("{:.6f},{:.4f},{:.4f},{:.4f},{:.4f},{:.4f},{:.4f},{:.4f}\n", pe.t, g.x(),
+                       g.y(), g.z(), x.x(), x.y(), x.z(), (x - g).norm());
+    }
+    write_text(a.errors, t.str());
+  }
 }
 
 }  // namespace
 
 void register_slam(CLI::App& app) {
   auto a = std::make_shared<SlamArgs>();
-  CLI::App* s = app.add_subcommand("slam", "fisheye visual SLAM (CubemapSLAM style) on a recording");
+  CLI::App* s =
+      app.add_subcommand("slam", "fisheye visual SLAM (CubemapSLAM style) on a recording");
   s->add_option("--recording", a->recording, "recording folder")->required();
   s->add_option("--out", a->out, "output folder")->required();
   s->add_option("--map-in", a->map_in, "start from this map file");
@@ -332,19 +375,23 @@ void register_slam(CLI::App& app) {
   s->add_flag("--no-floor-scale", a->no_floor_scale, "leave the map unscaled without a distance");
   s->add_flag("--no-floor-prior", a->no_floor_prior,
               "no camera-height prior in the bundle adjustments (scale may drift)");
-  s->add_option("--blackout", a->blackout, "frames FIRST LAST replaced by black (tests)")->expected(2);
+  s->add_option("--blackout", a->blackout, "frames FIRST LAST replaced by black (tests)")
+      ->expected(2);
   s->add_option("--seed", a->seed, "random seed")->capture_default_str();
   s->callback([a]() { run_slam(*a); });
 
   CLI::App* eval = ensure_eval(app);
   auto e = std::make_shared<EvalTrajArgs>();
-  CLI::App* traj = eval->add_subcommand("traj", "trajectory errors (ATE, RPE, scale) vs ground truth");
+  CLI::App* traj =
+      eval->add_subcommand("traj", "trajectory errors (ATE, RPE, scale) vs ground truth");
   traj->add_option("--est", e->est, "estimated trajectory, TUM format")->required();
   traj->add_option("--gt", e->gt, "ground-truth trajectory, TUM format")->required();
   traj->add_option("--align", e->align, "se3, sim3 or none")->capture_default_str();
   traj->add_option("--rpe-delta", e->rpe_delta, "RPE segment length, m")->capture_default_str();
-  traj->add_option("--max-dt", e->max_dt, "timestamp association tolerance, s")->capture_default_str();
+  traj->add_option("--max-dt", e->max_dt, "timestamp association tolerance, s")
+      ->capture_default_str();
   traj->add_option("--json", e->json, "write the figures as JSON");
+  traj->add_option("--errors", e->errors, "write every pose's aligned position and error as CSV");
   traj->callback([e]() { run_eval_traj(*e); });
 }
 

@@ -8,7 +8,8 @@
 namespace valet::slam {
 namespace {
 
-Eigen::Matrix3d columns(const Eigen::Vector3d& x, const Eigen::Vector3d& y, const Eigen::Vector3d& z) {
+Eigen::Matrix3d columns(const Eigen::Vector3d& x, const Eigen::Vector3d& y,
+                        const Eigen::Vector3d& z) {
   Eigen::Matrix3d R;
   R.col(0) = x;
   R.col(1) = y;
@@ -23,9 +24,9 @@ CubemapGeometry::CubemapGeometry(int face_size, const camera::CameraModel* sourc
   const Eigen::Vector3d X = Eigen::Vector3d::UnitX(), Y = Eigen::Vector3d::UnitY(),
                         Z = Eigen::Vector3d::UnitZ();
   R_[kFront] = Eigen::Matrix3d::Identity();
-  R_[kLeft] = columns(Z, Y, -X);   // moving right on the face turns towards the front
+  R_[kLeft] = columns(Z, Y, -X);  // moving right on the face turns towards the front
   R_[kRight] = columns(-Z, Y, X);
-  R_[kUp] = columns(X, Z, -Y);     // moving down on the face turns towards the front
+  R_[kUp] = columns(X, Z, -Y);  // moving down on the face turns towards the front
   R_[kDown] = columns(X, -Z, Y);
   rects_ = {cv::Rect(face_, face_, face_, face_), cv::Rect(0, face_, face_, face_),
             cv::Rect(2 * face_, face_, face_, face_), cv::Rect(face_, 0, face_, face_),
@@ -46,6 +47,46 @@ CubemapGeometry::CubemapGeometry(int face_size, const camera::CameraModel* sourc
       }
     }
   }
+}
+
+void CubemapGeometry::mask_out(const std::function<bool(const Eigen::Vector3d&)>& hidden) {
+  for (int y = 0; y < mask_.rows; ++y) {
+    auto* row = mask_.ptr<uint8_t>(y);
+    for (int x = 0; x < mask_.cols; ++x) {
+      Eigen::Vector3d b;
+      if (row[x] != 0 && pixel_to_bearing({double(x), double(y)}, &b) && hidden(b)) row[x] = 0;
+    }
+  }
+}
+
+bool sees_own_body(const camera::RigCamera& cam, const camera::VehicleGeometry& g,
+                   const Eigen::Vector3d& bearing) {
+  const Eigen::Vector3d o = cam.T_vehicle_camera.translation();
+  const Eigen::Vector3d d = cam.T_vehicle_camera.rotation() * bearing;
+  const double m = 0.02 * g.width;  // the camera sits just outside the body
+  Eigen::Vector3d lo(-g.rear_overhang, -g.width / 2, 0.0);
+  Eigen::Vector3d hi(g.wheelbase + g.front_overhang, g.width / 2, 0.95 * o.z());
+  // Pull the face nearest to the camera in behind it.
+  const double dist[4] = {std::abs(o.x() - lo.x()), std::abs(hi.x() - o.x()),
+                          std::abs(o.y() - lo.y()), std::abs(hi.y() - o.y())};
+  const int k = static_cast<int>(std::min_element(dist, dist + 4) - dist);
+  if (k == 0) lo.x() = std::max(lo.x(), o.x() + m);
+  if (k == 1) hi.x() = std::min(hi.x(), o.x() - m);
+  if (k == 2) lo.y() = std::max(lo.y(), o.y() + m);
+  if (k == 3) hi.y() = std::min(hi.y(), o.y() - m);
+  // Slab test of the ray o + s d, s > 0, against the box.
+  double s0 = 0, s1 = 1e9;
+  for (int i = 0; i < 3; ++i) {
+    if (std::abs(d[i]) < 1e-12) {
+      if (o[i] < lo[i] || o[i] > hi[i]) return false;
+      continue;
+    }
+    double a = (lo[i] - o[i]) / d[i], b = (hi[i] - o[i]) / d[i];
+    if (a > b) std::swap(a, b);
+    s0 = std::max(s0, a);
+    s1 = std::min(s1, b);
+  }
+  return s0 <= s1 && s1 > 0;
 }
 
 int CubemapGeometry::face_at(const Eigen::Vector2d& px) const {

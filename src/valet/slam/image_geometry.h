@@ -4,6 +4,7 @@
 // extraction works on bearings only, so any image source works: the five-face cubemap of a
 // fisheye (CubemapSLAM's choice), or the raw fisheye image itself.
 #include <array>
+#include <functional>
 #include <memory>
 #include <vector>
 
@@ -11,6 +12,7 @@
 #include <opencv2/core.hpp>
 
 #include "valet/camera/camera_model.h"
+#include "valet/camera/rig.h"
 
 namespace valet::slam {
 
@@ -55,6 +57,9 @@ class CubemapGeometry final : public ImageGeometry {
 
   int face_size() const { return face_; }
   const Eigen::Matrix3d& R_camera_face(int face) const { return R_[face]; }
+  // Removes from the mask every pixel whose bearing (camera frame) `hidden` says is not the
+  // world, e.g. the vehicle's own body (see mask_own_body).
+  void mask_out(const std::function<bool(const Eigen::Vector3d&)>& hidden);
   // Face of a cubemap pixel, -1 in the corners and outside.
   int face_at(const Eigen::Vector2d& px) const;
 
@@ -100,5 +105,12 @@ class CubemapRenderer {
   cv::Mat map1_, map2_;
   int src_w_, src_h_;
 };
+
+// Whether a camera-frame bearing of `cam` sees the vehicle's own body: a box over the footprint
+// from the floor up to just below the camera, pulled in behind the camera. Features there move
+// with the camera, and to SLAM they look like points at infinity that do not turn with the
+// world: they hold the estimate still.
+bool sees_own_body(const camera::RigCamera& cam, const camera::VehicleGeometry& g,
+                   const Eigen::Vector3d& bearing);
 
 }  // namespace valet::slam

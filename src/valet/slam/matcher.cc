@@ -33,11 +33,13 @@ std::vector<Match> one_to_one(std::vector<Match> m) {
 }  // namespace
 
 std::vector<Match> match_in_window(const Features& a, const Features& b, double radius,
-                                   double ratio, int max_distance) {
+                                   double ratio, int max_distance,
+                                   const std::vector<cv::Point2f>* centers) {
   std::vector<Match> m;
   for (std::size_t i = 0; i < a.size(); ++i) {
     const cv::KeyPoint& k = a.keypoints[i];
-    const auto cand = b.in_radius({k.pt.x, k.pt.y}, radius, std::max(0, k.octave - 1), k.octave + 1);
+    const cv::Point2f c = centers ? (*centers)[i] : k.pt;
+    const auto cand = b.in_radius({c.x, c.y}, radius, std::max(0, k.octave - 1), k.octave + 1);
     int best = std::numeric_limits<int>::max(), second = best, best_j = -1;
     for (int j : cand) {
       const int d = hamming(a.descriptor(i), b.descriptor(j));
@@ -72,7 +74,8 @@ std::vector<Match> match_descriptors(const cv::Mat& da, const cv::Mat& db, doubl
         second = d;
       }
     }
-    if (best_j >= 0 && best <= max_distance && best < ratio * second) m.push_back({i, best_j, best});
+    if (best_j >= 0 && best <= max_distance && best < ratio * second)
+      m.push_back({i, best_j, best});
   }
   return one_to_one(std::move(m));
 }

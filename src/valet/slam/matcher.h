@@ -25,9 +25,12 @@ struct Match {
 };
 
 // Initialization: keypoints of `a` and `b` at nearby pixels (within `radius`) with similar
-// descriptors, best-to-second ratio < `ratio`, one-to-one.
+// descriptors, best-to-second ratio < `ratio`, one-to-one. With `centers` (one per keypoint of
+// `a`), keypoint i is searched around centers[i] instead of its own position: where it was last
+// seen, so a track follows the motion over many frames.
 std::vector<Match> match_in_window(const Features& a, const Features& b, double radius,
-                                   double ratio = 0.9, int max_distance = kMatchLow);
+                                   double ratio = 0.9, int max_distance = kMatchLow,
+                                   const std::vector<cv::Point2f>* centers = nullptr);
 
 // Brute-force descriptor matching of rows of `da` against rows of `db`, ratio test and
 // cross-check-free one-to-one pruning (keeps the best per b).

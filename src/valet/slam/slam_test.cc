@@ -1,11 +1,17 @@
 // Unit tests of the SLAM core on synthetic scenes: 3-D points seen along bearings by a moving
 // camera, no images. Tolerances are tight where the solver is exact on noise-free data.
 #include <cmath>
+#include <memory>
 #include <random>
+#include <string>
 
 #include <gtest/gtest.h>
+#include <opencv2/core.hpp>
+#include <opencv2/imgproc.hpp>
 
+#include "valet/slam/features.h"
 #include "valet/slam/image_geometry.h"
+#include "valet/slam/matcher.h"
 #include "valet/slam/optimizer.h"
 #include "valet/slam/place_recognition.h"
 #include "valet/slam/solvers.h"
@@ -88,8 +94,8 @@ TEST(Triangulate, ExactOnNoiseFreeRays) {
   }
   // Parallel rays are refused.
   const Eigen::Vector3d X(0, 0, 1000);
-  EXPECT_FALSE(triangulate(T1, X.normalized(), SE3(Eigen::Quaterniond::Identity(),
-                                                    Eigen::Vector3d(0.001, 0, 0)),
+  EXPECT_FALSE(triangulate(T1, X.normalized(),
+                           SE3(Eigen::Quaterniond::Identity(), Eigen::Vector3d(0.001, 0, 0)),
                            (X + Eigen::Vector3d(0.001, 0, 0)).normalized()));
 }
 
@@ -134,7 +140,42 @@ TEST(TwoView, RefusesPureRotation) {
     b1.push_back(observe(SE3(), X, 0.0005, rng));
     b2.push_back(observe(T2, X, 0.0005, rng));
   }
-  EXPECT_FALSE(two_view(b1, b2).has_value());
+  std::string why;
+  EXPECT_FALSE(two_view(b1, b2, {}, &why).has_value());
+  EXPECT_FALSE(why.empty());  // the reason is logged
+}
+
+// Initialization matching follows each reference keypoint from where it was last seen: a point
+// that has moved 100 px since the reference (a near floor point) is still found with a 60 px
+// window, and without the last-seen centres it is not.
+TEST(MatchInWindow, FollowsKeypointsFromWhereTheyWereLastSeen) {
+  std::mt19937 rng(5);
+  std::uniform_int_distribution<int> byte(0, 255);
+  auto make = [](const std::vector<cv::Point2f>& px, const cv::Mat& desc) {
+    Features f;
+    f.width = 640;
+    f.height = 480;
+    for (const auto& p : px) f.keypoints.emplace_back(p, 8.f, -1.f, 0.f, 0);
+    f.bearings.assign(px.size(), Eigen::Vector3d::UnitZ());
+    f.descriptors = desc.clone();
+    f.build_grid();
+    return f;
+  };
+  cv::Mat desc(40, 32, CV_8U);
+  for (int r = 0; r < desc.rows; ++r) {
+    for (int c = 0; c < 32; ++c) desc.at<uint8_t>(r, c) = static_cast<uint8_t>(byte(rng));
+  }
+  std::vector<cv::Point2f> ref, seen, now;
+  for (int i = 0; i < desc.rows; ++i) {
+    ref.emplace_back(100.f + 10.f * static_cast<float>(i), 100.f);
+    seen.emplace_back(ref.back().x, 180.f);  // last matched 80 px lower
+    now.emplace_back(ref.back().x, 200.f);   // and now 20 px further
+  }
+  const Features a = make(ref, desc), b = make(now, desc);
+  EXPECT_TRUE(match_in_window(a, b, 60).empty());
+  const auto m = match_in_window(a, b, 60, 0.9, kMatchLow, &seen);
+  ASSERT_EQ(m.size(), ref.size());
+  for (const Match& x : m) EXPECT_EQ(x.a, x.b);
 }
 
 // The outdoor lot's first frames: a forward-looking camera 0.4 m above an open floor, most
@@ -181,6 +222,28 @@ TEST(TwoView, RefusesABaselineBelowTheNoiseOutdoorsAndAcceptsAGoodOne) {
   EXPECT_GE(good->parallax_inliers, 50);
 }
 
+// A face that shows no texture (the sky outdoors) cannot spend its share of the features; the
+// share goes to the faces that have some, so the frame keeps its full count.
+TEST(OrbExtractor, GivesABlankRegionsShareToTheTexturedOnes) {
+  auto geom = std::make_shared<CubemapGeometry>(160);
+  ExtractorOptions eo;
+  eo.num_features = 400;
+  const OrbExtractor orb(geom, eo);
+  cv::Mat img(geom->height(), geom->width(), CV_8U, cv::Scalar(0));
+  const cv::Rect textured = geom->regions().front();
+  cv::Mat patch = img(textured);
+  cv::RNG rng(9);
+  cv::Mat noise(textured.height / 4, textured.width / 4, CV_8U);
+  rng.fill(noise, cv::RNG::UNIFORM, 0, 256);
+  cv::resize(noise, patch, patch.size(), 0, 0, cv::INTER_NEAREST);
+  const Features f = orb.extract(img);
+  EXPECT_LE(static_cast<int>(f.size()), eo.num_features);
+  // Corners on the patch's border may fall just outside it, in a neighbouring face.
+  int inside = 0;
+  for (const cv::KeyPoint& k : f.keypoints) inside += textured.contains(cv::Point(k.pt));
+  EXPECT_GE(inside, 0.8 * eo.num_features) << f.size() << " features";
+}
+
 TEST(AbsolutePose, RecoversPoseFromBearings) {
   std::mt19937 rng(4);
   const auto pts = random_points(150, rng);
@@ -203,7 +266,8 @@ TEST(OptimizePose, RecoversPerturbedPoseAndFlagsOutliers) {
               Eigen::Vector3d(0.2, 0.0, -0.5));
   std::vector<PoseObservation> obs;
   for (const auto& X : pts) obs.push_back({X, observe(T, X, 0.001, rng), 0.001});
-  for (int k = 0; k < 20; ++k) obs[k].bearing = observe(T, pts[k] + Eigen::Vector3d(1, 1, 0), 0, rng);
+  for (int k = 0; k < 20; ++k)
+    obs[k].bearing = observe(T, pts[k] + Eigen::Vector3d(1, 1, 0), 0, rng);
   Eigen::Matrix<double, 6, 1> d;
   d << 0.1, -0.05, 0.08, 0.03, -0.02, 0.04;
   SE3 est = T * SE3::exp(d);
@@ -227,8 +291,9 @@ SyntheticMap make_map(int n_kf, int n_pts, std::mt19937& rng) {
   SyntheticMap s;
   s.true_points = random_points(n_pts, rng, 5.0);
   for (int k = 0; k < n_kf; ++k) {
-    s.true_poses.emplace_back(Eigen::Quaterniond(Eigen::AngleAxisd(0.02 * k, Eigen::Vector3d::UnitY())),
-                              Eigen::Vector3d(-0.3 * k, 0.0, 0.0));
+    s.true_poses.emplace_back(
+        Eigen::Quaterniond(Eigen::AngleAxisd(0.02 * k, Eigen::Vector3d::UnitY())),
+        Eigen::Vector3d(-0.3 * k, 0.0, 0.0));
   }
   for (int k = 0; k < n_kf; ++k) {
     auto kf = std::make_unique<KeyFrame>();
@@ -352,7 +417,8 @@ TEST(EssentialGraph, SimilarityLoopCorrectionClosesDriftingLoop) {
       map.keyframe(k - 1)->children.insert(k);
     }
   }
-  const double gap_before = (map.keyframe(n - 1)->center() - truth[n - 1].inverse().translation()).norm();
+  const double gap_before =
+      (map.keyframe(n - 1)->center() - truth[n - 1].inverse().translation()).norm();
   ASSERT_GT(gap_before, 1.0);
   // The loop: keyframe n-1 is found to sit where the truth puts it relative to keyframe 0.
   const SE3 rel_true = truth[n - 1] * truth[0].inverse();  // T_{n-1,0}

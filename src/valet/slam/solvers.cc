@@ -1,12 +1,14 @@
 #include "valet/slam/solvers.h"
 
+#include <fmt/format.h>
 #include <algorithm>
 #include <cmath>
 #include <functional>
 #include <random>
+#include <string>
 
-#include <Eigen/SVD>
 #include <ceres/ceres.h>
+#include <Eigen/SVD>
 #include <opengv/absolute_pose/CentralAbsoluteAdapter.hpp>
 #include <opengv/absolute_pose/methods.hpp>
 #include <opengv/relative_pose/CentralRelativeAdapter.hpp>
@@ -55,9 +57,8 @@ double angle_between(const Eigen::Vector3d& a, const Eigen::Vector3d& b) {
   return std::atan2(a.cross(b).norm(), a.dot(b));
 }
 
-std::optional<Eigen::Vector3d> triangulate(const SE3& T1, const Eigen::Vector3d& b1,
-                                           const SE3& T2, const Eigen::Vector3d& b2,
-                                           double max_cos_parallax) {
+std::optional<Eigen::Vector3d> triangulate(const SE3& T1, const Eigen::Vector3d& b1, const SE3& T2,
+                                           const Eigen::Vector3d& b2, double max_cos_parallax) {
   const Eigen::Matrix3d R1 = T1.rotation(), R2 = T2.rotation();
   // Parallax between the two rays in the map frame.
   const Eigen::Vector3d r1 = R1.transpose() * b1, r2 = R2.transpose() * b2;
@@ -185,9 +186,13 @@ int rotation_only_inliers(const Bearings& b1, const Bearings& b2, double max_ang
 }
 
 std::optional<TwoViewResult> two_view(const Bearings& b1, const Bearings& b2,
-                                      const TwoViewOptions& opt) {
+                                      const TwoViewOptions& opt, std::string* why) {
+  auto refuse = [&](std::string reason) -> std::optional<TwoViewResult> {
+    if (why) *why = std::move(reason);
+    return std::nullopt;
+  };
   namespace gv = opengv;
-  if (b1.size() < 8 || b1.size() != b2.size()) return std::nullopt;
+  if (b1.size() < 8 || b1.size() != b2.size()) return refuse("too few correspondences");
   gv::bearingVectors_t f1(b1.begin(), b1.end()), f2(b2.begin(), b2.end());
   gv::relative_pose::CentralRelativeAdapter adapter(f1, f2);
   using Problem = gv::sac_problems::relative_pose::CentralRelativePoseSacProblem;
@@ -197,12 +202,12 @@ std::optional<TwoViewResult> two_view(const Bearings& b1, const Bearings& b2,
   ransac.threshold_ = 1.0 - std::cos(opt.max_angle_error);
   ransac.max_iterations_ = opt.ransac_iterations;
   if (!ransac.computeModel() || static_cast<int>(ransac.inliers_.size()) < opt.min_inliers) {
-    return std::nullopt;
+    return refuse(fmt::format("{} RANSAC inliers", ransac.inliers_.size()));
   }
   // OpenGV's model is T_12 (camera 2 → camera 1).
   const Eigen::Matrix3d R12 = ransac.model_coefficients_.leftCols<3>();
   const Eigen::Vector3d t12 = ransac.model_coefficients_.col(3);
-  if (t12.norm() < 1e-9) return std::nullopt;
+  if (t12.norm() < 1e-9) return refuse("no baseline");
   // Robust refinement on the RANSAC inliers: wrong matches near their epipolar line pass the
   // RANSAC test but must not pull the estimate.
   SE3 T_21 = SE3(R12, t12.normalized()).inverse();
@@ -233,7 +238,9 @@ std::optional<TwoViewResult> two_view(const Bearings& b1, const Bearings& b2,
     ++res.num_triangulated;
     parallax.push_back(angle_between(*X, *X - T_12.translation()) * 180.0 / M_PI);
   }
-  if (res.num_triangulated < opt.min_triangulated) return std::nullopt;
+  if (res.num_triangulated < opt.min_triangulated) {
+    return refuse(fmt::format("{} triangulated", res.num_triangulated));
+  }
   // Degenerate baseline: a rotation alone explains the matches about as well.
   Eigen::Matrix3d R_rot;
   res.rotation_inliers = rotation_only_inliers(b1, b2, opt.max_angle_error, 64, &R_rot);
@@ -241,7 +248,10 @@ std::optional<TwoViewResult> two_view(const Bearings& b1, const Bearings& b2,
   for (std::size_t i = 0; i < b1.size(); ++i) {
     if (res.inlier[i] && (R_rot * b1[i]).dot(b2[i]) < min_cos) ++res.parallax_inliers;
   }
-  if (res.parallax_inliers < opt.min_triangulated) return std::nullopt;
+  if (res.parallax_inliers < opt.min_triangulated) {
+    return refuse(fmt::format("{} of {} inliers not explained by a rotation ({} are)",
+                              res.parallax_inliers, res.num_triangulated, res.rotation_inliers));
+  }
   // Where many points show no parallax (far away), the solution's rotation must explain them
   // too: a wrong rotation traded against the translation (small baselines) moves them along
   // their epipolar lines and gives them a parallax they do not have.
@@ -249,11 +259,16 @@ std::optional<TwoViewResult> two_view(const Bearings& b1, const Bearings& b2,
     const Eigen::Matrix3d R_21 = T_21.rotation();
     int explained = 0;
     for (std::size_t i = 0; i < b1.size(); ++i) explained += (R_21 * b1[i]).dot(b2[i]) >= min_cos;
-    if (explained < opt.min_rotation_agreement * res.rotation_inliers) return std::nullopt;
+    if (explained < opt.min_rotation_agreement * res.rotation_inliers) {
+      return refuse(fmt::format("its rotation explains {} far matches of {}", explained,
+                                res.rotation_inliers));
+    }
   }
   std::sort(parallax.begin(), parallax.end(), std::greater<>());
   res.median_parallax_deg = parallax[parallax.size() / 2];
-  if (parallax[opt.min_triangulated - 1] < opt.min_parallax_deg) return std::nullopt;
+  if (parallax[opt.min_triangulated - 1] < opt.min_parallax_deg) {
+    return refuse(fmt::format("parallax {:.2f} deg", parallax[opt.min_triangulated - 1]));
+  }
   return res;
 }
 
@@ -278,7 +293,8 @@ std::optional<AbsolutePoseResult> absolute_pose(const Bearings& bearings,
   // Refine on the inliers. OpenGV's model is T_wc (camera orientation and position in the map).
   adapter.setR(ransac.model_coefficients_.leftCols<3>());
   adapter.sett(ransac.model_coefficients_.col(3));
-  const gv::transformation_t refined = gv::absolute_pose::optimize_nonlinear(adapter, ransac.inliers_);
+  const gv::transformation_t refined =
+      gv::absolute_pose::optimize_nonlinear(adapter, ransac.inliers_);
   std::vector<int> inliers;
   problem->selectWithinDistance(refined, ransac.threshold_, inliers);
   const SE3 T_wc(Eigen::Matrix3d(refined.leftCols<3>()), Eigen::Vector3d(refined.col(3)));

@@ -4,6 +4,7 @@
 // point sets (RANSAC over Umeyama). Angles in radians, poses T_cw (map → camera).
 #include <cstdint>
 #include <optional>
+#include <string>
 #include <vector>
 
 #include <Eigen/Core>
@@ -26,7 +27,7 @@ std::optional<Eigen::Vector3d> triangulate(const geometry::SE3& T1_cw, const Eig
                                            double max_cos_parallax = 0.99998);
 
 struct TwoViewOptions {
-  double max_angle_error = 0.004;   // RANSAC inlier threshold on the sphere, rad
+  double max_angle_error = 0.004;  // RANSAC inlier threshold on the sphere, rad
   int ransac_iterations = 500;
   int min_inliers = 60;
   // At least min_triangulated points need this parallax (ORB-SLAM's rule: far points, which
@@ -43,13 +44,13 @@ struct TwoViewOptions {
 };
 
 struct TwoViewResult {
-  geometry::SE3 T_21;                  // camera 1 → camera 2, unit baseline
-  std::vector<Eigen::Vector3d> points; // in camera 1, per correspondence (valid where inlier)
-  std::vector<bool> inlier;            // per correspondence: an inlier with a valid point
+  geometry::SE3 T_21;                   // camera 1 → camera 2, unit baseline
+  std::vector<Eigen::Vector3d> points;  // in camera 1, per correspondence (valid where inlier)
+  std::vector<bool> inlier;             // per correspondence: an inlier with a valid point
   int num_triangulated = 0;
   double median_parallax_deg = 0;
-  int rotation_inliers = 0;     // matches a pure rotation explains within max_angle_error
-  int parallax_inliers = 0;     // inliers it does not explain
+  int rotation_inliers = 0;  // matches a pure rotation explains within max_angle_error
+  int parallax_inliers = 0;  // inliers it does not explain
 };
 
 // Best pure rotation b2 ≈ R b1 (RANSAC over two-point Kabsch, refined on its inliers); returns
@@ -61,9 +62,10 @@ int rotation_only_inliers(const Bearings& b1, const Bearings& b2, double max_ang
 void refine_two_view(const Bearings& b1, const Bearings& b2, const std::vector<int>& idx,
                      double sigma, geometry::SE3* T_21);
 
-// Relative pose between two views from corresponding bearings b1[i] ↔ b2[i].
+// Relative pose between two views from corresponding bearings b1[i] ↔ b2[i]. When refused,
+// *why (if given) says which test failed.
 std::optional<TwoViewResult> two_view(const Bearings& b1, const Bearings& b2,
-                                      const TwoViewOptions& opt = {});
+                                      const TwoViewOptions& opt = {}, std::string* why = nullptr);
 
 struct AbsolutePoseResult {
   geometry::SE3 T_cw;
@@ -87,9 +89,8 @@ struct Sim3Result {
 // its own camera's frame together with its bearing in that camera (b1, b2). Inliers reproject
 // within max_angle_error into both cameras.
 std::optional<Sim3Result> sim3_ransac(const std::vector<Eigen::Vector3d>& p1,
-                                      const std::vector<Eigen::Vector3d>& p2,
-                                      const Bearings& b1, const Bearings& b2,
-                                      double max_angle_error, int iterations, int min_inliers,
-                                      uint32_t seed, bool fix_scale = false);
+                                      const std::vector<Eigen::Vector3d>& p2, const Bearings& b1,
+                                      const Bearings& b2, double max_angle_error, int iterations,
+                                      int min_inliers, uint32_t seed, bool fix_scale = false);
 
 }  // namespace valet::slam

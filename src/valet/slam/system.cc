@@ -14,9 +14,12 @@ using geometry::Sim3;
 
 const char* track_state_name(TrackState s) {
   switch (s) {
-    case TrackState::kNotInitialized: return "not_initialized";
-    case TrackState::kTracking: return "tracking";
-    case TrackState::kLost: return "lost";
+    case TrackState::kNotInitialized:
+      return "not_initialized";
+    case TrackState::kTracking:
+      return "tracking";
+    case TrackState::kLost:
+      return "lost";
   }
   return "?";
 }
@@ -73,8 +76,10 @@ void Slam::wait_idle(std::unique_lock<std::mutex>& map_lock) {
 void Slam::process_keyframe(int64_t kf, int frame_index) {
   std::unique_lock<std::mutex> lock(map_mutex_);
   if (map_.keyframe(kf) == nullptr) return;
-  cull_points(kf);
-  create_points(kf);
+  const int culled = cull_points(kf);
+  const int created = create_points(kf);
+  spdlog::debug("slam: keyframe {} (frame {}): {} new points, {} recent points culled", kf,
+                frame_index, created, culled);
   fuse_neighbours(kf);
   map_.update_connections(kf);
   estimate_floor_height();
@@ -204,6 +209,9 @@ FrameResult Slam::track_locked(Frame& f, std::unique_lock<std::mutex>& lock) {
     tracked = track_local_map(f);
     const bool recent = index - last_reloc_frame_ < 5;
     ok = tracked >= (recent ? opt_.min_relocalized : opt_.min_tracked);
+    if (!ok) spdlog::debug("slam: frame {}: only {} local-map inliers", index, tracked);
+  } else if (state_ == TrackState::kTracking) {
+    spdlog::debug("slam: frame {}: motion model and reference keyframe both failed", index);
   }
   if (!ok) {
     state_ = TrackState::kLost;
@@ -258,15 +266,25 @@ FrameResult Slam::track_locked(Frame& f, std::unique_lock<std::mutex>& lock) {
 
 void Slam::try_initialize(Frame& f) {
   if (static_cast<int>(f.features.size()) < opt_.init_min_matches) return;
-  if (!init_ref_) {
+  auto restart = [&] {
     init_ref_ = f;
+    init_seen_px_.clear();
+    for (const cv::KeyPoint& k : f.features.keypoints) init_seen_px_.push_back(k.pt);
+  };
+  if (!init_ref_) {
+    restart();
     return;
   }
-  const auto m = match_in_window(init_ref_->features, f.features, opt_.init_window_px);
+  // Each reference keypoint is searched where it was last matched: near floor points move
+  // fastest and would leave a window around their first position within a few frames, leaving
+  // only the far points, which have no parallax.
+  const auto m = match_in_window(init_ref_->features, f.features, opt_.init_window_px, 0.9,
+                                 kMatchLow, &init_seen_px_);
   if (static_cast<int>(m.size()) < opt_.init_min_matches) {
-    init_ref_ = f;  // too little in common: start again from here
+    restart();  // too little in common: start again from here
     return;
   }
+  for (const Match& x : m) init_seen_px_[x.a] = f.features.keypoints[x.b].pt;
   Bearings b1, b2;
   for (const Match& x : m) {
     b1.push_back(init_ref_->features.bearings[x.a]);
@@ -274,8 +292,13 @@ void Slam::try_initialize(Frame& f) {
   }
   TwoViewOptions tv = opt_.init;
   tv.max_angle_error = 3.0 * sigma(1);
-  auto res = two_view(b1, b2, tv);
-  if (!res) return;
+  std::string why;
+  auto res = two_view(b1, b2, tv, &why);
+  if (!res) {
+    spdlog::debug("slam: frame {} against {}: {} matches, two-view refused: {}", f.index,
+                  init_ref_->index, m.size(), why);
+    return;
+  }
 
   auto k0 = std::make_unique<KeyFrame>();
   k0->frame_index = init_ref_->index;
@@ -310,8 +333,8 @@ void Slam::try_initialize(Frame& f) {
     return;
   }
   std::nth_element(depth.begin(), depth.begin() + depth.size() / 2, depth.end());
-  map_.transform(Sim3(1.0 / depth[depth.size() / 2], Eigen::Quaterniond::Identity(),
-                      Eigen::Vector3d::Zero()));
+  map_.transform(
+      Sim3(1.0 / depth[depth.size() / 2], Eigen::Quaterniond::Identity(), Eigen::Vector3d::Zero()));
   a->bow = places_.bow(a->features.descriptors);
   b->bow = places_.bow(b->features.descriptors);
   places_.add(a->id, a->bow);
@@ -493,23 +516,27 @@ int64_t Slam::insert_keyframe(const Frame& f) {
   return kf->id;
 }
 
-void Slam::cull_points(int64_t kf) {
+int Slam::cull_points(int64_t kf) {
   std::vector<int64_t> keep;
+  int culled = 0;
   for (int64_t pid : recent_points_) {
     MapPoint* p = map_.point(pid);
     if (p == nullptr) continue;
     const int64_t age = kf - p->first_keyframe;
     if (p->found_ratio() < 0.25 || (age >= 2 && p->observations.size() <= 2)) {
       map_.erase_point(pid);
+      ++culled;
     } else if (age < 3) {
       keep.push_back(pid);
     }
   }
   recent_points_ = std::move(keep);
+  return culled;
 }
 
-void Slam::create_points(int64_t kf_id) {
+int Slam::create_points(int64_t kf_id) {
   KeyFrame* kf = map_.keyframe(kf_id);
+  int created = 0;
   const double max_cos = std::cos(opt_.min_parallax_deg * M_PI / 180.0);
   const double epi = 3.0 * sigma(2);
   for (int64_t nb_id : map_.covisible(kf_id, opt_.triangulation_neighbours)) {
@@ -537,8 +564,10 @@ void Slam::create_points(int64_t kf_id) {
       map_.add_observation(nb_id, m.b, p->id);
       map_.update_point_normal(p->id);
       recent_points_.push_back(p->id);
+      ++created;
     }
   }
+  return created;
 }
 
 namespace {
@@ -557,10 +586,11 @@ void fuse_into(Map& map, int64_t kf_id, const std::vector<int64_t>& pts, const S
     Eigen::Vector2d px;
     if (!geom.bearing_to_pixel(pc.normalized(), &px)) continue;
     int best = kMatchLow + 1, best_i = -1;
-    for (int i : kf->features.in_radius(px, 3.0 * pyr.scale[std::min<std::size_t>(2, pyr.scale.size() - 1)])) {
+    for (int i : kf->features.in_radius(
+             px, 3.0 * pyr.scale[std::min<std::size_t>(2, pyr.scale.size() - 1)])) {
       const int lvl = kf->features.keypoints[i].octave;
-      if (whitened_error2(T_cw, p->position, kf->features.bearings[i], pixel_angle * pyr.scale[lvl]) >
-          kChi2Two) {
+      if (whitened_error2(T_cw, p->position, kf->features.bearings[i],
+                          pixel_angle * pyr.scale[lvl]) > kChi2Two) {
         continue;
       }
       const int d = hamming(p->descriptor.ptr<uint8_t>(0), kf->features.descriptor(i));
@@ -665,7 +695,8 @@ bool Slam::detect_and_close_loop(int64_t kf_id, int frame_index,
   const std::set<int64_t> nb_set(nbs.begin(), nbs.end());
   // The weakest covisible neighbour's score sets the bar for a candidate.
   double min_score = 1.0;
-  for (int64_t n : nbs) min_score = std::min(min_score, places_.score(kf->bow, map_.keyframe(n)->bow));
+  for (int64_t n : nbs)
+    min_score = std::min(min_score, places_.score(kf->bow, map_.keyframe(n)->bow));
   if (nbs.empty()) min_score = 0.0;
   const auto cands = places_.query(kf->bow, 5, [&](int64_t id) {
     return id == kf_id || nb_set.count(id) || kf_id - id < opt_.loop_min_gap ||
@@ -709,8 +740,10 @@ bool Slam::detect_and_close_loop(int64_t kf_id, int frame_index,
     po.min_view_cos = -1.0;
     const int n = match_by_projection(map_, loop_pts, T_guess, *geometry_, extractor_.pyramid(),
                                       kf->features, &loop_match, po);
-    spdlog::debug("slam: loop candidate {} for keyframe {}: score {:.3f}, sim3 inliers {}, "
-                  "projected {}", cand_id, kf_id, score, s->num_inliers, n);
+    spdlog::debug(
+        "slam: loop candidate {} for keyframe {}: score {:.3f}, sim3 inliers {}, "
+        "projected {}",
+        cand_id, kf_id, score, s->num_inliers, n);
     if (n < opt_.loop_min_inliers) continue;
 
     // Correct the current neighbourhood with the loop's Sim(3).

@@ -38,10 +38,10 @@ struct SlamOptions {
   PlaceOptions place;
   TwoViewOptions init;
   int init_min_matches = 100;
-  double init_window_px = 60;     // search window for initial matches, pixels
-  double motion_radius_px = 12;   // projection search after the motion model
-  double local_radius_px = 5;     // projection search of the local map
-  int min_tracked = 30;           // inliers for tracking to count as successful
+  double init_window_px = 60;    // search window for initial matches, pixels
+  double motion_radius_px = 12;  // projection search after the motion model
+  double local_radius_px = 5;    // projection search of the local map
+  int min_tracked = 30;          // inliers for tracking to count as successful
   int min_relocalized = 40;
   // Keyframe when the tracked points fall below this fraction of the reference keyframe's, or
   // after max_keyframe_gap frames.
@@ -54,7 +54,7 @@ struct SlamOptions {
   double min_parallax_deg = 0.8;
   int local_ba_iterations = 5;
   bool loop_closing = true;
-  int loop_min_gap = 25;       // loop candidates must be this many keyframe ids older
+  int loop_min_gap = 25;  // loop candidates must be this many keyframe ids older
   int loop_min_inliers = 40;
   bool global_ba_after_loop = true;
   bool localize_only = false;  // track against a loaded map, never change it
@@ -152,8 +152,8 @@ class Slam {
   void process_keyframe(int64_t kf, int frame_index);
   void mapping_loop();
   void wait_idle(std::unique_lock<std::mutex>& map_lock);
-  void cull_points(int64_t kf);
-  void create_points(int64_t kf);
+  int cull_points(int64_t kf);    // returns the number erased
+  int create_points(int64_t kf);  // returns the number made
   void fuse_neighbours(int64_t kf);
   void cull_keyframes(int64_t kf);
   bool detect_and_close_loop(int64_t kf, int frame_index, std::unique_lock<std::mutex>& lock);
@@ -169,6 +169,7 @@ class Slam {
   Map map_;
   TrackState state_ = TrackState::kNotInitialized;
   std::optional<Frame> init_ref_;
+  std::vector<cv::Point2f> init_seen_px_;  // where each reference keypoint was last matched
   std::optional<Frame> last_;
   std::optional<geometry::SE3> velocity_;  // T_cur_last of the last two frames
   int64_t ref_kf_ = kNone;
