@@ -16,5 +16,6 @@ void register_eval_slots(CLI::App& app);  // cmd_detect.cc: `valet eval slots|ar
 
 void register_motion(CLI::App& app);  // cmd_motion.cc: `valet motion eval`, `valet sim park|follow`
 void register_slam(CLI::App& app);    // cmd_slam.cc: `valet slam`, `valet eval traj`
+void register_mission(CLI::App& app);  // cmd_mission.cc: `valet sim mission`
 
 }  // namespace valet::cli

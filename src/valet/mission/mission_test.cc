@@ -1,0 +1,328 @@
+// The state machine on a minimal kinematic car with stand-ins for SLAM and perception: a
+// rectangular lot with a left arrow before each corner and a row of bays, one of them empty.
+#include "valet/mission/mission.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <random>
+
+#include "valet/motion/closed_loop.h"
+#include "valet/motion/kinematic_vehicle.h"
+#include "valet/perception/arrows.h"
+
+namespace valet::mission {
+namespace {
+
+using motion::Bay;
+
+camera::Rig rideon() {
+  camera::Rig r;
+  r.name = "test";
+  auto& v = r.vehicle;
+  v.length = 1.2;
+  v.width = 0.75;
+  v.wheelbase = 0.8;
+  v.front_overhang = 0.22;
+  v.rear_overhang = 0.18;
+  v.max_steer = 25 * M_PI / 180;
+  return r;
+}
+
+// The car as the mission sees it: no ground-truth pose.
+class Blind final : public vehicle::VehicleInterface {
+ public:
+  explicit Blind(vehicle::VehicleInterface* v) : v_(v) {}
+  void send(const vehicle::VehicleCommand& c) override { v_->send(c); }
+  vehicle::VehicleState state() const override {
+    auto s = v_->state();
+    s.has_pose = false;
+    s.pose = SE2(1e6, 1e6, 0);  // poison: anything steering by it drives off
+    if (fault) {
+      s.fault = true;
+      s.fault_reason = "bumper switch";
+    }
+    return s;
+  }
+  bool fault = false;
+
+ private:
+  vehicle::VehicleInterface* v_;
+};
+
+// SLAM's stand-in: the true pose with a little seeded noise, relative to where the car stood when
+// "initialization" happened (a few frames in); keyframes every 0.3 m; the loop closes when the car
+// is back near the first keyframe after a lap.
+class FakeLocalizer final : public Localizer {
+ public:
+  FakeLocalizer(const motion::KinematicVehicle* car, int init_frame, double noise)
+      : car_(car), init_frame_(init_frame), noise_(noise) {}
+  void process(const cv::Mat&, double time, int index) override {
+    ++frames_;
+    have_ = false;
+    if (frames_ < init_frame_) return;
+    const SE2 truth = car_->pose();
+    if (!origin_) {
+      origin_ = truth;
+      origin_time_ = time;
+    }
+    std::normal_distribution<double> n(0.0, noise_);
+    const SE2 p = origin_->inverse() * truth * SE2(n(rng_), n(rng_), 0.1 * n(rng_));
+    if (kfs_.empty() || (p.translation() - kfs_.back().pose.translation()).norm() > 0.3) {
+      kfs_.push_back({static_cast<long>(kfs_.size()), time, p});
+      travelled_ += kfs_.size() > 1 ? 0.3 : 0.0;
+    }
+    if (loop_frame_ < 0 && travelled_ > 20 && p.translation().norm() < 1.0) loop_frame_ = index;
+    pose_ = p;
+    have_ = true;
+  }
+  std::optional<SE2> pose() const override {
+    return have_ ? std::optional<SE2>(pose_) : std::nullopt;
+  }
+  std::optional<double> origin_time() const override { return origin_time_; }
+  bool loop_closed() const override { return loop_frame_ >= 0; }
+  int loop_frame() const override { return loop_frame_; }
+  bool fix_scale(std::string*) override { return true; }
+  bool metric() const override { return true; }
+  double scale() const override { return 1.0; }
+  std::vector<MapKeyframe> keyframes() const override { return kfs_; }
+  std::string status() const override { return "fake"; }
+
+ private:
+  const motion::KinematicVehicle* car_;
+  int init_frame_, frames_ = 0;
+  double noise_;
+  std::mt19937 rng_{7};
+  std::optional<SE2> origin_;
+  std::optional<double> origin_time_;
+  std::vector<MapKeyframe> kfs_;
+  double travelled_ = 0;
+  int loop_frame_ = -1;
+  SE2 pose_;
+  bool have_ = false;
+};
+
+struct WorldArrow {
+  Eigen::Vector2d position;
+  perception::ArrowDirection direction;
+};
+
+// The arrow detector's stand-in: an arrow 0.5..3 m ahead in the lane is read, through the real
+// 10-frame filter.
+class FakeArrows final : public ArrowSource {
+ public:
+  FakeArrows(const motion::KinematicVehicle* car, std::vector<WorldArrow> arrows)
+      : car_(car), arrows_(std::move(arrows)) {}
+  std::optional<ArrowSighting> read(const cv::Mat&, bool turning) override {
+    std::optional<perception::ArrowDirection> reading;
+    Eigen::Vector2d at = Eigen::Vector2d::Zero();
+    for (const auto& a : arrows_) {
+      const Eigen::Vector2d rel = car_->pose().inverse() * a.position;
+      if (rel.x() > 0.5 && rel.x() < 3.0 && std::abs(rel.y()) < 0.5) {
+        reading = a.direction;
+        at = rel;
+      }
+    }
+    const auto cmd = filter_.update(turning ? std::nullopt : reading, turning);
+    if (!cmd) return std::nullopt;
+    ++confirmed;
+    return ArrowSighting{*cmd == perception::ArrowDirection::kLeft    ? motion::ArrowCommand::kLeft
+                         : *cmd == perception::ArrowDirection::kRight ? motion::ArrowCommand::kRight
+                                                                      : motion::ArrowCommand::kNone,
+                         at};
+  }
+  int confirmed = 0;
+
+ private:
+  const motion::KinematicVehicle* car_;
+  std::vector<WorldArrow> arrows_;
+  perception::ArrowCommandFilter filter_{10};
+};
+
+// The slot detector's stand-in: bays within 3 m, in the vehicle frame, occupancy as it is.
+class FakeBays final : public BaySource {
+ public:
+  FakeBays(const motion::KinematicVehicle* car, std::vector<Bay> bays)
+      : car_(car), bays_(std::move(bays)) {}
+  std::vector<SlotSighting> look(const std::map<std::string, cv::Mat>&) override {
+    std::vector<SlotSighting> out;
+    ++looks;
+    for (const auto& b : bays_) {
+      if ((b.center() - car_->pose().translation()).norm() > 3.0) continue;
+      SlotSighting s;
+      for (int i = 0; i < 4; ++i) s.corners[i] = car_->pose().inverse() * b.corners[i];
+      s.type = b.type;
+      s.occupied = b.occupied;
+      out.push_back(s);
+    }
+    return out;
+  }
+  int looks = 0;
+
+ private:
+  const motion::KinematicVehicle* car_;
+  std::vector<Bay> bays_;
+};
+
+// A 16 m x 9 m loop driven counter-clockwise from (2, 0) heading east; a left arrow 2.3 m before
+// each corner; perpendicular bays 1 m x 2 m inside the first leg, 1.4 m from the lane, the
+// third one empty.
+struct Lot {
+  SE2 start{2.0, 0.0, 0.0};
+  std::vector<WorldArrow> arrows{{{13.7, 0.0}, perception::ArrowDirection::kLeft},
+                                 {{16.0, 6.7}, perception::ArrowDirection::kLeft},
+                                 {{2.3, 9.0}, perception::ArrowDirection::kLeft},
+                                 {{0.0, 2.3}, perception::ArrowDirection::kLeft}};
+  std::vector<Bay> bays;
+  Lot() {
+    for (int k = 0; k < 5; ++k) {
+      Bay b;
+      b.id = k;
+      b.type = motion::BayType::kPerpendicular;
+      const double x0 = 6.0 + k;
+      b.corners = {Eigen::Vector2d(x0, 1.4), Eigen::Vector2d(x0 + 1, 1.4),
+                   Eigen::Vector2d(x0 + 1, 3.4), Eigen::Vector2d(x0, 3.4)};
+      b.occupied = k != 2;
+      bays.push_back(b);
+    }
+  }
+};
+
+struct MissionRun {
+  std::unique_ptr<motion::KinematicVehicle> car;
+  std::unique_ptr<Blind> blind;
+  std::unique_ptr<Mission> mission;
+  FakeArrows* arrows = nullptr;
+  double t = 0;
+};
+
+MissionRun make_run(const Lot& lot, MissionConfig cfg, bool with_arrows = true) {
+  MissionRun r;
+  const camera::Rig rig = rideon();
+  r.car = std::make_unique<motion::KinematicVehicle>(rig.vehicle, lot.start);
+  r.blind = std::make_unique<Blind>(r.car.get());
+  auto arrows = std::make_unique<FakeArrows>(r.car.get(),
+                                             with_arrows ? lot.arrows : std::vector<WorldArrow>{});
+  r.arrows = arrows.get();
+  // The full-lock turn starts one turning radius (plus half the steering ramp) before the cross
+  // aisle, which lies 2.3 m past the arrows.
+  const double R = rig.vehicle.wheelbase / std::tan(rig.vehicle.max_steer);
+  cfg.turn_offset = 2.3 - R - 0.5 * 0.3 * rig.vehicle.max_steer / 1.0;
+  r.mission = std::make_unique<Mission>(
+      rig, r.blind.get(), std::make_unique<FakeLocalizer>(r.car.get(), 5, 0.005), std::move(arrows),
+      std::make_unique<FakeBays>(r.car.get(), lot.bays), cfg);
+  return r;
+}
+
+void drive(MissionRun& r, double limit) {
+  const double dt = 0.02;
+  int tick = 0, frame = 0;
+  while (r.t < limit && !r.mission->finished()) {
+    if (tick % 5 == 0) {  // 10 Hz cameras
+      std::map<std::string, cv::Mat> cams{{"front", cv::Mat()}};
+      if (r.mission->wants_all_cameras()) {
+        for (const char* n : {"rear", "left", "right"}) cams[n] = cv::Mat();
+      }
+      r.mission->tick(r.t, &cams, frame++);
+    } else {
+      r.mission->tick(r.t, nullptr, 0);
+    }
+    r.car->step(dt);
+    r.t += dt;
+    ++tick;
+  }
+}
+
+TEST(Mission, RunsTheWholeJobAndReturnsToThePickUpPoint) {
+  const Lot lot;
+  MissionConfig cfg;
+  MissionRun r = make_run(lot, cfg);
+  std::vector<std::pair<State, SE2>> seen;
+  const double dt = 0.02;
+  int tick = 0, frame = 0;
+  std::optional<SE2> parked_truth;
+  while (r.t < 600 && !r.mission->finished()) {
+    const State before = r.mission->state();
+    if (tick % 5 == 0) {
+      std::map<std::string, cv::Mat> cams{{"front", cv::Mat()}};
+      if (r.mission->wants_all_cameras()) {
+        for (const char* n : {"rear", "left", "right"}) cams[n] = cv::Mat();
+      }
+      r.mission->tick(r.t, &cams, frame++);
+    } else {
+      r.mission->tick(r.t, nullptr, 0);
+    }
+    if (r.mission->state() == State::kParked && before != State::kParked) {
+      parked_truth = r.car->pose();
+    }
+    r.car->step(dt);
+    r.t += dt;
+    ++tick;
+  }
+  ASSERT_EQ(r.mission->state(), State::kDone) << r.mission->failure();
+  // The states in the paper's order, each entered once.
+  std::vector<State> order;
+  for (const auto& tr : r.mission->transitions()) {
+    if (tr.from != tr.to) order.push_back(tr.to);
+    EXPECT_FALSE(tr.reason.empty());
+  }
+  EXPECT_EQ(order, (std::vector<State>{State::kFollow, State::kPark, State::kParked, State::kSummon,
+                                       State::kDone}));
+  EXPECT_EQ(r.arrows->confirmed, 4);  // one per corner on the exploration lap
+  // The bay it chose is the empty one, and it is in it by the paper's rule.
+  ASSERT_EQ(r.mission->bays_tried().size(), 1u);
+  Bay chosen = r.mission->bays_tried()[0].bay;
+  for (auto& c : chosen.corners) c = lot.start * c;
+  EXPECT_LT((chosen.center() - lot.bays[2].center()).norm(), 0.1);
+  ASSERT_TRUE(parked_truth);
+  const camera::Rig rig = rideon();
+  EXPECT_GE(motion::bay_margin(rig.vehicle, *parked_truth, lot.bays[2]),
+            motion::required_margin(rig.vehicle, lot.bays[2]));
+  // Back where it started.
+  const SE2 fin = r.car->pose();
+  EXPECT_LT((fin.translation() - lot.start.translation()).norm(), 0.15);
+  EXPECT_LT(std::abs(geometry::wrap_angle(fin.theta() - lot.start.theta())), 10 * M_PI / 180);
+}
+
+TEST(Mission, FailsWithAReasonWhenTheLoopNeverCloses) {
+  const Lot lot;
+  MissionConfig cfg;
+  cfg.max_explore_distance = 12;
+  MissionRun r = make_run(lot, cfg, /*with_arrows=*/false);  // straight on for ever
+  drive(r, 120);
+  ASSERT_EQ(r.mission->state(), State::kFailed);
+  EXPECT_NE(r.mission->failure().find("no loop closure after 12 m"), std::string::npos)
+      << r.mission->failure();
+  EXPECT_EQ(r.mission->transitions().back().to, State::kFailed);
+  // And it stops the car.
+  for (int i = 0; i < 200; ++i) {
+    r.mission->tick(r.t, nullptr, 0);
+    r.car->step(0.02);
+    r.t += 0.02;
+  }
+  EXPECT_LT(std::abs(r.car->state().speed), 1e-3);
+}
+
+TEST(Mission, AVehicleFaultFailsFromAnyState) {
+  const Lot lot;
+  MissionRun r = make_run(lot, MissionConfig{});
+  drive(r, 5);
+  ASSERT_EQ(r.mission->state(), State::kExplore);
+  r.blind->fault = true;
+  drive(r, 6);
+  ASSERT_EQ(r.mission->state(), State::kFailed);
+  EXPECT_NE(r.mission->failure().find("bumper switch"), std::string::npos);
+}
+
+TEST(Mission, WithoutAnEmptyBayItFailsAfterTheLap) {
+  Lot lot;
+  for (auto& b : lot.bays) b.occupied = true;
+  MissionRun r = make_run(lot, MissionConfig{});
+  drive(r, 600);
+  ASSERT_EQ(r.mission->state(), State::kFailed);
+  EXPECT_NE(r.mission->failure().find("no empty bay"), std::string::npos) << r.mission->failure();
+  EXPECT_TRUE(r.mission->bays_tried().empty());
+}
+
+}  // namespace
+}  // namespace valet::mission
