@@ -83,6 +83,38 @@ TEST(Cli, ParksInABayTheCamerasFound) {
   EXPECT_LT(std::abs(j.at("heading_error_deg").get<double>()), 1.5);
 }
 
+// The mission on camera input, its first half-minute: SLAM starts, the front camera's arrow
+// detector confirms the first left arrow and the turn at it brings the car into the cross aisle
+// (x = 13.2 m, heading north) without touching anything. The whole job is in mission_test.
+TEST(Cli, MissionTurnsAtTheFirstArrow) {
+  const std::string out =
+      (std::filesystem::temp_directory_path() / "valet_cli_mission.json").string();
+  const RunResult r = run("--quiet sim mission --scenario " + std::string(VALET_SOURCE_DIR) +
+                          "/scenarios/rideon-indoor.yaml --time-limit 30 --json " + out);
+  ASSERT_EQ(r.code, 0) << r.err;
+  const auto j = nlohmann::json::parse(slurp(out));
+  std::filesystem::remove(out);
+  EXPECT_EQ(j.at("final_state"), "explore");
+  EXPECT_NE(j.at("failure").get<std::string>().find("time limit"), std::string::npos);
+  EXPECT_EQ(j.at("camera_frames").get<int>(), 300);
+  const auto& ex = j.at("stages").at("explore");
+  EXPECT_EQ(ex.at("arrow_turns").get<int>(), 1);
+  EXPECT_FALSE(j.at("stages").at("park").at("collision").get<bool>());
+  EXPECT_NE(j.at("slam").get<std::string>().find("tracking"), std::string::npos) << j.at("slam");
+  const auto& p = j.at("final_true_pose");
+  EXPECT_NEAR(p.at("heading_deg").get<double>(), 90.0, 8.0);
+  EXPECT_NEAR(p.at("x").get<double>(), 13.2, 0.4);
+  EXPECT_GT(p.at("y").get<double>(), 4.5);
+}
+
+TEST(Cli, MissionExploreModeMustBeKnown) {
+  const RunResult r = run("sim mission --scenario " + std::string(VALET_SOURCE_DIR) +
+                          "/scenarios/rideon-indoor.yaml --explore wander");
+  EXPECT_EQ(r.code, 2);
+  EXPECT_NE(r.err.find("--explore: expected arrows or driver, got 'wander'"), std::string::npos)
+      << r.err;
+}
+
 TEST(Cli, ParkEntryMustBeKnown) {
   const RunResult r = run("sim park --scenario " + std::string(VALET_SOURCE_DIR) +
                           "/scenarios/rideon-indoor.yaml --entry sideways");

@@ -58,7 +58,7 @@ class BlindVehicle final : public vehicle::VehicleInterface {
 };
 
 struct MissionArgs {
-  std::string scenario, rig, json, draw, record;
+  std::string scenario, rig, json, draw, record, explore = "arrows";
   uint64_t seed = 1;
   double time_limit = 900;    // s of simulated time
   double turn_offset = -1e9;  // m; unset: from the lot's layout
@@ -149,6 +149,15 @@ void run_mission(const MissionArgs& a) {
     const double ramp = arrow_cfg.turn_speed * g.max_steer / limits.max_steer_rate;
     cfg.turn_offset = arrow_to_cross_aisle(scenario) - R - 0.5 * ramp;
   }
+  if (a.explore != "arrows" && a.explore != "driver") {
+    throw InputError("--explore: expected arrows or driver, got '" + a.explore + "'");
+  }
+  cfg.explore_by_driver = a.explore == "driver";
+  // The driver of a teach lap: the simulator's pure pursuit along the lot's route (a person
+  // sees where they are; the mission's own pose still comes from SLAM alone).
+  const double lookahead = scenario.route.lookahead > 0 ? scenario.route.lookahead
+                                                        : 1.5 * g.wheelbase + 0.5 * g.width;
+  sim::RouteFollower teach(scenario.route.waypoints, lookahead, cfg.explore_speed);
   mission::SlamLocalizerOptions so;
   so.seed = static_cast<uint32_t>(a.seed);
   auto* loc = new mission::SlamLocalizer(rig, cfg.front_camera, so);
@@ -183,6 +192,9 @@ void run_mission(const MissionArgs& a) {
   std::string collision_reason;
   while (t < a.time_limit && !job.finished()) {
     const mission::State before = job.state();
+    if (cfg.explore_by_driver && job.state() == mission::State::kExplore) {
+      job.set_driver_command(teach.command(car.pose(), g.wheelbase, g.max_steer, t));
+    }
     if (t + 1e-9 >= next_frame) {
       next_frame += frame_period;
       std::vector<cv::Mat> images;
@@ -460,6 +472,10 @@ void register_mission(CLI::App& app) {
   c->add_option("--turn-offset", a->turn_offset,
                 "m past a turn arrow's centre where the turn starts (default: from the lot's "
                 "arrow spacing and the turning radius)");
+  c->add_option("--explore", a->explore,
+                "arrows: the car explores by the floor arrows (the paper); driver: the driver "
+                "drives the mapping lap (a teach lap), the car takes over at the loop closure")
+      ->capture_default_str();
   c->add_option("--parked-wait", a->parked_wait, "s parked before the driver calls")
       ->capture_default_str();
   c->callback([a]() { run_mission(*a); });

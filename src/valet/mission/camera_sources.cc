@@ -35,8 +35,9 @@ SlamLocalizer::SlamLocalizer(const camera::Rig& rig, const std::string& camera,
 SlamLocalizer::~SlamLocalizer() = default;
 
 SE2 SlamLocalizer::ground(const SE3& T_cw) const {
-  // The camera→vehicle extrinsics in map units (the map is metric only after fix_scale).
-  const double s = scale();
+  // The camera→vehicle extrinsics in map units (the map is metric only after fix_scale, which
+  // scales it; before, the provisional estimate converts).
+  const double s = metric_ ? 1.0 : provisional_;
   const SE3 T_cv = cam_.T_vehicle_camera.inverse();
   const SE3 T_cv_map(T_cv.quaternion(), T_cv.translation() / s);
   const std::optional<SE3> T0 = origin_kf_ >= 0 ? slam_->keyframe_pose(origin_kf_) : std::nullopt;

@@ -45,6 +45,7 @@ struct BayCandidate {
   motion::Bay bay;
   int empty_looks = 0, occupied_looks = 0;
   bool rejected = false;
+  Eigen::Vector2d last_look = Eigen::Vector2d::Constant(1e9);  // car position then
 };
 
 bool same_bay(const motion::Bay& a, const motion::Bay& b) {
@@ -87,6 +88,8 @@ struct Mission::Impl {
   std::vector<Eigen::Vector2d> lap;  // keyframe positions of the lap, mission frame
   std::unique_ptr<motion::RouteFollower> follower;
   int follower_offset = 0;  // lap index of the follower's first point
+  int lap_start = 0;        // lap index where the lap after the loop begins
+  int bay_lap_index = 0;    // the follower's target when the bay was confirmed
   int frames_in_follow = 0;
   std::vector<BayCandidate> candidates;
 
@@ -135,7 +138,9 @@ Mission::Mission(const camera::Rig& rig, vehicle::VehicleInterface* vehicle,
   motion::ArrowDriverConfig ac;
   ac.speed = cfg_.explore_speed;
   impl_->driver = std::make_unique<motion::ArrowDriver>(g_, ac);
-  log_.push_back({0.0, State::kExplore, State::kExplore, "mission started: exploring the lot"});
+  log_.push_back({0.0, State::kExplore, State::kExplore,
+                  cfg_.explore_by_driver ? "mission started: the driver drives the mapping lap"
+                                         : "mission started: exploring the lot by its arrows"});
   spdlog::info("mission: t = 0.0 s: explore (mission started)");
 }
 
@@ -264,7 +269,7 @@ void Mission::tick(double t, const std::map<std::string, cv::Mat>* cameras, int 
 
   switch (state_) {
     case State::kExplore: {
-      if (cameras && arrows_) {
+      if (cameras && arrows_ && !cfg_.explore_by_driver) {
         const bool turning =
             m.driver->state() != motion::ArrowDriver::State::kStraight || m.pending_turn;
         const auto s = arrows_->read(cameras->at(cfg_.front_camera), turning);
@@ -311,6 +316,7 @@ void Mission::tick(double t, const std::map<std::string, cv::Mat>* cameras, int 
                            m.lap.size()));
           break;
         }
+        m.lap_start = m.follower_offset;
         transition(
             State::kFollow,
             fmt::format("loop closed at frame {} after {:.1f} m; {} keyframes, scale {:.4f} "
@@ -343,6 +349,9 @@ void Mission::tick(double t, const std::map<std::string, cv::Mat>* cameras, int 
               m.candidates.push_back({b, 0, 0, false});
               match = &m.candidates.back();
             }
+            // Looks count from places apart: several views, not one view several times.
+            if ((at.translation() - match->last_look).norm() < cfg_.look_spacing) continue;
+            match->last_look = at.translation();
             const int n = match->empty_looks + match->occupied_looks + 1;
             for (int i = 0; i < 4; ++i) {
               match->bay.corners[i] += (b.corners[i] - match->bay.corners[i]) / n;
@@ -356,6 +365,7 @@ void Mission::tick(double t, const std::map<std::string, cv::Mat>* cameras, int 
             }
             if ((c.bay.center() - pose_.translation()).norm() > cfg_.max_bay_distance) continue;
             c.rejected = true;  // tried once at most
+            m.bay_lap_index = m.follower_offset + m.follower->target();
             ChosenBay chosen{c.bay, c.empty_looks, t};
             chosen.bay.id = static_cast<int>(tried_.size());
             tried_.push_back(chosen);
@@ -474,31 +484,25 @@ void Mission::tick(double t, const std::map<std::string, cv::Mat>* cameras, int 
         fail(fmt::format("summon took longer than {:.0f} s", cfg_.summon_time_limit));
         break;
       }
-      const motion::Bay& bay = tried_.back().bay;
       if (m.summon_phase == Impl::SummonPhase::kExit && !m.tracker) {
         brake();
-        // Out of the bay onto the lap some way past it, then along the keyframes.
-        int k = 0;
-        double kd = std::numeric_limits<double>::infinity();
-        for (int i = 0; i < static_cast<int>(m.lap.size()); ++i) {
-          const double d = (m.lap[i] - bay.entrance_mid()).norm();
-          if (d < kd) {
-            kd = d;
-            k = i;
-          }
-        }
-        const double R = g_.wheelbase / std::tan(g_.max_steer);
-        double along = 0;
-        int e = k;
-        while (e + 2 < static_cast<int>(m.lap.size()) && along < 2.5 * R + g_.length) {
-          along += (m.lap[e + 1] - m.lap[e]).norm();
-          ++e;
-        }
-        if (e + 2 >= static_cast<int>(m.lap.size())) {
-          fail("the bay is at the end of the mapped lap: no keyframes to leave along");
+        // Out of the bay onto the lap some way past it, then along the keyframes. The lap after
+        // the loop, [lap_start, end), is a loop itself: indices wrap.
+        const int n = static_cast<int>(m.lap.size()) - m.lap_start;
+        if (n < 4) {
+          fail("too few keyframes on the lap to leave the bay along");
           break;
         }
-        const Eigen::Vector2d dir = m.lap[e + 1] - m.lap[e];
+        auto wrap = [&](int i) { return m.lap_start + ((i - m.lap_start) % n + n) % n; };
+        const double R = g_.wheelbase / std::tan(g_.max_steer);
+        double along = 0;
+        int e = wrap(m.bay_lap_index);
+        for (int steps = 0; steps < n && along < 2.5 * R + g_.length; ++steps) {
+          along += (m.lap[wrap(e + 1)] - m.lap[e]).norm();
+          e = wrap(e + 1);
+        }
+        m.exit_index = e;
+        const Eigen::Vector2d dir = m.lap[wrap(e + 1)] - m.lap[e];
         const SE2 target(m.lap[e].x(), m.lap[e].y(), std::atan2(dir.y(), dir.x()));
         const motion::CollisionChecker checker(g_, m.obstacles(), 0.02 * g_.length);
         motion::PlannerConfig pc;
@@ -512,7 +516,6 @@ void Mission::tick(double t, const std::map<std::string, cv::Mat>* cameras, int 
           fail("no way out of the bay onto the lap: " + plan.failure);
           break;
         }
-        m.exit_index = e;
         m.tracker = std::make_unique<motion::PathTracker>(g_, plan.path);
       }
       if (m.summon_phase == Impl::SummonPhase::kExit) {
@@ -522,10 +525,15 @@ void Mission::tick(double t, const std::map<std::string, cv::Mat>* cameras, int 
           // arrives heading as it left (RouteFollowerConfig::stop_index).
           const SE2 pickup;  // the mission frame's origin
           std::vector<Eigen::Vector2d> route;
-          for (int i = m.exit_index + 1; i < static_cast<int>(m.lap.size()); ++i) {
+          const int n = static_cast<int>(m.lap.size()) - m.lap_start;
+          bool behind = false;
+          for (int k = 1; k <= n; ++k) {
+            const int i = m.lap_start + ((m.exit_index - m.lap_start + k) % n);
             const Eigen::Vector2d rel = pickup.inverse() * m.lap[i];
-            // Lap keyframes just past the pick-up point belong after it.
-            if (rel.norm() < 3 * g_.length && rel.x() > -0.3 * g_.wheelbase) break;
+            // Lap keyframes just past the pick-up point (reached from behind it) belong after it.
+            const bool near = rel.norm() < 3 * g_.length;
+            if (near && rel.x() < -0.3 * g_.wheelbase) behind = true;
+            if (near && behind && rel.x() >= -0.3 * g_.wheelbase) break;
             route.push_back(m.lap[i]);
           }
           route.push_back(pickup.translation());
@@ -570,6 +578,14 @@ void Mission::tick(double t, const std::map<std::string, cv::Mat>* cameras, int 
       break;
   }
   if (finished()) brake();
+  if (state_ == State::kExplore && cfg_.explore_by_driver) {
+    vehicle::VehicleCommand c;
+    c.brake = 1.0;
+    if (driver_cmd_) c = *driver_cmd_;
+    c.timestamp = t;
+    vehicle_->send(c);
+    return;
+  }
   send(cmd);
 }
 

@@ -117,6 +117,7 @@ struct MissionConfig {
   double follow_speed = 0.4;        // m/s
   int look_every = 2;               // AVM look on every n-th camera frame while following
   int confirm_looks = 3;            // looks that must agree on an empty bay
+  double look_spacing = 0.2;        // m the car moves between two looks that count for a bay
   double max_bay_distance = 0;      // m, bay centre to the car; 0: 2.5 vehicle lengths
   int max_park_attempts = 3;        // bays tried before failing
   double park_time_limit = 90;      // s per attempt
@@ -124,6 +125,10 @@ struct MissionConfig {
   double summon_time_limit = 300;   // s
   double stop_speed = 0.01;         // m/s: standing
   bool reverse_in = true;           // the paper reverses into the bay
+  // The driver drives the exploration lap (a teach lap, set_driver_command) instead of the
+  // arrows: for lots whose arrows do not mark every turn. The mission still maps it with SLAM
+  // and takes over at the loop closure.
+  bool explore_by_driver = false;
 };
 
 // A bay the mission chose, and how it ended.
@@ -147,6 +152,8 @@ class Mission {
   // One control tick at time `t`. `cameras` (by name) when a camera frame was captured at this
   // tick, else nullptr; `frame_index` numbers the frames.
   void tick(double t, const std::map<std::string, cv::Mat>* cameras, int frame_index);
+  // With MissionConfig::explore_by_driver: the driver's command for the next tick in Explore.
+  void set_driver_command(const vehicle::VehicleCommand& c) { driver_cmd_ = c; }
 
   State state() const { return state_; }
   bool finished() const { return state_ == State::kDone || state_ == State::kFailed; }
@@ -186,6 +193,7 @@ class Mission {
   std::vector<ChosenBay> tried_;
   std::vector<MapKeyframe> route_kfs_;
   std::optional<SE2> parked_pose_;
+  std::optional<vehicle::VehicleCommand> driver_cmd_;
   std::unique_ptr<Impl> impl_;
 };
 
