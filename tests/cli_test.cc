@@ -99,7 +99,7 @@ TEST(Cli, MissionTurnsAtTheFirstArrow) {
   EXPECT_EQ(j.at("camera_frames").get<int>(), 300);
   const auto& ex = j.at("stages").at("explore");
   EXPECT_EQ(ex.at("arrow_turns").get<int>(), 1);
-  EXPECT_FALSE(j.at("stages").at("park").at("collision").get<bool>());
+  EXPECT_TRUE(j.at("collision").is_null()) << j.at("collision");
   EXPECT_NE(j.at("slam").get<std::string>().find("tracking"), std::string::npos) << j.at("slam");
   const auto& p = j.at("final_true_pose");
   EXPECT_NEAR(p.at("heading_deg").get<double>(), 90.0, 8.0);

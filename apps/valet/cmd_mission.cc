@@ -155,8 +155,8 @@ void run_mission(const MissionArgs& a) {
   cfg.explore_by_driver = a.explore == "driver";
   // The driver of a teach lap: the simulator's pure pursuit along the lot's route (a person
   // sees where they are; the mission's own pose still comes from SLAM alone).
-  const double lookahead = scenario.route.lookahead > 0 ? scenario.route.lookahead
-                                                        : 1.5 * g.wheelbase + 0.5 * g.width;
+  const double lookahead =
+      scenario.route.lookahead > 0 ? scenario.route.lookahead : 1.5 * g.wheelbase + 0.5 * g.width;
   sim::RouteFollower teach(scenario.route.waypoints, lookahead, cfg.explore_speed);
   mission::SlamLocalizerOptions so;
   so.seed = static_cast<uint32_t>(a.seed);
@@ -189,7 +189,8 @@ void run_mission(const MissionArgs& a) {
   double t = 0, next_frame = 0;
   int frame = 0;
   bool collision = false;
-  std::string collision_reason;
+  double collision_time = 0;
+  std::string collision_reason, collision_state;
   while (t < a.time_limit && !job.finished()) {
     const mission::State before = job.state();
     if (cfg.explore_by_driver && job.state() == mission::State::kExplore) {
@@ -224,6 +225,8 @@ void run_mission(const MissionArgs& a) {
     if (car.state().fault && !collision) {
       collision = true;
       collision_reason = car.state().fault_reason;
+      collision_time = t;
+      collision_state = mission::state_name(job.state());
     }
   }
   if (!job.finished()) {
@@ -352,7 +355,7 @@ void run_mission(const MissionArgs& a) {
     const motion::BayError e = motion::bay_error(g, *parked_truth, *true_bay);
     const double margin = motion::bay_margin(g, *parked_truth, *true_bay);
     const double need = motion::required_margin(g, *true_bay);
-    const bool hit = collision && (!done_truth || true);
+    const bool hit = collision && collision_time <= parked_time;
     parked_ok = !true_bay->occupied && margin >= need && !hit;
     park["paper_rule"] = parked_ok;
     park["heading_target_met"] = std::abs(e.heading) <= 1.5 * M_PI / 180;
@@ -370,8 +373,11 @@ void run_mission(const MissionArgs& a) {
     park["paper_rule"] = false;
   }
   park["success"] = parked_ok;
-  park["collision"] = collision;
-  if (collision) park["collision_reason"] = collision_reason;
+  park["collision"] = collision && (!parked_truth || collision_time <= parked_time);
+  json crash = nullptr;
+  if (collision) {
+    crash = {{"time_s", collision_time}, {"state", collision_state}, {"reason", collision_reason}};
+  }
 
   // Summon: back at the pick-up point (the start), judged against its true pose.
   json summon = {{"success", done_truth.has_value()}};
@@ -396,8 +402,11 @@ void run_mission(const MissionArgs& a) {
                                    : fmt::format("time limit of {:.0f} s reached in {}",
                                                  a.time_limit, mission::state_name(job.state()))},
       {"time_s", t_end},
+      {"final_true_pose",
+       {{"x", car.pose().x()}, {"y", car.pose().y()}, {"heading_deg", deg(car.pose().theta())}}},
       {"wall_s", wall},
       {"camera_frames", frame},
+      {"collision", crash},
       {"slam", job.localizer().status()},
       {"transitions", transitions},
       {"stages",

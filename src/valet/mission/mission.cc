@@ -104,8 +104,16 @@ struct Mission::Impl {
   enum class SummonPhase { kExit, kRoute, kSettle } summon_phase = SummonPhase::kExit;
   int exit_index = 0;
 
-  motion::Obstacles obstacles() const {
+  // What the planner must avoid: the bays the AVM saw occupied, and the painted sides and back
+  // of the bay it parks in or leaves (`own`), so paths enter and leave through its entrance.
+  motion::Obstacles obstacles(const motion::Bay* own = nullptr) const {
     motion::Obstacles o;
+    if (own) {
+      const auto& c = own->corners;
+      o.segments.push_back({c[1], c[2]});
+      o.segments.push_back({c[2], c[3]});
+      o.segments.push_back({c[3], c[0]});
+    }
     for (const auto& c : candidates) {
       if (c.occupied_looks >= 2 && c.occupied_looks > c.empty_looks) {
         o.polygons.push_back(shrunk(c.bay, 0.05 * c.bay.entrance_width()));
@@ -413,7 +421,8 @@ void Mission::tick(double t, const std::map<std::string, cv::Mat>* cameras, int 
             pc.allow_reverse_in = m.plan.reversed_in;
             pc.safety_margin = -1.0;
           }
-          const motion::PlanResult plan = motion::plan_parking(g_, pose_, bay, m.obstacles(), pc);
+          const motion::PlanResult plan =
+              motion::plan_parking(g_, pose_, bay, m.obstacles(&bay), pc);
           if (!plan.ok) {
             if (m.replans > 0) {
               parked_pose_ = pose_;
@@ -504,7 +513,8 @@ void Mission::tick(double t, const std::map<std::string, cv::Mat>* cameras, int 
         m.exit_index = e;
         const Eigen::Vector2d dir = m.lap[wrap(e + 1)] - m.lap[e];
         const SE2 target(m.lap[e].x(), m.lap[e].y(), std::atan2(dir.y(), dir.x()));
-        const motion::CollisionChecker checker(g_, m.obstacles(), 0.02 * g_.length);
+        const motion::CollisionChecker checker(g_, m.obstacles(&tried_.back().bay),
+                                               0.02 * g_.length);
         motion::PlannerConfig pc;
         motion::PlanResult plan = motion::plan_to_pose(
             g_, pose_, target, checker, pc, 0.5 * g_.length, motion::Direction::kForward);
