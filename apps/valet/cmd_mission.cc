@@ -389,6 +389,15 @@ void run_mission(const MissionArgs& a) {
     summon["return_heading_error_deg"] =
         deg(geometry::wrap_angle(done_truth->theta() - start.theta()));
     summon["estimated_error_cm"] = 100 * job.pose().translation().norm();
+    if (auto tk = job.keyframes_done_time()) {
+      // The paper's figure: where the keyframes alone brought the car.
+      const SE2 k = truth_at(*tk);
+      summon["keyframes_return_error_cm"] = 100 * (k.translation() - start.translation()).norm();
+      summon["keyframes_return_heading_error_deg"] =
+          deg(geometry::wrap_angle(k.theta() - start.theta()));
+      summon["docked"] = job.state() == mission::State::kDone &&
+                         (truth_at(*tk).translation() - done_truth->translation()).norm() > 1e-3;
+    }
   }
 
   json j = {

@@ -101,7 +101,7 @@ struct Mission::Impl {
   double phase_since = 0;
 
   // Summon.
-  enum class SummonPhase { kExit, kRoute, kSettle } summon_phase = SummonPhase::kExit;
+  enum class SummonPhase { kExit, kRoute, kDock, kSettle } summon_phase = SummonPhase::kExit;
   int exit_index = 0;
 
   // What the planner must avoid: the bays the AVM saw occupied, and the painted sides and back
@@ -567,7 +567,35 @@ void Mission::tick(double t, const std::map<std::string, cv::Mat>* cameras, int 
         }
       } else if (m.summon_phase == Impl::SummonPhase::kRoute) {
         follow_cmd();
-        if (m.follower->finished()) {
+        if (m.follower->finished() && standing()) {
+          keyframes_done_ = t;
+          m.summon_phase = Impl::SummonPhase::kSettle;
+          m.phase_since = t;
+          // Beyond the paper: dock onto the pick-up pose with a planned path when the keyframes
+          // alone left the car off by more than the tolerances (as motion::follow_and_return).
+          const SE2 pickup;
+          const double off = pose_.translation().norm();
+          const double dth = std::abs(pose_.theta());
+          if (cfg_.dock && (off > cfg_.dock_distance || dth > cfg_.dock_heading)) {
+            const motion::CollisionChecker checker(g_, m.obstacles(), 0.02 * g_.length);
+            motion::PlannerConfig pc;
+            motion::PlanResult plan = motion::plan_to_pose(
+                g_, pose_, pickup, checker, pc, 0.5 * g_.length, motion::Direction::kForward);
+            if (!plan.ok) {
+              plan = motion::plan_to_pose(g_, pose_, pickup, checker, pc, 0.0,
+                                          motion::Direction::kForward);
+            }
+            if (plan.ok) {
+              m.tracker = std::make_unique<motion::PathTracker>(g_, plan.path);
+              m.summon_phase = Impl::SummonPhase::kDock;
+              spdlog::info("mission: docking at the pick-up point from {:.1f} cm, {:.1f} deg off",
+                           100 * off, deg(pose_.theta()));
+            }
+          }
+        }
+      } else if (m.summon_phase == Impl::SummonPhase::kDock) {
+        cmd = m.tracker->update(pose_, vs.speed, vs.steering, dt > 0 ? dt : 0.02);
+        if (m.tracker->done()) {
           m.summon_phase = Impl::SummonPhase::kSettle;
           m.phase_since = t;
         }

@@ -125,6 +125,11 @@ struct MissionConfig {
   double summon_time_limit = 300;   // s
   double stop_speed = 0.01;         // m/s: standing
   bool reverse_in = true;           // the paper reverses into the bay
+  // After the keyframes, dock onto the pick-up pose with a planned path when off by more than
+  // these (beyond the paper, whose figures are the keyframes' alone).
+  bool dock = true;
+  double dock_distance = 0.02;             // m
+  double dock_heading = 1.0 * M_PI / 180;  // rad
   // The driver drives the exploration lap (a teach lap, set_driver_command) instead of the
   // arrows: for lots whose arrows do not mark every turn. The mission still maps it with SLAM
   // and takes over at the loop closure.
@@ -171,6 +176,8 @@ class Mission {
   std::optional<SE2> ground_from_mission() const;
   // Estimated pose at the end of the park and summon stages.
   std::optional<SE2> parked_pose() const { return parked_pose_; }
+  // When the keyframe following of Summon ended (before any docking).
+  std::optional<double> keyframes_done_time() const { return keyframes_done_; }
 
  private:
   struct Impl;
@@ -194,6 +201,7 @@ class Mission {
   std::vector<MapKeyframe> route_kfs_;
   std::optional<SE2> parked_pose_;
   std::optional<vehicle::VehicleCommand> driver_cmd_;
+  std::optional<double> keyframes_done_;
   std::unique_ptr<Impl> impl_;
 };
 

@@ -280,8 +280,10 @@ TEST(Mission, RunsTheWholeJobAndReturnsToThePickUpPoint) {
             motion::required_margin(rig.vehicle, lot.bays[2]));
   // Back where it started.
   const SE2 fin = r.car->pose();
-  EXPECT_LT((fin.translation() - lot.start.translation()).norm(), 0.15);
-  EXPECT_LT(std::abs(geometry::wrap_angle(fin.theta() - lot.start.theta())), 10 * M_PI / 180);
+  // Back where it started: the keyframes, then docking on the (slightly noisy) pose.
+  EXPECT_LT((fin.translation() - lot.start.translation()).norm(), 0.04);
+  EXPECT_LT(std::abs(geometry::wrap_angle(fin.theta() - lot.start.theta())), 2 * M_PI / 180);
+  ASSERT_TRUE(r.mission->keyframes_done_time());
 }
 
 TEST(Mission, FailsWithAReasonWhenTheLoopNeverCloses) {
