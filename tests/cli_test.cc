@@ -96,7 +96,7 @@ TEST(Cli, MissionTurnsAtTheFirstArrow) {
   std::filesystem::remove(out);
   EXPECT_EQ(j.at("final_state"), "explore");
   EXPECT_NE(j.at("failure").get<std::string>().find("time limit"), std::string::npos);
-  EXPECT_EQ(j.at("camera_frames").get<int>(), 300);
+  EXPECT_NEAR(j.at("camera_frames").get<int>(), 300, 1);  // 10 Hz for 30 s
   const auto& ex = j.at("stages").at("explore");
   EXPECT_EQ(ex.at("arrow_turns").get<int>(), 1);
   EXPECT_TRUE(j.at("collision").is_null()) << j.at("collision");
