@@ -142,7 +142,7 @@ Mission::Mission(const camera::Rig& rig, vehicle::VehicleInterface* vehicle,
       cfg_(config),
       impl_(std::make_unique<Impl>()) {
   if (cfg_.max_explore_distance <= 0) cfg_.max_explore_distance = 3 * 40 * g_.length;
-  if (cfg_.max_bay_distance <= 0) cfg_.max_bay_distance = 2.5 * g_.length;
+  if (cfg_.max_bay_distance <= 0) cfg_.max_bay_distance = 3.5 * g_.length;
   motion::ArrowDriverConfig ac;
   ac.speed = cfg_.explore_speed;
   impl_->driver = std::make_unique<motion::ArrowDriver>(g_, ac);
@@ -340,6 +340,23 @@ void Mission::tick(double t, const std::map<std::string, cv::Mat>* cameras, int 
 
     case State::kFollow: {
       follow_cmd();
+      // A lap should take its length at the follow speed; three times that means stuck.
+      double lap_length = 0;
+      for (size_t i = m.lap_start + 1; i < m.lap.size(); ++i) {
+        lap_length += (m.lap[i] - m.lap[i - 1]).norm();
+      }
+      if (cameras && frame_index % 200 == 0) {
+        spdlog::info(
+            "mission: t = {:.1f} s: following keyframe {} of {} at ({:.2f}, {:.2f}), "
+            "{} bays seen",
+            t, m.follower_offset + m.follower->target(), m.lap.size(), pose_.x(), pose_.y(),
+            m.candidates.size());
+      }
+      if (t - state_since_ > 30.0 + 3.0 * lap_length / std::max(0.05, cfg_.follow_speed)) {
+        fail(fmt::format("following the keyframes took longer than {:.0f} s ({})", t - state_since_,
+                         loc_->status()));
+        break;
+      }
       if (cameras) {
         const bool look = cameras->size() > 1;
         ++m.frames_in_follow;

@@ -118,7 +118,7 @@ struct MissionConfig {
   int look_every = 2;               // AVM look on every n-th camera frame while following
   int confirm_looks = 3;            // looks that must agree on an empty bay
   double look_spacing = 0.2;        // m the car moves between two looks that count for a bay
-  double max_bay_distance = 0;      // m, bay centre to the car; 0: 2.5 vehicle lengths
+  double max_bay_distance = 0;      // m, bay centre to the car; 0: 3.5 vehicle lengths
   int max_park_attempts = 3;        // bays tried before failing
   double park_time_limit = 90;      // s per attempt
   double parked_wait = 3;           // s in Parked before the driver calls
