@@ -475,10 +475,14 @@ void Mission::tick(double t, const std::map<std::string, cv::Mat>* cameras, int 
         case Impl::ParkPhase::kSettle: {
           brake();
           if (!standing() || t - m.phase_since < 0.5 || !frame_pose) break;
-          // One correction from inside the bay when the estimate is off (as motion::park does).
+          // Up to two corrections from inside the bay while the estimate is off by more than a
+          // quarter of the bay's slack (as motion::park does).
           const double off = (pose_.translation() - m.plan.goal.translation()).norm();
           const double dth = std::abs(geometry::wrap_angle(pose_.theta() - m.plan.goal.theta()));
-          if (m.replans < 1 && (off > 0.03 * g_.length || dth > 0.02)) {
+          const double tol = std::max(
+              0.01 * g_.length,
+              0.25 * (motion::bay_margin(g_, m.plan.goal, bay) - motion::required_margin(g_, bay)));
+          if (m.replans < 2 && (off > tol || dth > 0.75 * M_PI / 180)) {
             ++m.replans;
             m.park_phase = Impl::ParkPhase::kPlan;
             break;
