@@ -404,6 +404,7 @@ void run_mission(const MissionArgs& a) {
       {"scenario", scenario.name},
       {"rig", rig.name},
       {"seed", a.seed},
+      {"explore_mode", a.explore},
       {"success", job.state() == mission::State::kDone && !collision},
       {"final_state", mission::state_name(job.state())},
       {"failure", job.state() == mission::State::kFailed ? job.failure()
