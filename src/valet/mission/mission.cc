@@ -317,14 +317,39 @@ void Mission::tick(double t, const std::map<std::string, cv::Mat>* cameras, int 
           route_kfs_.push_back({k.id, k.time, *m.T_M_G * k.pose});
           m.lap.push_back(route_kfs_.back().pose.translation());
         }
-        // Join the lap at its start (the nearest keyframe ahead in the first half of the ids)
-        // and drive it to its last keyframe: one whole lap.
-        if (!start_follower(0, static_cast<int>(m.lap.size()) / 2, cfg_.follow_speed)) {
+        // Join the most recent lap where it passed here before: walking back from the newest
+        // keyframe, beyond the stretch just driven, the first keyframe near and ahead of the car.
+        // An older lap (e.g. one mapped before SLAM lost track and the loop closed late) may be
+        // worse. Then drive to the last keyframe: one whole lap.
+        int join = -1;
+        {
+          double back = 0;
+          for (int i = static_cast<int>(m.lap.size()) - 2; i >= 0; --i) {
+            back += (m.lap[i + 1] - m.lap[i]).norm();
+            if (back < 8 * g_.length) continue;
+            const Eigen::Vector2d rel = pose_.inverse() * m.lap[i];
+            if (rel.x() > 0.2 * g_.wheelbase && rel.norm() < 2 * g_.length) {
+              // The pass's keyframe nearest the car.
+              join = i;
+              while (join > 0 && (pose_.inverse() * m.lap[join - 1]).x() > 0.2 * g_.wheelbase &&
+                     (m.lap[join - 1] - pose_.translation()).norm() <
+                         (m.lap[join] - pose_.translation()).norm()) {
+                --join;
+              }
+              break;
+            }
+          }
+        }
+        const bool joined =
+            join >= 0 ? start_follower(join, join + 1, cfg_.follow_speed)
+                      : start_follower(0, static_cast<int>(m.lap.size()) / 2, cfg_.follow_speed);
+        if (!joined) {
           fail(fmt::format("loop closed but the car is not on the mapped lap ({} keyframes)",
                            m.lap.size()));
           break;
         }
         m.lap_start = m.follower_offset;
+        lap_start_ = m.lap_start;
         transition(
             State::kFollow,
             fmt::format("loop closed at frame {} after {:.1f} m; {} keyframes, scale {:.4f} "

@@ -169,6 +169,8 @@ class Mission {
   SE2 pose() const { return pose_; }
   const std::vector<ChosenBay>& bays_tried() const { return tried_; }
   const std::vector<MapKeyframe>& route() const { return route_kfs_; }  // frozen at the loop
+  // Index into route() where the lap the car follows after the loop begins (-1 before).
+  int lap_start() const { return lap_start_; }
   const Localizer& localizer() const { return *loc_; }
   double explore_distance() const { return explore_distance_; }
   int arrow_turns() const;
@@ -202,6 +204,7 @@ class Mission {
   std::optional<SE2> parked_pose_;
   std::optional<vehicle::VehicleCommand> driver_cmd_;
   std::optional<double> keyframes_done_;
+  int lap_start_ = -1;
   std::unique_ptr<Impl> impl_;
 };
 

@@ -55,8 +55,13 @@ class Blind final : public vehicle::VehicleInterface {
 // is back near the first keyframe after a lap.
 class FakeLocalizer final : public Localizer {
  public:
-  FakeLocalizer(const motion::KinematicVehicle* car, int init_frame, double noise)
-      : car_(car), init_frame_(init_frame), noise_(noise) {}
+  FakeLocalizer(const motion::KinematicVehicle* car, int init_frame, double noise,
+                double loop_after = 20, Eigen::Vector2d first_lap_error = {0, 0})
+      : car_(car),
+        init_frame_(init_frame),
+        noise_(noise),
+        loop_after_(loop_after),
+        first_lap_error_(first_lap_error) {}
   void process(const cv::Mat&, double time, int index) override {
     ++frames_;
     have_ = false;
@@ -68,11 +73,17 @@ class FakeLocalizer final : public Localizer {
     }
     std::normal_distribution<double> n(0.0, noise_);
     const SE2 p = origin_->inverse() * truth * SE2(n(rng_), n(rng_), 0.1 * n(rng_));
-    if (kfs_.empty() || (p.translation() - kfs_.back().pose.translation()).norm() > 0.3) {
-      kfs_.push_back({static_cast<long>(kfs_.size()), time, p});
-      travelled_ += kfs_.size() > 1 ? 0.3 : 0.0;
+    if (kfs_.empty() || (p.translation() - last_kf_).norm() > 0.3) {
+      last_kf_ = p.translation();
+      travelled_ += kfs_.empty() ? 0.0 : 0.3;
+      // A badly mapped first lap (drift the late loop closure did not correct).
+      const Eigen::Vector2d err = travelled_ < 40 ? first_lap_error_ : Eigen::Vector2d::Zero();
+      kfs_.push_back(
+          {static_cast<long>(kfs_.size()), time, SE2(p.x() + err.x(), p.y() + err.y(), p.theta())});
     }
-    if (loop_frame_ < 0 && travelled_ > 20 && p.translation().norm() < 1.0) loop_frame_ = index;
+    if (loop_frame_ < 0 && travelled_ > loop_after_ && p.translation().norm() < 1.0) {
+      loop_frame_ = index;
+    }
     pose_ = p;
     have_ = true;
   }
@@ -96,7 +107,8 @@ class FakeLocalizer final : public Localizer {
   std::optional<SE2> origin_;
   std::optional<double> origin_time_;
   std::vector<MapKeyframe> kfs_;
-  double travelled_ = 0;
+  double travelled_ = 0, loop_after_;
+  Eigen::Vector2d first_lap_error_, last_kf_ = Eigen::Vector2d::Zero();
   int loop_frame_ = -1;
   SE2 pose_;
   bool have_ = false;
@@ -196,7 +208,8 @@ struct MissionRun {
   double t = 0;
 };
 
-MissionRun make_run(const Lot& lot, MissionConfig cfg, bool with_arrows = true) {
+MissionRun make_run(const Lot& lot, MissionConfig cfg, bool with_arrows = true,
+                    double loop_after = 20, Eigen::Vector2d first_lap_error = {0, 0}) {
   MissionRun r;
   const camera::Rig rig = rideon();
   r.car = std::make_unique<motion::KinematicVehicle>(rig.vehicle, lot.start);
@@ -209,8 +222,9 @@ MissionRun make_run(const Lot& lot, MissionConfig cfg, bool with_arrows = true) 
   const double R = rig.vehicle.wheelbase / std::tan(rig.vehicle.max_steer);
   cfg.turn_offset = 2.3 - R - 0.5 * 0.3 * rig.vehicle.max_steer / 1.0;
   r.mission = std::make_unique<Mission>(
-      rig, r.blind.get(), std::make_unique<FakeLocalizer>(r.car.get(), 5, 0.005), std::move(arrows),
-      std::make_unique<FakeBays>(r.car.get(), lot.bays), cfg);
+      rig, r.blind.get(),
+      std::make_unique<FakeLocalizer>(r.car.get(), 5, 0.005, loop_after, first_lap_error),
+      std::move(arrows), std::make_unique<FakeBays>(r.car.get(), lot.bays), cfg);
   return r;
 }
 
@@ -284,6 +298,21 @@ TEST(Mission, RunsTheWholeJobAndReturnsToThePickUpPoint) {
   EXPECT_LT((fin.translation() - lot.start.translation()).norm(), 0.04);
   EXPECT_LT(std::abs(geometry::wrap_angle(fin.theta() - lot.start.theta())), 2 * M_PI / 180);
   ASSERT_TRUE(r.mission->keyframes_done_time());
+}
+
+// When SLAM closes the loop only on the second lap, the car follows that lap's keyframes, not
+// the first lap's (mapped 0.6 m off here): it still parks and comes back.
+TEST(Mission, FollowsTheMostRecentLapAfterALateLoop) {
+  const Lot lot;
+  MissionRun r = make_run(lot, MissionConfig{}, true, /*loop_after=*/60, {0.0, 0.6});
+  drive(r, 900);
+  ASSERT_EQ(r.mission->state(), State::kDone) << r.mission->failure();
+  const auto& kfs = r.mission->route();
+  ASSERT_GE(r.mission->lap_start(), 0);
+  // The first lap is about 46 m of keyframes 0.3 m apart; the lap followed starts after it.
+  EXPECT_GT(r.mission->lap_start(), 130);
+  EXPECT_LT(r.mission->lap_start(), static_cast<int>(kfs.size()) - 100);
+  EXPECT_GT(r.mission->explore_distance(), 60);
 }
 
 TEST(Mission, FailsWithAReasonWhenTheLoopNeverCloses) {
