@@ -613,7 +613,19 @@ void Mission::tick(double t, const std::map<std::string, cv::Mat>* cameras, int 
         }
       } else if (m.summon_phase == Impl::SummonPhase::kRoute) {
         follow_cmd();
-        if (m.follower->finished() && standing()) {
+        // A pick-up point just past a corner can lie inside the unreachable circles: rather than
+        // reverse and retry there, stop and dock with a planned path.
+        const bool stuck_near = cmd.direction == motion::Direction::kReverse &&
+                                pose_.translation().norm() < 2 * g_.length;
+        if (stuck_near && !m.follower->finished()) {
+          spdlog::info(
+              "mission: t = {:.1f} s: the pick-up point is not reachable along the "
+              "keyframes from here; docking",
+              t);
+          brake();
+          if (!standing()) break;
+        }
+        if ((m.follower->finished() || stuck_near) && standing()) {
           keyframes_done_ = t;
           m.summon_phase = Impl::SummonPhase::kSettle;
           m.phase_since = t;
