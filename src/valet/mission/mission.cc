@@ -103,6 +103,7 @@ struct Mission::Impl {
   // Summon.
   enum class SummonPhase { kExit, kRoute, kDock, kSettle } summon_phase = SummonPhase::kExit;
   int exit_index = 0;
+  bool gave_up_route = false;
 
   // What the planner must avoid: the bays the AVM saw occupied, and the painted sides and back
   // of the bay it parks in or leaves (`own`), so paths enter and leave through its entrance.
@@ -618,10 +619,13 @@ void Mission::tick(double t, const std::map<std::string, cv::Mat>* cameras, int 
         const bool stuck_near = cmd.direction == motion::Direction::kReverse &&
                                 pose_.translation().norm() < 2 * g_.length;
         if (stuck_near && !m.follower->finished()) {
-          spdlog::info(
-              "mission: t = {:.1f} s: the pick-up point is not reachable along the "
-              "keyframes from here; docking",
-              t);
+          if (!m.gave_up_route) {
+            spdlog::info(
+                "mission: t = {:.1f} s: the pick-up point is not reachable along the "
+                "keyframes from here; docking",
+                t);
+          }
+          m.gave_up_route = true;
           brake();
           if (!standing()) break;
         }
