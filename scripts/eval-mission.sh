@@ -40,7 +40,9 @@ print(f"{sys.argv[2]}: {j['final_state']}"
       f"bay found {b['found']} correct {b.get('correct', '-')} empty {b.get('empty', '-')}; "
       f"parked (paper's rule) {p['success']}, border {f(p, 'min_border_distance_m', '{:.3f}')} m "
       f"(need {f(p, 'required_border_distance_m', '{:.3f}')}); "
-      f"return {f(r, 'return_error_cm', '{:.1f}')} cm {f(r, 'return_heading_error_deg', '{:.1f}')} deg")
+      f"return {f(r, 'return_error_cm', '{:.1f}')} cm {f(r, 'return_heading_error_deg', '{:.1f}')} deg "
+      f"(keyframes alone {f(r, 'keyframes_return_error_cm', '{:.1f}')} cm "
+      f"{f(r, 'keyframes_return_heading_error_deg', '{:.1f}')} deg)")
 EOF
 done
 echo "results in $OUT/runs.txt"
