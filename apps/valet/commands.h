@@ -10,7 +10,7 @@ void register_rig(CLI::App& app);
 void register_avm(CLI::App& app);  // cmd_avm.cc: `valet avm` (surround views by LUT)
 void register_sim(CLI::App& app);  // cmd_sim.cc: `valet sim render|map|generate`
 void register_rig_import(CLI::App& rig_subcommand);  // cmd_calib.cc: `valet rig import`
-void register_calibrate(CLI::App& app);               // cmd_calib.cc: `valet calibrate ...`
+void register_calibrate(CLI::App& app);              // cmd_calib.cc: `valet calibrate ...`
 void register_detect(CLI::App& app);      // cmd_detect.cc: `valet detect slots|arrows|...`
 void register_eval_slots(CLI::App& app);  // cmd_detect.cc: `valet eval slots|arrows`
 

@@ -28,7 +28,7 @@ int main(int argc, char** argv) {
   valet::cli::register_rig(app);
   valet::cli::register_avm(app);
   valet::cli::register_sim(app);
-  valet::cli::register_motion(app);  // after register_sim: adds `sim park` and `sim follow`
+  valet::cli::register_motion(app);   // after register_sim: adds `sim park` and `sim follow`
   valet::cli::register_mission(app);  // after register_sim: adds `sim mission`
   valet::cli::register_calibrate(app);
   valet::cli::register_detect(app);
