@@ -108,7 +108,29 @@ struct SlotArgs {
   double strip = 0;
   double avm_scale = 1.0;
   bool draw_all = false;
+  bool debug = false;
 };
+
+// Junction candidates and every scored hypothesis, for finding out why a bay was missed.
+nlohmann::json debug_json(const pc::SlotDetection& d) {
+  nlohmann::json j;
+  j["candidates"] = nlohmann::json::array();
+  for (const auto& m : d.candidates) {
+    j["candidates"].push_back({{"px", {m.px.x(), m.px.y()}},
+                               {"split", {m.split_dir.x(), m.split_dir.y()}},
+                               {"entrance_line", m.has_entrance_line}});
+  }
+  j["hypotheses"] = nlohmann::json::array();
+  for (const auto& h : d.hypotheses) {
+    j["hypotheses"].push_back({{"a", {h.a.x(), h.a.y()}},
+                               {"b", {h.b.x(), h.b.y()}},
+                               {"type", pc::slot_type_name(h.type)},
+                               {"score", h.score},
+                               {"template", h.template_name},
+                               {"outcome", h.outcome}});
+  }
+  return j;
+}
 
 void run_detect_slots(const SlotArgs& a) {
   pc::SlotDetectorOptions opt;
@@ -129,6 +151,7 @@ void run_detect_slots(const SlotArgs& a) {
     const auto d = det.detect(img, f);
     nlohmann::json j = pc::slots_to_json(d, f);
     j["image"] = fs::path(a.image).filename().string();
+    if (a.debug) j["debug"] = debug_json(d);
     if (!a.json.empty()) {
       write_json(a.json, j);
     } else {
@@ -158,6 +181,7 @@ void run_detect_slots(const SlotArgs& a) {
     const auto d = rec_det.detect(img, avm.frame);
     nlohmann::json j = pc::slots_to_json(d, avm.frame);
     j["frame"] = fr.index;
+    if (a.debug) j["debug"] = debug_json(d);
     j["timestamp"] = fr.timestamp;
     j["avm"] = {{"width", avm.frame.width},
                 {"height", avm.frame.height},
@@ -294,10 +318,27 @@ void run_eval_slots(const EvalSlotArgs& a) {
     const auto c = pc::evaluate_slots(pred, gt, a.tol);
     total.add(c);
     ++files;
+    // The unmatched entrances themselves, [[x0, y0], [x1, y1]] px, for looking at misses.
+    auto entrances = [](const pc::SlotLabels& l, const std::vector<int>& ids) {
+      nlohmann::json v = nlohmann::json::array();
+      for (int k : ids) {
+        const auto& e = l.entrances[k];
+        v.push_back({{e[0].x(), e[0].y()}, {e[1].x(), e[1].y()}});
+      }
+      return v;
+    };
     per.push_back({{"name", name},
                    {"points", {c.point_tp, c.point_pred, c.point_gt}},
                    {"slots", {c.slot_tp, c.slot_pred, c.slot_gt}},
-                   {"occupied_reported_empty", c.occupied_reported_empty}});
+                   {"occupied_reported_empty", c.occupied_reported_empty},
+                   {"missed", entrances(gt, c.missed_slots)},
+                   {"missed_occupied",
+                    [&] {
+                      nlohmann::json v = nlohmann::json::array();
+                      for (int k : c.missed_slots) v.push_back(static_cast<bool>(gt.occupied[k]));
+                      return v;
+                    }()},
+                   {"false", entrances(pred, c.false_slots)}});
   };
   if (fs::exists(fs::path(a.gt) / "frames.csv")) {
     // A simulated recording: ground truth from its world.json and trajectory.
@@ -437,6 +478,8 @@ void register_detect(CLI::App& app) {
   slots->add_option("--out", sa->out, "output folder: one <frame>.json per frame");
   slots->add_flag("--draw-all", sa->draw_all,
                   "with --recording: also write <frame>.png (drawn) and <frame>_avm.png");
+  slots->add_flag("--debug", sa->debug,
+                  "also write the junction candidates and every scored hypothesis (\"debug\")");
   slots->add_option("--templates", sa->templates, "template database folder (default: built-in)");
   slots
       ->add_option("--avm-scale", sa->avm_scale,

@@ -5,14 +5,16 @@
 
 #include <opencv2/imgproc.hpp>
 
-
 namespace valet::perception {
 
 const char* arrow_direction_name(ArrowDirection d) {
   switch (d) {
-    case ArrowDirection::kLeft: return "left";
-    case ArrowDirection::kRight: return "right";
-    case ArrowDirection::kStraight: return "straight";
+    case ArrowDirection::kLeft:
+      return "left";
+    case ArrowDirection::kRight:
+      return "right";
+    case ArrowDirection::kStraight:
+      return "straight";
   }
   return "straight";
 }

@@ -22,10 +22,10 @@ std::optional<ArrowDirection> arrow_direction_from_name(const std::string& s);
 
 struct Arrow {
   ArrowDirection direction = ArrowDirection::kStraight;
-  Eigen::Vector2d center = Eigen::Vector2d::Zero();  // px
+  Eigen::Vector2d center = Eigen::Vector2d::Zero();    // px
   Eigen::Vector2d pointing = Eigen::Vector2d::Zero();  // unit, towards the tip, image frame
-  double length = 0;                                  // px
-  double score = 0;                                   // [0, 1]
+  double length = 0;                                   // px
+  double score = 0;                                    // [0, 1]
   std::vector<cv::Point> contour;
   // The paper's evidence: centres (image y) of the head's positive- and negative-gradient edges.
   double pos_edge_y = 0, neg_edge_y = 0;
@@ -35,10 +35,10 @@ struct ArrowDetectorOptions {
   double min_area_frac = 0.0015;  // of the image area
   double max_area_frac = 0.25;
   double local_window_frac = 0.12;  // window of the local floor level, of the image width
-  double min_contrast = 18;        // grey levels above the local floor level
-  double min_elongation = 1.6;     // main-axis length over width
+  double min_contrast = 18;         // grey levels above the local floor level
+  double min_elongation = 1.6;      // main-axis length over width
   double min_solidity = 0.40, max_solidity = 0.88;
-  double min_head_ratio = 1.35;    // head width over shaft width
+  double min_head_ratio = 1.35;  // head width over shaft width
   // Arrows pointing within this angle of image-up are "straight", else left or right.
   double straight_half_angle_deg = 35;
 };

@@ -45,10 +45,9 @@ std::vector<cv::Point> arrow_polygon(cv::Point2d c, cv::Point2d dir, double len,
   const cv::Point2d n(-dir.y, dir.x);
   const cv::Point2d tail = c - 0.5 * len * dir, tip = c + 0.5 * len * dir;
   const cv::Point2d base = tip - head_len * dir;
-  std::vector<cv::Point2d> p = {tail + 0.5 * shaft * n, base + 0.5 * shaft * n,
-                                base + 0.5 * head_w * n, tip,
-                                base - 0.5 * head_w * n, base - 0.5 * shaft * n,
-                                tail - 0.5 * shaft * n};
+  std::vector<cv::Point2d> p = {
+      tail + 0.5 * shaft * n,  base + 0.5 * shaft * n, base + 0.5 * head_w * n, tip,
+      base - 0.5 * head_w * n, base - 0.5 * shaft * n, tail - 0.5 * shaft * n};
   std::vector<cv::Point> out;
   for (const auto& q : p) out.emplace_back(cvRound(q.x), cvRound(q.y));
   return out;
@@ -66,8 +65,9 @@ cv::Mat floor_with_arrow(cv::Point2d dir, bool glare, uint32_t seed) {
   for (int y = 0; y < img.rows; ++y) {
     for (int x = 0; x < img.cols; ++x) {
       double v = img.at<cv::Vec3b>(y, x)[0] + nd(rng);
-      if (glare) v += 110 * std::exp(-((x - 360.0) * (x - 360.0) + (y - 320.0) * (y - 320.0)) /
-                                     (2 * 55.0 * 55.0));
+      if (glare)
+        v += 110 *
+             std::exp(-((x - 360.0) * (x - 360.0) + (y - 320.0) * (y - 320.0)) / (2 * 55.0 * 55.0));
       img.at<cv::Vec3b>(y, x) = cv::Vec3b::all(cv::saturate_cast<unsigned char>(v));
     }
   }

@@ -115,10 +115,15 @@ double scan(const cv::Mat& image, const cv::Mat& mask_image, const LineFilterOpt
             bool transposed, std::vector<LinePoint>& out) {
   // Scan line y: row y of the image, or of its transpose for the vertical filter (one
   // cache-friendly transpose instead of gathering every column).
-  cv::Mat img = image, msk = mask_image;
+  // Fresh buffers for the transpose: `img = image` would share the caller's data, and for a
+  // square image cv::transpose would then transpose the caller's image (and mask) in place.
+  cv::Mat img, msk;
   if (transposed) {
     cv::transpose(image, img);
     if (!mask_image.empty()) cv::transpose(mask_image, msk);
+  } else {
+    img = image;
+    msk = mask_image;
   }
   const int rows = img.rows, cols = img.cols;
   auto line = [&](int y) -> const unsigned char* { return img.ptr<unsigned char>(y); };

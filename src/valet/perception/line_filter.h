@@ -17,21 +17,21 @@
 namespace valet::perception {
 
 struct LineFilterOptions {
-  int window = 8;             // w, px: about the painted line width
-  double min_width = 2.5;     // px, accepted peak-to-valley distance
-  double max_width = 24.0;    // px
-  double min_contrast = 5.0;  // grey levels: the absolute floor of the threshold
-  double noise_k = 1.5;       // threshold = max(min_contrast, noise_k * robust sigma of r)
-  int step = 1;               // scan every step-th row (column): speed for dense images
-  double max_asymmetry = 8.0; // max(|peak|, |valley|) / min(...) above this: an edge, not a line
+  int window = 8;              // w, px: about the painted line width
+  double min_width = 2.5;      // px, accepted peak-to-valley distance
+  double max_width = 24.0;     // px
+  double min_contrast = 5.0;   // grey levels: the absolute floor of the threshold
+  double noise_k = 1.5;        // threshold = max(min_contrast, noise_k * robust sigma of r)
+  int step = 1;                // scan every step-th row (column): speed for dense images
+  double max_asymmetry = 8.0;  // max(|peak|, |valley|) / min(...) above this: an edge, not a line
 };
 
 enum class ScanAxis { kRows = 0, kCols = 1 };
 
 struct LinePoint {
-  float x = 0, y = 0;      // line centre, px (sub-pixel along the scan axis)
-  float width = 0;         // peak-to-valley distance along the scan axis, px
-  float contrast = 0;      // min(|peak|, |valley|), grey levels
+  float x = 0, y = 0;  // line centre, px (sub-pixel along the scan axis)
+  float width = 0;     // peak-to-valley distance along the scan axis, px
+  float contrast = 0;  // min(|peak|, |valley|), grey levels
   ScanAxis axis = ScanAxis::kRows;
 };
 

@@ -49,11 +49,11 @@ TEST(LineFilter, EdgesAndDarkLinesGiveNoPoints) {
   LineFilterOptions opt;
   std::vector<float> step(128);
   for (int i = 0; i < 128; ++i) step[i] = i < 64 ? 60.f : 180.f;
-  EXPECT_TRUE(find_line_centers(line_filter_response(step.data(), nullptr, 128, 8), 10, opt)
-                  .empty());
+  EXPECT_TRUE(
+      find_line_centers(line_filter_response(step.data(), nullptr, 128, 8), 10, opt).empty());
   const auto dark = stripe(128, 64, 8, 170, 60, 0, rng, 1.0);
-  EXPECT_TRUE(find_line_centers(line_filter_response(dark.data(), nullptr, 128, 8), 10, opt)
-                  .empty());
+  EXPECT_TRUE(
+      find_line_centers(line_filter_response(dark.data(), nullptr, 128, 8), 10, opt).empty());
 }
 
 TEST(LineFilter, MaskedSamplesPoisonTheirWindows) {
@@ -112,6 +112,21 @@ TEST(LineFilter, ImageWithGlareAndShadowFindsBothLines) {
   ASSERT_GE(segs.size(), 2u);
   EXPECT_GT(segs[0].length, 200);
   EXPECT_GT(segs[1].length, 200);
+}
+
+TEST(LineFilter, LeavesASquareImageAndItsMaskUntouched) {
+  // The vertical filter scans a transposed copy; with a square image the copy must not be the
+  // caller's own buffer (later steps read the image and mask as they were).
+  cv::Mat img(64, 64, CV_8U);
+  cv::randu(img, 0, 255);
+  cv::Mat mask(64, 64, CV_8U, cv::Scalar(255));
+  mask(cv::Rect(0, 0, 40, 10)).setTo(0);
+  const cv::Mat img0 = img.clone(), mask0 = mask.clone();
+  LineFilterOptions opt;
+  opt.window = 5;
+  detect_line_points(img, mask, opt);
+  EXPECT_EQ(cv::norm(img, img0, cv::NORM_INF), 0.0);
+  EXPECT_EQ(cv::norm(mask, mask0, cv::NORM_INF), 0.0);
 }
 
 }  // namespace

@@ -34,8 +34,8 @@ TEST(Ps2Dev, PrecisionRecallFloor) {
     const auto d = det.detect(img, f);
     auto json_path = e.path();
     json_path.replace_extension(".json");
-    total.add(evaluate_slots(labels_from_json(slots_to_json(d, f), "pred"),
-                             read_slot_labels(json_path)));
+    total.add(
+        evaluate_slots(labels_from_json(slots_to_json(d, f), "pred"), read_slot_labels(json_path)));
     ++images;
   }
   ASSERT_EQ(images, 10);

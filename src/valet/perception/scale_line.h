@@ -14,10 +14,10 @@
 namespace valet::perception {
 
 struct ScaleLineCrossing {
-  int region = 0;       // 0 or 1
-  int frame = 0;        // the first frame at or past the region's centre
-  double time = 0;      // interpolated crossing time (same units as the timestamps)
-  double line_y = 0;    // the line's image row in that frame, px
+  int region = 0;     // 0 or 1
+  int frame = 0;      // the first frame at or past the region's centre
+  double time = 0;    // interpolated crossing time (same units as the timestamps)
+  double line_y = 0;  // the line's image row in that frame, px
 };
 
 class ScaleLineMonitor {

@@ -83,7 +83,7 @@ SlotLabels labels_from_json(const nlohmann::json& j, const std::string& source) 
         e = {read_pt(s.at("entrance")[0]), read_pt(s.at("entrance")[1])};
       } else {
         const auto& ids = s.at("points");
-        const int a = ids.at(0).get<int>() , b = ids.at(1).get<int>();
+        const int a = ids.at(0).get<int>(), b = ids.at(1).get<int>();
         if (a < 0 || b < 0 || a >= static_cast<int>(l.points.size()) ||
             b >= static_cast<int>(l.points.size())) {
           throw std::runtime_error("slot point index out of range");
@@ -135,6 +135,7 @@ SlotEvalCounts evaluate_slots(const SlotLabels& pred, const SlotLabels& gt,
   std::vector<char> used(gt.entrances.size(), 0);
   for (size_t i = 0; i < pred.entrances.size(); ++i) {
     const auto& p = pred.entrances[i];
+    const int tp_before = c.slot_tp;
     for (size_t k = 0; k < gt.entrances.size(); ++k) {
       if (used[k]) continue;
       const auto& g = gt.entrances[k];
@@ -149,6 +150,10 @@ SlotEvalCounts evaluate_slots(const SlotLabels& pred, const SlotLabels& gt,
         break;
       }
     }
+    if (c.slot_tp == tp_before) c.false_slots.push_back(static_cast<int>(i));
+  }
+  for (size_t k = 0; k < used.size(); ++k) {
+    if (!used[k]) c.missed_slots.push_back(static_cast<int>(k));
   }
   return c;
 }

@@ -35,6 +35,9 @@ struct SlotEvalCounts {
   int slot_tp = 0, slot_pred = 0, slot_gt = 0;
   int occupied_reported_empty = 0;  // GT occupied bays matched by a prediction marked empty
   int empty_reported_occupied = 0;  // GT empty bays matched by a prediction marked occupied
+  // Per image only (add() does not merge them): which labels went unmatched, for diagnosis.
+  std::vector<int> missed_slots;  // indices into gt.entrances
+  std::vector<int> false_slots;   // indices into pred.entrances
   void add(const SlotEvalCounts& o);
   double point_precision() const { return point_pred ? double(point_tp) / point_pred : 1.0; }
   double point_recall() const { return point_gt ? double(point_tp) / point_gt : 1.0; }

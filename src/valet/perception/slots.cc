@@ -517,7 +517,10 @@ SlotDetection SlotDetector::detect(const cv::Mat& image, const AvmFrame& frame) 
       if (m.index >= 0) slot.template_name = db.templates()[m.index].spec.name();
       // Bays without any entrance line rest on two lines alone: ask for a clearer match.
       const bool weak = !a.has_entrance_line || !b.has_entrance_line;
-      if (slot.score < opt_.min_score + (weak ? 0.15 : 0.0)) continue;
+      if (slot.score < opt_.min_score + (weak ? 0.15 : 0.0)) {
+        det.hypotheses.push_back({a.px, b.px, h.type, slot.score, slot.template_name, "score"});
+        continue;
+      }
     } else {
       slot.score = 1.0;
     }
@@ -658,6 +661,8 @@ SlotDetection SlotDetector::detect(const cv::Mat& image, const AvmFrame& frame) 
       if ((c - cq).norm() < 0.4 * (slots[q].corners[1] - slots[q].corners[0]).norm()) clash = true;
     }
     if (!clash) keep.push_back(k);
+    det.hypotheses.push_back({slots[k].corners[0], slots[k].corners[1], slots[k].type,
+                              slots[k].score, slots[k].template_name, clash ? "overlap" : "kept"});
   }
   // Output: the marking points of the kept slots, deduplicated.
   for (int k : keep) {
@@ -700,6 +705,12 @@ cv::Mat draw_slots(const cv::Mat& image, const SlotDetection& det) {
     }
     cv::putText(out, cv::format("%.2f", s.score), P(0.5 * (s.corners[0] + s.corners[2])),
                 cv::FONT_HERSHEY_SIMPLEX, 0.4, col, 1);
+  }
+  // Junction candidates (small, red: with an entrance line; orange: split line end only).
+  for (const auto& m : det.candidates) {
+    cv::circle(out, P(m.px), 2,
+               m.has_entrance_line ? cv::Scalar(0, 0, 255) : cv::Scalar(0, 140, 255), cv::FILLED,
+               cv::LINE_AA);
   }
   for (const auto& m : det.marking_points) {
     cv::circle(out, P(m.px), 5, {0, 255, 255}, 2, cv::LINE_AA);

@@ -42,11 +42,21 @@ struct Slot {
   double width_m = 0, depth_m = 0, angle_deg = 90;  // angle between entrance and split lines
 };
 
+// One slot hypothesis and what became of it (debugging: why a bay was not reported).
+struct HypothesisLog {
+  Eigen::Vector2d a, b;  // entrance points, px
+  SlotType type = SlotType::kPerpendicular;
+  double score = 0;
+  std::string template_name;
+  std::string outcome;  // "kept", "score", "overlap"
+};
+
 struct SlotDetection {
   std::vector<MarkingPoint> marking_points;
   std::vector<Slot> slots;
-  std::vector<LineSegment> lines;        // all fitted segments (for drawing and debugging)
-  std::vector<MarkingPoint> candidates;  // every junction before slot pairing (debugging)
+  std::vector<LineSegment> lines;         // all fitted segments (for drawing and debugging)
+  std::vector<MarkingPoint> candidates;   // every junction before slot pairing (debugging)
+  std::vector<HypothesisLog> hypotheses;  // every slot hypothesis scored (debugging)
   int line_points = 0;
 };
 

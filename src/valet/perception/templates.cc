@@ -182,8 +182,7 @@ TemplateDatabase TemplateDatabase::load(const std::filesystem::path& dir) {
 
 TemplateDatabase::Match TemplateDatabase::best_match(const cv::Mat& target, const cv::Mat& mask,
                                                      const std::vector<std::string>& families,
-                                                     double angle_deg,
-                                                     double angle_tol_deg) const {
+                                                     double angle_deg, double angle_tol_deg) const {
   Match best;
   for (size_t i = 0; i < templates_.size(); ++i) {
     const auto& s = templates_[i].spec;

@@ -19,10 +19,10 @@ constexpr int kPatch = 32;
 constexpr double kMargin = 0.2;
 
 struct TemplateSpec {
-  std::string family;        // perpendicular | parallel | angled
-  double width_m = 2.5;      // entrance spacing (between the two entrance points)
-  double depth_m = 5.0;      // perpendicular depth
-  double angle_deg = 90.0;   // between the entrance line and the separating lines
+  std::string family;       // perpendicular | parallel | angled
+  double width_m = 2.5;     // entrance spacing (between the two entrance points)
+  double depth_m = 5.0;     // perpendicular depth
+  double angle_deg = 90.0;  // between the entrance line and the separating lines
   double line_width_m = 0.15;
   std::string entrance = "T";  // T (line runs on past the bay), L (ends at the bay), none
   bool base_line = true;
