@@ -114,6 +114,32 @@ TEST(LineFilter, ImageWithGlareAndShadowFindsBothLines) {
   EXPECT_GT(segs[1].length, 200);
 }
 
+TEST(LineEnds, TrimmedToThePaintAndExtendedToIt) {
+  // A horizontal painted line from x = 40 to 139 on a noisy floor; segment a overshoots it by
+  // 14 px (a merged bit of texture), segment b stops 3 px short (scan-line quantization).
+  cv::Mat img(100, 200, CV_8U);
+  cv::randn(img, 90, 4);
+  cv::rectangle(img, cv::Rect(40, 46, 100, 8), cv::Scalar(200), cv::FILLED);
+  LineSegment a, b;
+  for (LineSegment* s : {&a, &b}) {
+    s->dir = {1, 0};
+    s->width = 8;
+    s->contrast = 100;
+  }
+  a.p0 = {40, 49.5};
+  a.p1 = {153, 49.5};
+  b.p0 = {43, 49.5};
+  b.p1 = {139, 49.5};
+  a.length = 113;
+  b.length = 96;
+  std::vector<LineSegment> segs = {a, b};
+  refine_segment_ends(segs, img, cv::Mat(), 30, 6);
+  EXPECT_NEAR(segs[0].p1.x(), 139, 1.5);
+  EXPECT_NEAR(segs[0].p0.x(), 40, 1.5);
+  EXPECT_NEAR(segs[1].p0.x(), 40, 1.5);
+  EXPECT_NEAR(segs[1].length, 99, 2.5);
+}
+
 TEST(LineFilter, LeavesASquareImageAndItsMaskUntouched) {
   // The vertical filter scans a transposed copy; with a square image the copy must not be the
   // caller's own buffer (later steps read the image and mask as they were).

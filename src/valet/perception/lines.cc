@@ -224,4 +224,69 @@ std::vector<LineSegment> fit_line_segments(const std::vector<LinePoint>& points,
   return out;
 }
 
+namespace {
+
+// Bilinear grey level; -1 outside the image or the ROI.
+float bilinear(const cv::Mat& g, const cv::Mat& roi, double x, double y) {
+  const int x0 = static_cast<int>(std::floor(x)), y0 = static_cast<int>(std::floor(y));
+  if (x0 < 0 || y0 < 0 || x0 + 1 >= g.cols || y0 + 1 >= g.rows) return -1.f;
+  if (!roi.empty() && !roi.at<unsigned char>(y0, x0)) return -1.f;
+  const float fx = static_cast<float>(x - x0), fy = static_cast<float>(y - y0);
+  const unsigned char* r0 = g.ptr<unsigned char>(y0);
+  const unsigned char* r1 = g.ptr<unsigned char>(y0 + 1);
+  return (1 - fy) * ((1 - fx) * r0[x0] + fx * r0[x0 + 1]) +
+         fy * ((1 - fx) * r1[x0] + fx * r1[x0 + 1]);
+}
+
+}  // namespace
+
+void refine_segment_ends(std::vector<LineSegment>& segs, const cv::Mat& gray, const cv::Mat& roi,
+                         double max_trim, double max_extend) {
+  CV_Assert(gray.type() == CV_8UC1);
+  for (LineSegment& s : segs) {
+    const Eigen::Vector2d n = s.normal();
+    const double hw = 0.5 * std::max(2.0, s.width);
+    const double side = hw + std::max(2.0, hw);  // the floor beside the line
+    const float need = static_cast<float>(std::max(4.0, 0.4 * s.contrast));
+    auto paint = [&](const Eigen::Vector2d& c) {
+      // The centre's best of three across the width: the fit may be a pixel off centre.
+      float v = -1.f;
+      for (double o : {-0.5 * hw, 0.0, 0.5 * hw}) {
+        v = std::max(v, bilinear(gray, roi, c.x() + o * n.x(), c.y() + o * n.y()));
+      }
+      const float l = bilinear(gray, roi, c.x() + side * n.x(), c.y() + side * n.y());
+      const float r = bilinear(gray, roi, c.x() - side * n.x(), c.y() - side * n.y());
+      if (v < 0 || l < 0 || r < 0) return -1;  // cannot tell
+      return v - l >= need && v - r >= need ? 1 : 0;
+    };
+    const double trim = std::min(max_trim, 0.4 * s.length), step = 0.5;
+    for (int e = 0; e < 2; ++e) {
+      const Eigen::Vector2d end = e == 0 ? s.p0 : s.p1;
+      const Eigen::Vector2d out = e == 0 ? Eigen::Vector2d(-s.dir) : s.dir;
+      double t = 0;
+      const int at_end = paint(end);
+      if (at_end == 0) {
+        // Inward to the first of three consecutive paint samples.
+        int run = 0;
+        double t_in = 0;
+        for (t_in = step; t_in <= trim; t_in += step) {
+          run = paint(end - out * t_in) == 1 ? run + 1 : 0;
+          if (run >= 3) break;
+        }
+        if (run >= 3) t = -(t_in - (run - 1) * step);
+      } else if (at_end == 1) {
+        // Outward while paint (one non-paint sample ends it).
+        while (t + step <= max_extend && paint(end + out * (t + step)) == 1) t += step;
+      }
+      if (t == 0) continue;
+      if (e == 0) {
+        s.p0 = end + out * t;
+      } else {
+        s.p1 = end + out * t;
+      }
+    }
+    s.length = (s.p1 - s.p0).norm();
+  }
+}
+
 }  // namespace valet::perception

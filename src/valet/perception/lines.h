@@ -6,6 +6,8 @@
 #include <Eigen/Core>
 #include <vector>
 
+#include <opencv2/core.hpp>
+
 #include "valet/perception/line_filter.h"
 
 namespace valet::perception {
@@ -40,5 +42,14 @@ struct LineFitOptions {
 
 std::vector<LineSegment> fit_line_segments(const std::vector<LinePoint>& points,
                                            const LineFitOptions& opt);
+
+// Moves each segment's ends to where the paint ends in `gray` (CV_8U), read along the fitted
+// centre line: the fit's extreme points sit on every scanned line only (every 2nd row or
+// column), and a line merged with a collinear bit of floor texture (paver joints) overshoots.
+// An end is trimmed inward (at most max_trim px) past samples that are not brighter than the
+// floor on both sides, or extended outward (at most max_extend px, inside `roi`) while they
+// are. A sample is paint when its centre beats both sides by 0.4 x the segment's contrast.
+void refine_segment_ends(std::vector<LineSegment>& segs, const cv::Mat& gray, const cv::Mat& roi,
+                         double max_trim, double max_extend);
 
 }  // namespace valet::perception

@@ -220,6 +220,57 @@ std::vector<MarkingPoint> split_only_points(const std::vector<LineSegment>& segs
   return out;
 }
 
+// Takes the patch pixels inside the bay that look like an object rather than floor (colour far
+// from the floor's outside the entrance, and no detected line) out of `pmask`. False when too
+// little of the bay is left to judge it by.
+bool hide_occluded(const cv::Mat& image, const cv::Mat& M, const cv::Mat& pf, cv::Mat& pmask) {
+  cv::Mat col;
+  cv::warpAffine(image, col, M, {kPatch, kPatch}, cv::INTER_LINEAR | cv::WARP_INVERSE_MAP,
+                 cv::BORDER_CONSTANT, cv::Scalar::all(0));
+  const double span = 1.0 + 2.0 * kMargin;
+  auto coord = [&](int i) { return -kMargin + (i + 0.5) * span / kPatch; };
+  // Floor: the aisle rows before the entrance, between the two entrance points.
+  double sum[3] = {0, 0, 0}, sq[3] = {0, 0, 0};
+  int n = 0;
+  for (int r = 0; r < kPatch && coord(r) < -0.03; ++r) {
+    for (int c = 0; c < kPatch; ++c) {
+      if (coord(c) < 0.1 || coord(c) > 0.9 || !pmask.at<unsigned char>(r, c)) continue;
+      if (pf.at<float>(r, c) > 0.15f) continue;
+      const cv::Vec3b v = col.at<cv::Vec3b>(r, c);
+      for (int k = 0; k < 3; ++k) {
+        sum[k] += v[k];
+        sq[k] += v[k] * v[k];
+      }
+      ++n;
+    }
+  }
+  if (n < 8) return true;  // no floor to compare with: judge on everything
+  double mu[3], sd = 0;
+  for (int k = 0; k < 3; ++k) {
+    mu[k] = sum[k] / n;
+    sd = std::max(sd, std::sqrt(std::max(0.0, sq[k] / n - mu[k] * mu[k])));
+  }
+  const double thr = std::max(30.0, 2.5 * sd);
+  int inside = 0, hidden = 0;
+  for (int r = 0; r < kPatch; ++r) {
+    const double v = coord(r);
+    if (v < 0.3 || v > 1.0) continue;
+    for (int c = 0; c < kPatch; ++c) {
+      if (!pmask.at<unsigned char>(r, c)) continue;
+      ++inside;
+      if (pf.at<float>(r, c) > 0.15f) continue;
+      const cv::Vec3b p = col.at<cv::Vec3b>(r, c);
+      double dmax = 0;
+      for (int k = 0; k < 3; ++k) dmax = std::max(dmax, std::abs(p[k] - mu[k]));
+      if (dmax > thr) {
+        pmask.at<unsigned char>(r, c) = 0;
+        ++hidden;
+      }
+    }
+  }
+  return inside == 0 || hidden < 0.95 * inside;
+}
+
 struct Hypothesis {
   int i, j;  // marking points
   SlotType type;
@@ -326,6 +377,8 @@ SlotDetection SlotDetector::detect(const cv::Mat& image, const AvmFrame& frame) 
   SlotDetection det;
   det.line_points = static_cast<int>(lf.points.size());
   det.lines = fit_line_segments(lf.points, fit);
+  // Ends where the paint ends: entrance points without an entrance line are line ends.
+  refine_segment_ends(det.lines, gray, roi, 0.8 * lot_ppm, 2.0 * fo.step + 1.0);
   const auto& segs = det.lines;
 
   std::vector<MarkingPoint> pts = find_junctions(segs, px, opt_.min_split_angle_deg, gray);
@@ -506,6 +559,13 @@ SlotDetection SlotDetector::detect(const cv::Mat& image, const AvmFrame& frame) 
       cv::Mat pf;
       patch.convertTo(pf, CV_32F, 1.0 / 255.0);
       cv::GaussianBlur(pf, pf, cv::Size(3, 3), 0.8);
+      // A parked car hides the lines behind it: pixels inside the bay unlike the aisle floor
+      // just outside the entrance, where no line was found, cannot say whether the template's
+      // lines are there, so they leave the comparison (as pixels outside the image do).
+      if (image.channels() == 3 && !hide_occluded(image, M, pf, pmask)) {
+        det.hypotheses.push_back({a.px, b.px, h.type, 0.0, "", "hidden"});
+        continue;
+      }
       std::vector<std::string> fam;
       if (h.type == SlotType::kParallel) {
         fam = {"parallel"};
