@@ -2,19 +2,39 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 
 #include <opencv2/core.hpp>
 
 namespace valet::perception {
 namespace {
 
-// One extremum of the response: sign, magnitude and the centroid of its upper half, in
-// "boundary" coordinates (b = index - 0.5 is where the two windows meet).
+// One extremum of the response: sign, magnitude, the sample where it peaks and the run of
+// samples above the threshold it belongs to; its position (the centroid of its upper half, in
+// "boundary" coordinates, b = index - 0.5 where the two windows meet) is computed only for
+// extrema that pair up (most do not: floor texture).
 struct Extremum {
   int sign;
-  float b;
+  int arg;
   float magnitude;
 };
+
+// Centroid of the part of the extremum above half its magnitude: symmetric for peak and
+// valley, so the midpoint of a pair is unbiased even when the window and line width differ.
+float extremum_position(const float* r, int n, const Extremum& e) {
+  const float half = 0.5f * e.magnitude;
+  int lo = e.arg, hi = e.arg;
+  while (lo > 0 && e.sign * r[lo - 1] >= half) --lo;
+  while (hi + 1 < n && e.sign * r[hi + 1] >= half) ++hi;
+  double wsum = 0, xsum = 0;
+  for (int i = lo; i <= hi; ++i) {
+    const double wt = e.sign * r[i] - half;
+    wsum += wt;
+    xsum += wt * i;
+  }
+  const double c = wsum > 0 ? xsum / wsum : e.arg;
+  return static_cast<float>(c - 0.5);
+}
 
 // Fills r for one scan line using prefix sums; invalid samples poison every window touching
 // them, so the vehicle mask's border never reads as a line edge.
@@ -24,9 +44,7 @@ void response_row(const unsigned char* s, const unsigned char* valid, int n, int
   sum[0] = 0;
   for (int i = 0; i < n; ++i) sum[i + 1] = sum[i] + s[i];
   bool any_bad = false;
-  if (valid) {
-    for (int i = 0; i < n && !any_bad; ++i) any_bad = !valid[i];
-  }
+  if (valid) any_bad = std::memchr(valid, 0, n) != nullptr;
   const float inv = 1.0f / w;
   const int lo = std::min(w, n), hi = std::max(lo, n - w + 1);
   std::fill(r, r + lo, 0.f);
@@ -72,37 +90,32 @@ void find_extrema(const float* r, const float* thr, int n, std::vector<Extremum>
       }
       ++end;
     }
-    // Centroid of the part above half the extremum: symmetric for peak and valley, so the
-    // midpoint of a pair is unbiased even when the window and the line width differ.
+    out.push_back({sign, arg, best});
+    // Past the extremum's upper half too (its centroid's support), as the position uses it.
     const float half = 0.5f * best;
-    int lo = arg, hi = arg;
-    while (lo > 0 && sign * r[lo - 1] >= half) --lo;
+    int hi = std::max(arg, end - 1);
     while (hi + 1 < n && sign * r[hi + 1] >= half) ++hi;
-    double wsum = 0, xsum = 0;
-    for (int i = lo; i <= hi; ++i) {
-      const double wt = sign * r[i] - half;
-      wsum += wt;
-      xsum += wt * i;
-    }
-    const double c = wsum > 0 ? xsum / wsum : arg;
-    out.push_back({sign, static_cast<float>(c - 0.5), best});
-    x = std::max(end, hi + 1);
+    x = hi + 1;
   }
 }
 
-void pair_extrema(const std::vector<Extremum>& ext, const LineFilterOptions& opt,
-                  std::vector<ScanHit>& hits) {
+void pair_extrema(const float* r, int n, const std::vector<Extremum>& ext,
+                  const LineFilterOptions& opt, std::vector<ScanHit>& hits) {
   hits.clear();
   for (size_t i = 0; i + 1 < ext.size(); ++i) {
     const Extremum& p = ext[i];
     const Extremum& v = ext[i + 1];
     if (p.sign != 1 || v.sign != -1) continue;
-    const float width = v.b - p.b;
-    if (width < opt.min_width || width > opt.max_width) continue;
     const float lo = std::min(p.magnitude, v.magnitude);
     const float hi = std::max(p.magnitude, v.magnitude);
     if (hi > opt.max_asymmetry * lo) continue;
-    hits.push_back({0.5f * (p.b + v.b), width, lo});
+    // The peaks' samples bound the centroids' distance loosely; refine only plausible pairs.
+    const int d = v.arg - p.arg;
+    if (d < opt.min_width - opt.max_width || d > 2.0 * opt.max_width + 2) continue;
+    const float pb = extremum_position(r, n, p), vb = extremum_position(r, n, v);
+    const float width = vb - pb;
+    if (width < opt.min_width || width > opt.max_width) continue;
+    hits.push_back({0.5f * (pb + vb), width, lo});
   }
 }
 
@@ -117,10 +130,16 @@ double scan(const cv::Mat& image, const cv::Mat& mask_image, const LineFilterOpt
   // cache-friendly transpose instead of gathering every column).
   // Fresh buffers for the transpose: `img = image` would share the caller's data, and for a
   // square image cv::transpose would then transpose the caller's image (and mask) in place.
+  // Per-thread buffers: reused across calls (page faults on fresh ones cost more).
+  thread_local cv::Mat img_t, msk_t;
   cv::Mat img, msk;
   if (transposed) {
-    cv::transpose(image, img);
-    if (!mask_image.empty()) cv::transpose(mask_image, msk);
+    cv::transpose(image, img_t);
+    img = img_t;
+    if (!mask_image.empty()) {
+      cv::transpose(mask_image, msk_t);
+      msk = msk_t;
+    }
   } else {
     img = image;
     msk = mask_image;
@@ -136,7 +155,7 @@ double scan(const cv::Mat& image, const cv::Mat& mask_image, const LineFilterOpt
   std::vector<int> sum, bad;
   std::vector<std::vector<float>> samples(tx_n * ty_n);
   const int step = std::max(1, opt.step);
-  for (int y = 0; y < rows; y += 4 * step) {
+  for (int y = 0; y < rows; y += 8 * step) {
     response_row(line(y), mline(y), cols, opt.window, r.data(), sum, bad);
     for (int x = 0; x < cols; x += 3) {
       if (r[x] != 0.f) samples[(y / tile) * tx_n + x / tile].push_back(std::abs(r[x]));
@@ -155,14 +174,18 @@ double scan(const cv::Mat& image, const cv::Mat& mask_image, const LineFilterOpt
   }
   std::vector<Extremum> ext;
   std::vector<ScanHit> hits;
+  int thr_row = -1;  // the tile row thr[] holds
   for (int y = 0; y < rows; y += step) {
     response_row(line(y), mline(y), cols, opt.window, r.data(), sum, bad);
-    for (int t = 0; t < tx_n; ++t) {
-      const float v = tile_thr[(y / tile) * tx_n + t];
-      std::fill(thr.begin() + t * tile, thr.begin() + std::min(cols, (t + 1) * tile), v);
+    if (y / tile != thr_row) {
+      thr_row = y / tile;
+      for (int t = 0; t < tx_n; ++t) {
+        const float v = tile_thr[thr_row * tx_n + t];
+        std::fill(thr.begin() + t * tile, thr.begin() + std::min(cols, (t + 1) * tile), v);
+      }
     }
     find_extrema(r.data(), thr.data(), cols, ext);
-    pair_extrema(ext, opt, hits);
+    pair_extrema(r.data(), cols, ext, opt, hits);
     for (const ScanHit& h : hits) {
       LinePoint p;
       p.width = h.width;
@@ -207,7 +230,7 @@ std::vector<ScanHit> find_line_centers(const std::vector<float>& response, doubl
   std::vector<Extremum> ext;
   std::vector<ScanHit> hits;
   find_extrema(response.data(), thr.data(), static_cast<int>(response.size()), ext);
-  pair_extrema(ext, opt, hits);
+  pair_extrema(response.data(), static_cast<int>(response.size()), ext, opt, hits);
   return hits;
 }
 

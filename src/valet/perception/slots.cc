@@ -271,6 +271,47 @@ bool hide_occluded(const cv::Mat& image, const cv::Mat& M, const cv::Mat& pf, cv
   return inside == 0 || hidden < 0.95 * inside;
 }
 
+// Removes from `roi` the regions no camera saw (black: every pixel <= 2 in a 4 x 4 block, so
+// single dark pixels of a shadow stay), grown by 5 px so that their border, up to a block off
+// the grid, is never read as a painted edge. Blocks instead of a morphological opening: a
+// tenth of the time.
+void mask_unseen(const cv::Mat& gray, cv::Mat& roi) {
+  constexpr int B = 4, G = 5;
+  const int bw = gray.cols / B, bh = gray.rows / B;
+  std::vector<unsigned char> dark(static_cast<size_t>(bw) * bh, 0);
+  bool any = false;
+  std::vector<unsigned char> colmax(static_cast<size_t>(bw) * B);
+  for (int by = 0; by < bh; ++by) {
+    // Column maxima over the block row first (a simple loop the compiler vectorizes).
+    std::fill(colmax.begin(), colmax.end(), 0);
+    for (int y = by * B; y < by * B + B; ++y) {
+      const unsigned char* g = gray.ptr<unsigned char>(y);
+      for (size_t x = 0; x < colmax.size(); ++x) colmax[x] = std::max(colmax[x], g[x]);
+    }
+    for (int bx = 0; bx < bw; ++bx) {
+      const unsigned char* c = &colmax[static_cast<size_t>(bx) * B];
+      if (std::max(std::max(c[0], c[1]), std::max(c[2], c[3])) <= 2) {
+        dark[static_cast<size_t>(by) * bw + bx] = 1;
+        any = true;
+      }
+    }
+  }
+  if (!any) return;
+  const cv::Rect all(0, 0, roi.cols, roi.rows);
+  auto is_dark = [&](int bx, int by) {
+    return bx >= 0 && by >= 0 && bx < bw && by < bh && dark[static_cast<size_t>(by) * bw + bx];
+  };
+  for (int by = 0; by < bh; ++by) {
+    for (int bx = 0; bx < bw; ++bx) {
+      if (!is_dark(bx, by)) continue;
+      const bool inner =
+          is_dark(bx - 1, by) && is_dark(bx + 1, by) && is_dark(bx, by - 1) && is_dark(bx, by + 1);
+      const int g = inner ? 0 : G;
+      roi(cv::Rect(bx * B - g, by * B - g, B + 2 * g, B + 2 * g) & all).setTo(0);
+    }
+  }
+}
+
 struct Hypothesis {
   int i, j;  // marking points
   SlotType type;
@@ -299,9 +340,13 @@ std::optional<SlotType> slot_type_from_name(const std::string& s) {
   return std::nullopt;
 }
 
-cv::Mat slot_roi_mask(const cv::Size& size, const cv::Rect& vehicle, double strip_px) {
-  cv::Mat roi(size, CV_8U, cv::Scalar(strip_px > 0 && !vehicle.empty() ? 0 : 255));
-  if (vehicle.empty()) return roi;
+namespace {
+
+// slot_roi_mask into an existing buffer (reused across calls).
+void fill_roi_mask(cv::Mat& roi, const cv::Size& size, const cv::Rect& vehicle, double strip_px) {
+  roi.create(size, CV_8U);
+  roi.setTo(cv::Scalar(strip_px > 0 && !vehicle.empty() ? 0 : 255));
+  if (vehicle.empty()) return;
   if (strip_px > 0) {
     const int s = static_cast<int>(std::lround(strip_px));
     const cv::Rect all(0, 0, size.width, size.height);
@@ -309,6 +354,13 @@ cv::Mat slot_roi_mask(const cv::Size& size, const cv::Rect& vehicle, double stri
     roi(cv::Rect(vehicle.br().x, 0, s, size.height) & all).setTo(255);
   }
   roi(vehicle & cv::Rect(0, 0, size.width, size.height)).setTo(0);
+}
+
+}  // namespace
+
+cv::Mat slot_roi_mask(const cv::Size& size, const cv::Rect& vehicle, double strip_px) {
+  cv::Mat roi;
+  fill_roi_mask(roi, size, vehicle, strip_px);
   return roi;
 }
 
@@ -336,9 +388,13 @@ SlotDetector::SlotDetector(SlotDetectorOptions opt, const TemplateDatabase* db)
 SlotDetection SlotDetector::detect(const cv::Mat& image, const AvmFrame& frame) const {
   CV_Assert(!image.empty());
   const TemplateDatabase& db = db_ ? *db_ : own_db_;
+  // Per-thread scratch images: fresh image-sized buffers on every call cost more in page
+  // faults than the work done on them.
+  thread_local cv::Mat gray_buf, roi_buf;
   cv::Mat gray;
   if (image.channels() == 3) {
-    cv::cvtColor(image, gray, cv::COLOR_BGR2GRAY);
+    cv::cvtColor(image, gray_buf, cv::COLOR_BGR2GRAY);
+    gray = gray_buf;
   } else {
     gray = image;
   }
@@ -352,15 +408,9 @@ SlotDetection SlotDetector::detect(const cv::Mat& image, const AvmFrame& frame) 
 
   // ROI: the requested region minus pixels no camera saw (black), grown a little so their
   // border is never read as a painted edge.
-  cv::Mat roi = slot_roi_mask(gray.size(), opt_.vehicle_mask, opt_.roi_strip_m * ppm);
-  cv::Mat dark = gray <= 2;
-  if (cv::countNonZero(dark) > 0) {
-    // Opening (5 x 5) then growing by 2 px: one erosion and one 9 x 9 dilation.
-    cv::Mat open;
-    cv::erode(dark, open, cv::getStructuringElement(cv::MORPH_RECT, {5, 5}));
-    cv::dilate(open, open, cv::getStructuringElement(cv::MORPH_RECT, {9, 9}));
-    roi.setTo(0, open);
-  }
+  fill_roi_mask(roi_buf, gray.size(), opt_.vehicle_mask, opt_.roi_strip_m * ppm);
+  cv::Mat roi = roi_buf;
+  mask_unseen(gray, roi);
 
   LineFilterOptions fo = opt_.filter;
   fo.window = std::max(3, static_cast<int>(std::lround(opt_.line_width_m * ppm)));
