@@ -247,17 +247,34 @@ void refine_segment_ends(std::vector<LineSegment>& segs, const cv::Mat& gray, co
     const Eigen::Vector2d n = s.normal();
     const double hw = 0.5 * std::max(2.0, s.width);
     const double side = hw + std::max(2.0, hw);  // the floor beside the line
-    const float need = static_cast<float>(std::max(4.0, 0.4 * s.contrast));
-    auto paint = [&](const Eigen::Vector2d& c) {
-      // The centre's best of three across the width: the fit may be a pixel off centre.
+    // Paint contrast at c: the centre (best of three across the width, the fit may be a
+    // pixel off centre) over the brighter side; -1e9 where it cannot be read.
+    auto contrast_at = [&](const Eigen::Vector2d& c) {
       float v = -1.f;
       for (double o : {-0.5 * hw, 0.0, 0.5 * hw}) {
         v = std::max(v, bilinear(gray, roi, c.x() + o * n.x(), c.y() + o * n.y()));
       }
       const float l = bilinear(gray, roi, c.x() + side * n.x(), c.y() + side * n.y());
       const float r = bilinear(gray, roi, c.x() - side * n.x(), c.y() - side * n.y());
-      if (v < 0 || l < 0 || r < 0) return -1;  // cannot tell
-      return v - l >= need && v - r >= need ? 1 : 0;
+      if (v < 0 || l < 0 || r < 0) return -1e9f;
+      return v - std::max(l, r);
+    };
+    // The line's own paint contrast, the median over its middle; an end is where the contrast
+    // falls below half of it (floor texture continuing the line is far fainter than paint).
+    std::vector<float> mid;
+    for (double t = 0.3 * s.length; t <= 0.7 * s.length; t += 2.0) {
+      const float c = contrast_at(s.p0 + s.dir * t);
+      if (c > -1e8f) mid.push_back(c);
+    }
+    float need = static_cast<float>(std::max(4.0, 0.4 * s.contrast));
+    if (mid.size() >= 5) {
+      std::nth_element(mid.begin(), mid.begin() + mid.size() / 2, mid.end());
+      need = std::max(need, 0.5f * mid[mid.size() / 2]);
+    }
+    auto paint = [&](const Eigen::Vector2d& c) {
+      const float v = contrast_at(c);
+      if (v < -1e8f) return -1;  // cannot tell
+      return v >= need ? 1 : 0;
     };
     const double trim = std::min(max_trim, 0.4 * s.length), step = 0.5;
     for (int e = 0; e < 2; ++e) {
@@ -266,14 +283,14 @@ void refine_segment_ends(std::vector<LineSegment>& segs, const cv::Mat& gray, co
       double t = 0;
       const int at_end = paint(end);
       if (at_end == 0) {
-        // Inward to the first of three consecutive paint samples.
+        // Inward to the first of four consecutive paint samples (2 px).
         int run = 0;
         double t_in = 0;
         for (t_in = step; t_in <= trim; t_in += step) {
           run = paint(end - out * t_in) == 1 ? run + 1 : 0;
-          if (run >= 3) break;
+          if (run >= 4) break;
         }
-        if (run >= 3) t = -(t_in - (run - 1) * step);
+        if (run >= 4) t = -(t_in - (run - 1) * step);
       } else if (at_end == 1) {
         // Outward while paint (one non-paint sample ends it).
         while (t + step <= max_extend && paint(end + out * (t + step)) == 1) t += step;

@@ -71,6 +71,13 @@ bool bridged(const cv::Mat& gray, const LineSegment& split, const Vector2d& end,
   return n_s == 0 || n_bright >= 0.3 * n_s;
 }
 
+// Whether two lines carry about as much paint: contrast times width, since blur (far from
+// the cameras) spreads a line, lowering its peak response, without removing paint.
+bool painted_alike(const LineSegment& a, const LineSegment& b) {
+  const double pa = a.contrast * std::max(1.0, a.width), pb = b.contrast * std::max(1.0, b.width);
+  return std::min(pa, pb) >= 0.4 * std::max(pa, pb);
+}
+
 // T or L junctions: a separating line (split) ending on an entrance line.
 std::vector<MarkingPoint> find_junctions(const std::vector<LineSegment>& segs, const Px& px,
                                          double min_angle_deg, const cv::Mat& gray) {
@@ -159,7 +166,7 @@ std::vector<MarkingPoint> split_only_points(const std::vector<LineSegment>& segs
       if (a.length < 2.0 * px.tol || b.length < 2.0 * px.tol) continue;
       if (std::abs(a.dir.dot(b.dir)) < cos_tol) continue;
       // Two lines that are the only evidence of a bay are painted alike.
-      if (std::min(a.contrast, b.contrast) < 0.4 * std::max(a.contrast, b.contrast)) continue;
+      if (!painted_alike(a, b)) continue;
       const double gap = std::abs(a.offset(b.mid()));
       if (gap < 0.8 * px.min_w) continue;
       // The entrance end of each: the one nearer the vehicle along the line.
@@ -492,6 +499,20 @@ SlotDetection SlotDetector::detect(const cv::Mat& image, const AvmFrame& frame) 
             pts[k].split_dir.dot(s) > cos_par) {
           between = true;
         }
+      }
+      // ... nor a separating line starting there whose end was not made a point (a bay seen
+      // through a parked car, or a far end): two bays, not one.
+      for (int k = 0; k < static_cast<int>(segs.size()) && !between; ++k) {
+        const LineSegment& sg = segs[k];
+        if (k == a.split || k == b.split || std::abs(sg.dir.dot(s)) < cos_par) continue;
+        if (sg.length < 2.0 * px.tol) continue;
+        const Vector2d near = s.dot(sg.p1 - sg.p0) > 0 ? sg.p0 : sg.p1;
+        const Vector2d q = near - a.px;
+        const double t = q.dot(eu);
+        // The line's entrance end lies on the entrance between the two points.
+        const double off =
+            (q - t * eu).dot(s) / std::max(0.2, std::abs(s.dot(Vector2d(-eu.y(), eu.x()))));
+        if (t > 0.2 * D && t < 0.8 * D && std::abs(off) < 2.0 * px.tol) between = true;
       }
       if (between) continue;
       hyps.push_back({i, j, type, D, theta});
