@@ -228,9 +228,9 @@ std::vector<MarkingPoint> split_only_points(const std::vector<LineSegment>& segs
 }
 
 // Takes the patch pixels inside the bay that look like an object rather than floor (colour far
-// from the floor's outside the entrance, and no detected line) out of `pmask`. False when too
-// little of the bay is left to judge it by.
-bool hide_occluded(const cv::Mat& image, const cv::Mat& M, const cv::Mat& pf, cv::Mat& pmask) {
+// from the floor's outside the entrance, and no detected line) out of `pmask`; returns the
+// share of the bay (beyond its first third) so hidden.
+double hide_occluded(const cv::Mat& image, const cv::Mat& M, const cv::Mat& pf, cv::Mat& pmask) {
   cv::Mat col;
   cv::warpAffine(image, col, M, {kPatch, kPatch}, cv::INTER_LINEAR | cv::WARP_INVERSE_MAP,
                  cv::BORDER_CONSTANT, cv::Scalar::all(0));
@@ -251,7 +251,7 @@ bool hide_occluded(const cv::Mat& image, const cv::Mat& M, const cv::Mat& pf, cv
       ++n;
     }
   }
-  if (n < 8) return true;  // no floor to compare with: judge on everything
+  if (n < 8) return 0.0;  // no floor to compare with: judge on everything
   double mu[3], sd = 0;
   for (int k = 0; k < 3; ++k) {
     mu[k] = sum[k] / n;
@@ -275,19 +275,20 @@ bool hide_occluded(const cv::Mat& image, const cv::Mat& M, const cv::Mat& pf, cv
       }
     }
   }
-  return inside == 0 || hidden < 0.95 * inside;
+  return inside > 0 ? static_cast<double>(hidden) / inside : 0.0;
 }
 
 // Removes from `roi` the regions no camera saw (black: every pixel <= 2 in a 4 x 4 block, so
-// single dark pixels of a shadow stay), grown by 5 px so that their border, up to a block off
-// the grid, is never read as a painted edge. Blocks instead of a morphological opening: a
-// tenth of the time.
+// single dark pixels of a shadow stay), grown by 2 px so that their border is never read as a
+// painted edge; at the region's border, where blocks are only partly black, the black pixels
+// of the neighbouring blocks are taken (and grown) one by one. Blocks instead of a
+// morphological opening and dilation over the whole image: a tenth of the time.
 void mask_unseen(const cv::Mat& gray, cv::Mat& roi) {
-  constexpr int B = 4, G = 5;
+  constexpr int B = 4, G = 2;
   const int bw = gray.cols / B, bh = gray.rows / B;
   std::vector<unsigned char> dark(static_cast<size_t>(bw) * bh, 0);
-  bool any = false;
   std::vector<unsigned char> colmax(static_cast<size_t>(bw) * B);
+  bool any = false;
   for (int by = 0; by < bh; ++by) {
     // Column maxima over the block row first (a simple loop the compiler vectorizes).
     std::fill(colmax.begin(), colmax.end(), 0);
@@ -310,11 +311,24 @@ void mask_unseen(const cv::Mat& gray, cv::Mat& roi) {
   };
   for (int by = 0; by < bh; ++by) {
     for (int bx = 0; bx < bw; ++bx) {
-      if (!is_dark(bx, by)) continue;
-      const bool inner =
-          is_dark(bx - 1, by) && is_dark(bx + 1, by) && is_dark(bx, by - 1) && is_dark(bx, by + 1);
-      const int g = inner ? 0 : G;
-      roi(cv::Rect(bx * B - g, by * B - g, B + 2 * g, B + 2 * g) & all).setTo(0);
+      if (is_dark(bx, by)) {
+        const bool inner = is_dark(bx - 1, by) && is_dark(bx + 1, by) && is_dark(bx, by - 1) &&
+                           is_dark(bx, by + 1);
+        const int g = inner ? 0 : G;
+        roi(cv::Rect(bx * B - g, by * B - g, B + 2 * g, B + 2 * g) & all).setTo(0);
+        continue;
+      }
+      // A block beside the black region: its own black pixels belong to it.
+      if (!is_dark(bx - 1, by) && !is_dark(bx + 1, by) && !is_dark(bx, by - 1) &&
+          !is_dark(bx, by + 1)) {
+        continue;
+      }
+      for (int y = by * B; y < by * B + B; ++y) {
+        const unsigned char* g = gray.ptr<unsigned char>(y);
+        for (int x = bx * B; x < bx * B + B; ++x) {
+          if (g[x] <= 2) roi(cv::Rect(x - G, y - G, 2 * G + 1, 2 * G + 1) & all).setTo(0);
+        }
+      }
     }
   }
 }
@@ -633,7 +647,9 @@ SlotDetection SlotDetector::detect(const cv::Mat& image, const AvmFrame& frame) 
       // A parked car hides the lines behind it: pixels inside the bay unlike the aisle floor
       // just outside the entrance, where no line was found, cannot say whether the template's
       // lines are there, so they leave the comparison (as pixels outside the image do).
-      if (image.channels() == 3 && !hide_occluded(image, M, pf, pmask)) {
+      const double hidden = image.channels() == 3 ? hide_occluded(image, M, pf, pmask) : 0.0;
+      // Nothing left to judge by.
+      if (hidden > 0.95) {
         det.hypotheses.push_back({a.px, b.px, h.type, 0.0, "", "hidden"});
         continue;
       }
@@ -790,6 +806,17 @@ SlotDetection SlotDetector::detect(const cv::Mat& image, const AvmFrame& frame) 
       const Vector2d c = 0.5 * (slots[k].corners[0] + slots[k].corners[1]);
       const Vector2d cq = 0.5 * (slots[q].corners[0] + slots[q].corners[1]);
       if ((c - cq).norm() < 0.4 * (slots[q].corners[1] - slots[q].corners[0]).norm()) clash = true;
+      // A marking point lies on one entrance line: bays sharing one have their entrances in
+      // line (neighbours in a row), not across each other.
+      const Vector2d ek = (slots[k].corners[1] - slots[k].corners[0]).normalized();
+      const Vector2d eq = (slots[q].corners[1] - slots[q].corners[0]).normalized();
+      bool shared = false;
+      for (int u = 0; u < 2; ++u) {
+        for (int w = 0; w < 2; ++w) {
+          shared = shared || (slots[k].corners[u] - slots[q].corners[w]).norm() < px.tol;
+        }
+      }
+      if (shared && std::abs(ek.dot(eq)) < std::cos(12.0 * M_PI / 180.0)) clash = true;
     }
     if (!clash) keep.push_back(k);
     det.hypotheses.push_back({slots[k].corners[0], slots[k].corners[1], slots[k].type,
