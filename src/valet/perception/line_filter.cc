@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
 #include <cstring>
 
 #include <opencv2/core.hpp>
@@ -63,19 +64,34 @@ void response_row(const unsigned char* s, const unsigned char* valid, int n, int
 }
 
 // Extrema of r above a per-sample threshold, in order along the scan line.
+// side[i] = +1 above thr[i], -1 below -thr[i], else 0. Restrict pointers: a char store may
+// alias anything, and without them the compiler keeps this loop scalar.
+void threshold_sides(const float* __restrict r, const float* __restrict thr, int n,
+                     signed char* __restrict side) {
+  for (int i = 0; i < n; ++i) {
+    const float a = r[i], t = thr[i];
+    side[i] = static_cast<signed char>((a > t) - (a < -t));
+  }
+}
+
 void find_extrema(const float* r, const float* thr, int n, std::vector<Extremum>& out) {
   out.clear();
+  // Which side of the threshold each sample is on (+1, -1, 0), in one pass the compiler
+  // vectorizes; then most samples (below the threshold) are skipped eight at a time.
+  thread_local std::vector<signed char> side;
+  side.resize(n + 8);
+  threshold_sides(r, thr, n, side.data());
+  std::fill(side.begin() + n, side.end(), 0);
+  const signed char* sd = side.data();
   int x = 0;
   while (x < n) {
-    // Most samples are below the threshold: skip them eight at a time (branch-free blocks).
-    while (x + 8 <= n) {
-      int any = 0;
-      for (int k = 0; k < 8; ++k) any |= std::abs(r[x + k]) > thr[x + k] ? 1 : 0;
-      if (any) break;
+    uint64_t block;
+    std::memcpy(&block, sd + x, 8);
+    if (block == 0) {
       x += 8;
+      continue;
     }
-    if (x >= n) break;
-    const int sign = r[x] > thr[x] ? 1 : (r[x] < -thr[x] ? -1 : 0);
+    const int sign = sd[x];
     if (sign == 0) {
       ++x;
       continue;
@@ -83,7 +99,7 @@ void find_extrema(const float* r, const float* thr, int n, std::vector<Extremum>
     int end = x;
     int arg = x;
     float best = 0.f;
-    while (end < n && sign * r[end] > thr[end]) {
+    while (end < n && sd[end] == sign) {
       if (sign * r[end] > best) {
         best = sign * r[end];
         arg = end;

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 
 #include <opencv2/imgproc.hpp>
 
@@ -278,6 +279,11 @@ double hide_occluded(const cv::Mat& image, const cv::Mat& M, const cv::Mat& pf, 
   return inside > 0 ? static_cast<double>(hidden) / inside : 0.0;
 }
 
+// a[i] = max(a[i], b[i]); restrict pointers let the compiler vectorize the byte loop.
+void max_into(unsigned char* __restrict a, const unsigned char* __restrict b, size_t n) {
+  for (size_t i = 0; i < n; ++i) a[i] = std::max(a[i], b[i]);
+}
+
 // Removes from `roi` the regions no camera saw (black: every pixel <= 2 in a 4 x 4 block, so
 // single dark pixels of a shadow stay), grown by 2 px so that their border is never read as a
 // painted edge; at the region's border, where blocks are only partly black, the black pixels
@@ -294,7 +300,7 @@ void mask_unseen(const cv::Mat& gray, cv::Mat& roi) {
     std::fill(colmax.begin(), colmax.end(), 0);
     for (int y = by * B; y < by * B + B; ++y) {
       const unsigned char* g = gray.ptr<unsigned char>(y);
-      for (size_t x = 0; x < colmax.size(); ++x) colmax[x] = std::max(colmax[x], g[x]);
+      max_into(colmax.data(), g, colmax.size());
     }
     for (int bx = 0; bx < bw; ++bx) {
       const unsigned char* c = &colmax[static_cast<size_t>(bx) * B];
@@ -305,9 +311,16 @@ void mask_unseen(const cv::Mat& gray, cv::Mat& roi) {
     }
   }
   if (!any) return;
-  const cv::Rect all(0, 0, roi.cols, roi.rows);
   auto is_dark = [&](int bx, int by) {
     return bx >= 0 && by >= 0 && bx < bw && by < bh && dark[static_cast<size_t>(by) * bw + bx];
+  };
+  // Zeroes a rectangle of the ROI, clipped (plain loops: this runs per block and per pixel).
+  auto clear = [&](int x0, int y0, int w, int h) {
+    const int xa = std::max(0, x0), xb = std::min(roi.cols, x0 + w);
+    const int ya = std::max(0, y0), yb = std::min(roi.rows, y0 + h);
+    for (int y = ya; y < yb; ++y) {
+      if (xb > xa) std::memset(roi.ptr<unsigned char>(y) + xa, 0, xb - xa);
+    }
   };
   for (int by = 0; by < bh; ++by) {
     for (int bx = 0; bx < bw; ++bx) {
@@ -315,7 +328,7 @@ void mask_unseen(const cv::Mat& gray, cv::Mat& roi) {
         const bool inner = is_dark(bx - 1, by) && is_dark(bx + 1, by) && is_dark(bx, by - 1) &&
                            is_dark(bx, by + 1);
         const int g = inner ? 0 : G;
-        roi(cv::Rect(bx * B - g, by * B - g, B + 2 * g, B + 2 * g) & all).setTo(0);
+        clear(bx * B - g, by * B - g, B + 2 * g, B + 2 * g);
         continue;
       }
       // A block beside the black region: its own black pixels belong to it.
@@ -326,7 +339,7 @@ void mask_unseen(const cv::Mat& gray, cv::Mat& roi) {
       for (int y = by * B; y < by * B + B; ++y) {
         const unsigned char* g = gray.ptr<unsigned char>(y);
         for (int x = bx * B; x < bx * B + B; ++x) {
-          if (g[x] <= 2) roi(cv::Rect(x - G, y - G, 2 * G + 1, 2 * G + 1) & all).setTo(0);
+          if (g[x] <= 2) clear(x - G, y - G, 2 * G + 1, 2 * G + 1);
         }
       }
     }
