@@ -303,6 +303,21 @@ void refine_segment_ends(std::vector<LineSegment>& segs, const cv::Mat& gray, co
       }
     }
     s.length = (s.p1 - s.p0).norm();
+    // The paint near each end, where a bay's entrance is judged.
+    const double reach = std::min(0.4 * s.length, max_trim);
+    for (int e = 0; e < 2; ++e) {
+      const Eigen::Vector2d end = e == 0 ? s.p0 : s.p1;
+      const Eigen::Vector2d in = e == 0 ? s.dir : Eigen::Vector2d(-s.dir);
+      std::vector<float> c;
+      for (double t = 1.0; t <= reach; t += 2.0) {
+        const float v = contrast_at(end + in * t);
+        if (v > -1e8f) c.push_back(v);
+      }
+      if (c.size() >= 3) {
+        std::nth_element(c.begin(), c.begin() + c.size() / 2, c.end());
+        s.end_contrast[e] = std::max(0.f, c[c.size() / 2]);
+      }
+    }
   }
 }
 

@@ -20,6 +20,10 @@ struct LineSegment {
   double contrast = 0;     // median filter contrast, grey levels
   double rms = 0;          // TLS residual, px
   int support = 0;         // number of line points
+  // Paint contrast read on the image near each end (p0, p1), grey levels: centre over the
+  // brighter side, median over the last metre or so; -1 when not measured
+  // (refine_segment_ends fills it).
+  float end_contrast[2] = {-1.f, -1.f};
   Eigen::Vector2d normal() const { return {-dir.y(), dir.x()}; }
   // Signed distance of p from the infinite line.
   double offset(const Eigen::Vector2d& p) const { return normal().dot(p - p0); }

@@ -74,9 +74,9 @@ bool bridged(const cv::Mat& gray, const LineSegment& split, const Vector2d& end,
 
 // Whether two lines carry about as much paint: contrast times width, since blur (far from
 // the cameras) spreads a line, lowering its peak response, without removing paint.
-bool painted_alike(const LineSegment& a, const LineSegment& b) {
+bool painted_alike(const LineSegment& a, const LineSegment& b, double ratio = 0.4) {
   const double pa = a.contrast * std::max(1.0, a.width), pb = b.contrast * std::max(1.0, b.width);
-  return std::min(pa, pb) >= 0.4 * std::max(pa, pb);
+  return std::min(pa, pb) >= ratio * std::max(pa, pb);
 }
 
 // T or L junctions: a separating line (split) ending on an entrance line.
@@ -156,7 +156,7 @@ std::vector<MarkingPoint> find_junctions(const std::vector<LineSegment>& segs, c
 std::vector<MarkingPoint> split_only_points(const std::vector<LineSegment>& segs,
                                             const std::vector<MarkingPoint>& junctions,
                                             const Px& px, const Vector2d& vehicle,
-                                            double min_angle_deg) {
+                                            double min_angle_deg, const cv::Mat& roi) {
   std::vector<MarkingPoint> out;
   const double cos_tol = std::cos(6.0 * M_PI / 180.0);
   const double min_sin = std::sin(min_angle_deg * M_PI / 180.0);
@@ -166,8 +166,7 @@ std::vector<MarkingPoint> split_only_points(const std::vector<LineSegment>& segs
       const LineSegment& b = segs[j];
       if (a.length < 2.0 * px.tol || b.length < 2.0 * px.tol) continue;
       if (std::abs(a.dir.dot(b.dir)) < cos_tol) continue;
-      // Two lines that are the only evidence of a bay are painted alike.
-      if (!painted_alike(a, b)) continue;
+
       const double gap = std::abs(a.offset(b.mid()));
       if (gap < 0.8 * px.min_w) continue;
       // The entrance end of each: the one nearer the vehicle along the line.
@@ -175,9 +174,20 @@ std::vector<MarkingPoint> split_only_points(const std::vector<LineSegment>& segs
           (a.p0 - vehicle).squaredNorm() < (a.p1 - vehicle).squaredNorm() ? a.p0 : a.p1;
       const Vector2d db =
           (b.p0 - vehicle).squaredNorm() < (b.p1 - vehicle).squaredNorm() ? b.p0 : b.p1;
+      // Two lines that are the only evidence of a bay are painted alike where the entrance
+      // is (the image's contrast near those ends; farther on a car's shadow may cover one).
+      const float ca = a.end_contrast[da == a.p0 ? 0 : 1], cb = b.end_contrast[db == b.p0 ? 0 : 1];
+      if (ca > 0 && cb > 0
+              ? std::min(ca, cb) < 0.4f * std::max(ca, cb) || !painted_alike(a, b, 0.25)
+              : !painted_alike(a, b)) {
+        continue;
+      }
       const Vector2d sa = ((a.p0 + a.p1) - 2 * da).normalized();
       const Vector2d sb = ((b.p0 + b.p1) - 2 * db).normalized();
       if (sa.dot(sb) < cos_tol) continue;  // the bay lies on the same side for both
+      // A line end is an entrance only where it was seen to end: just past it the image and
+      // the ROI go on (else the line may run on under the vehicle mask or past the border).
+      if (!inside(roi, da - sa * px.tol, 2) || !inside(roi, db - sb * px.tol, 2)) continue;
       const Vector2d e = db - da;
       const double D = e.norm();
       const double sin_t = std::abs(cross2(e / D, sa));
@@ -472,7 +482,7 @@ SlotDetection SlotDetector::detect(const cv::Mat& image, const AvmFrame& frame) 
                           opt_.vehicle_mask.y + opt_.vehicle_mask.height / 2.0);
   }
   {
-    auto extra = split_only_points(segs, pts, px, vehicle_px, opt_.min_split_angle_deg);
+    auto extra = split_only_points(segs, pts, px, vehicle_px, opt_.min_split_angle_deg, roi);
     pts.insert(pts.end(), extra.begin(), extra.end());
   }
   det.candidates = pts;
