@@ -219,5 +219,29 @@ TEST(Templates, NccPrefersTheMatchingShape) {
   EXPECT_LT(masked_ncc(a, mask, b), 0.8);
 }
 
+TEST(Templates, BestMatchScoresAsMaskedNcc) {
+  // best_match computes the target's statistics once; its score must be masked_ncc's.
+  const TemplateDatabase db = TemplateDatabase::generate();
+  TemplateSpec spec;
+  spec.family = "perpendicular";
+  spec.base_line = false;
+  cv::Mat target = render_template(spec);
+  cv::Mat noise(target.size(), CV_32F);
+  cv::randn(noise, 0, 0.1);
+  target += noise;
+  cv::Mat mask(target.size(), CV_8U, cv::Scalar(255));
+  mask(cv::Rect(0, 20, 32, 12)).setTo(0);  // the far part outside the image
+  const auto m = db.best_match(target, mask, {"perpendicular", "angled"}, 90, 15);
+  ASSERT_GE(m.index, 0);
+  EXPECT_NEAR(m.score, masked_ncc(target, mask, db.templates()[m.index].image), 1e-6);
+  double best = -1;
+  for (const auto& t : db.templates()) {
+    const bool considered = (t.spec.family == "perpendicular" || t.spec.family == "angled") &&
+                            std::abs(t.spec.angle_deg - 90) <= 15;
+    if (considered) best = std::max(best, masked_ncc(target, mask, t.image));
+  }
+  EXPECT_NEAR(m.score, best, 1e-6);
+}
+
 }  // namespace
 }  // namespace valet::perception

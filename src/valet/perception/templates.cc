@@ -6,6 +6,7 @@
 #include <cmath>
 #include <fstream>
 #include <nlohmann/json.hpp>
+#include <vector>
 
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
@@ -184,11 +185,46 @@ TemplateDatabase::Match TemplateDatabase::best_match(const cv::Mat& target, cons
                                                      const std::vector<std::string>& families,
                                                      double angle_deg, double angle_tol_deg) const {
   Match best;
+  // The target's masked statistics do not depend on the template: computed once, so each
+  // template costs one pass (the same value as masked_ncc).
+  CV_Assert(target.type() == CV_32F && mask.type() == CV_8U && target.isContinuous() &&
+            mask.isContinuous());
+  const int np = target.rows * target.cols;
+  const float* a = target.ptr<float>();
+  const unsigned char* m = mask.ptr<unsigned char>();
+  thread_local std::vector<float> ac;  // target minus its mean where masked, else 0
+  ac.assign(np, 0.f);
+  double n = 0, st = 0;
+  for (int k = 0; k < np; ++k) {
+    if (!m[k]) continue;
+    n += 1;
+    st += a[k];
+  }
+  if (n < 16) return best;
+  const double mt = st / n;
+  double dt = 0;
+  for (int k = 0; k < np; ++k) {
+    if (!m[k]) continue;
+    ac[k] = static_cast<float>(a[k] - mt);
+    dt += static_cast<double>(ac[k]) * ac[k];
+  }
+  if (dt <= 1e-9) return best;
   for (size_t i = 0; i < templates_.size(); ++i) {
     const auto& s = templates_[i].spec;
     if (std::find(families.begin(), families.end(), s.family) == families.end()) continue;
     if (std::abs(s.angle_deg - angle_deg) > angle_tol_deg) continue;
-    const double score = masked_ncc(target, mask, templates_[i].image);
+    CV_Assert(templates_[i].image.isContinuous() && templates_[i].image.total() == size_t(np));
+    const float* b = templates_[i].image.ptr<float>();
+    // sum(ac * (b - mb)) = sum(ac * b) since ac sums to zero; var(b) over the mask.
+    double sab = 0, sb = 0, sbb = 0;
+    for (int k = 0; k < np; ++k) {
+      if (!m[k]) continue;
+      sab += static_cast<double>(ac[k]) * b[k];
+      sb += b[k];
+      sbb += static_cast<double>(b[k]) * b[k];
+    }
+    const double dm = sbb - sb * sb / n;
+    const double score = dm <= 1e-9 ? -1.0 : sab / std::sqrt(dt * dm);
     if (score > best.score) {
       best.score = score;
       best.index = static_cast<int>(i);
