@@ -197,15 +197,27 @@ std::vector<MarkingPoint> split_only_points(const std::vector<LineSegment>& segs
       const bool parallel_ok = square && D >= px.min_par && D <= px.max_par;
       if (!across_ok && !parallel_ok) continue;
       // Ends offset along the lines (an angled bay) could be any two unrelated lines: ask for a
-      // row, a third parallel line whose end continues the two at the same spacing.
+      // row, a third parallel line whose end continues the two at the same spacing. So must
+      // two short lines a parallel bay apart (the last line of a row and an arrow's shaft in
+      // the aisle are), unless a base line joins their far ends.
       if (!square || !across_ok) {
-        bool row = square;
+        bool row = false;
+        const Vector2d fa = da == a.p0 ? a.p1 : a.p0, fb = db == b.p0 ? b.p1 : b.p0;
         for (int k = 0; k < static_cast<int>(segs.size()) && !row; ++k) {
           if (k == i || k == j) continue;
           const LineSegment& c = segs[k];
-          if (c.length < 2.0 * px.tol || std::abs(c.dir.dot(a.dir)) < cos_tol) continue;
-          for (const Vector2d& dc : {c.p0, c.p1}) {
-            if ((dc - (db + e)).norm() < px.tol || (dc - (da - e)).norm() < px.tol) row = true;
+          if (c.length < 2.0 * px.tol) continue;
+          if (std::abs(c.dir.dot(a.dir)) >= cos_tol) {
+            for (const Vector2d& dc : {c.p0, c.p1}) {
+              if ((dc - (db + e)).norm() < px.tol || (dc - (da - e)).norm() < px.tol) row = true;
+            }
+          } else if (square && std::abs(c.dir.dot(e / D)) >= cos_tol) {
+            // A base line: along the row, through both far ends.
+            const bool near_a = std::abs(c.offset(fa)) < px.tol && c.along(fa) > -px.tol &&
+                                c.along(fa) < c.length + px.tol;
+            const bool near_b = std::abs(c.offset(fb)) < px.tol && c.along(fb) > -px.tol &&
+                                c.along(fb) < c.length + px.tol;
+            row = near_a && near_b;
           }
         }
         if (!row) continue;
