@@ -14,9 +14,9 @@ namespace valet::perception {
 namespace {
 
 // Measured and floors (measured minus about one image's worth), updated with the method.
-// Measured 2026-12-13: points 0.76 (13/17) / 0.54 (13/24), slots 0.67 (6/9) / 0.43 (6/14).
-constexpr double PS2_POINT_PRECISION_FLOOR = 0.70, PS2_POINT_RECALL_FLOOR = 0.50;
-constexpr double PS2_SLOT_PRECISION_FLOOR = 0.60, PS2_SLOT_RECALL_FLOOR = 0.35;
+// Measured 2026-12-13: points 0.92 (12/13) / 0.50 (12/24), slots 0.86 (6/7) / 0.43 (6/14).
+constexpr double PS2_POINT_PRECISION_FLOOR = 0.80, PS2_POINT_RECALL_FLOOR = 0.45;
+constexpr double PS2_SLOT_PRECISION_FLOOR = 0.70, PS2_SLOT_RECALL_FLOOR = 0.35;
 
 TEST(Ps2Dev, PrecisionRecallFloor) {
   const std::filesystem::path dir = std::string(VALET_SHARED_DIR) + "/data/ps2-dev";

@@ -23,6 +23,7 @@ std::optional<Vector2d> intersect(const LineSegment& a, const LineSegment& b) {
 // Metric parameters turned into pixels for one image.
 struct Px {
   double tol, min_w, max_w, min_par, max_par, depth_perp, depth_par, ppm;
+  double lot_ppm;  // pixels per full-size-lot metre
 };
 
 // Whether a pixel (rounded) is inside the image and the ROI.
@@ -196,6 +197,11 @@ std::vector<MarkingPoint> split_only_points(const std::vector<LineSegment>& segs
       const bool across_ok = gap >= px.min_w && gap <= px.max_w;
       const bool parallel_ok = square && D >= px.min_par && D <= px.max_par;
       if (!across_ok && !parallel_ok) continue;
+      // A parallel bay's lines are short (the hypotheses ask the same, 0.8 m over its depth);
+      // checked here, before the search for a row below, which is costly.
+      if (!across_ok && std::max(a.length, b.length) >= px.depth_par + 0.8 * px.lot_ppm) {
+        continue;
+      }
       // Ends offset along the lines (an angled bay) could be any two unrelated lines: ask for a
       // row, a third parallel line whose end continues the two at the same spacing. So must
       // two short lines a parallel bay apart (the last line of a row and an arrow's shaft in
@@ -457,10 +463,15 @@ SlotDetection SlotDetector::detect(const cv::Mat& image, const AvmFrame& frame) 
   const double ppm = frame.px_per_m;
   // Pixels per full-size-lot metre, for the fixed tolerances below.
   const double lot_ppm = ppm * opt_.lot_scale;
-  Px px{opt_.junction_tolerance_m * ppm,  opt_.min_bay_width_m * ppm,
-        opt_.max_bay_width_m * ppm,       opt_.min_parallel_length_m * ppm,
-        opt_.max_parallel_length_m * ppm, opt_.perpendicular_depth_m * ppm,
-        opt_.parallel_depth_m * ppm,      ppm};
+  Px px{opt_.junction_tolerance_m * ppm,
+        opt_.min_bay_width_m * ppm,
+        opt_.max_bay_width_m * ppm,
+        opt_.min_parallel_length_m * ppm,
+        opt_.max_parallel_length_m * ppm,
+        opt_.perpendicular_depth_m * ppm,
+        opt_.parallel_depth_m * ppm,
+        ppm,
+        lot_ppm};
 
   // ROI: the requested region minus pixels no camera saw (black), grown a little so their
   // border is never read as a painted edge.
