@@ -224,4 +224,101 @@ std::vector<LineSegment> fit_line_segments(const std::vector<LinePoint>& points,
   return out;
 }
 
+namespace {
+
+// Bilinear grey level; -1 outside the image or the ROI.
+float bilinear(const cv::Mat& g, const cv::Mat& roi, double x, double y) {
+  const int x0 = static_cast<int>(std::floor(x)), y0 = static_cast<int>(std::floor(y));
+  if (x0 < 0 || y0 < 0 || x0 + 1 >= g.cols || y0 + 1 >= g.rows) return -1.f;
+  if (!roi.empty() && !roi.at<unsigned char>(y0, x0)) return -1.f;
+  const float fx = static_cast<float>(x - x0), fy = static_cast<float>(y - y0);
+  const unsigned char* r0 = g.ptr<unsigned char>(y0);
+  const unsigned char* r1 = g.ptr<unsigned char>(y0 + 1);
+  return (1 - fy) * ((1 - fx) * r0[x0] + fx * r0[x0 + 1]) +
+         fy * ((1 - fx) * r1[x0] + fx * r1[x0 + 1]);
+}
+
+}  // namespace
+
+void refine_segment_ends(std::vector<LineSegment>& segs, const cv::Mat& gray, const cv::Mat& roi,
+                         double max_trim, double max_extend) {
+  CV_Assert(gray.type() == CV_8UC1);
+  for (LineSegment& s : segs) {
+    const Eigen::Vector2d n = s.normal();
+    const double hw = 0.5 * std::max(2.0, s.width);
+    const double side = hw + std::max(2.0, hw);  // the floor beside the line
+    // Paint contrast at c: the centre (best of three across the width, the fit may be a
+    // pixel off centre) over the brighter side; -1e9 where it cannot be read.
+    auto contrast_at = [&](const Eigen::Vector2d& c) {
+      float v = -1.f;
+      for (double o : {-0.5 * hw, 0.0, 0.5 * hw}) {
+        v = std::max(v, bilinear(gray, roi, c.x() + o * n.x(), c.y() + o * n.y()));
+      }
+      const float l = bilinear(gray, roi, c.x() + side * n.x(), c.y() + side * n.y());
+      const float r = bilinear(gray, roi, c.x() - side * n.x(), c.y() - side * n.y());
+      if (v < 0 || l < 0 || r < 0) return -1e9f;
+      return v - std::max(l, r);
+    };
+    // The line's own paint contrast, the median over its middle; an end is where the contrast
+    // falls below half of it (floor texture continuing the line is far fainter than paint).
+    std::vector<float> mid;
+    for (double t = 0.3 * s.length; t <= 0.7 * s.length; t += 2.0) {
+      const float c = contrast_at(s.p0 + s.dir * t);
+      if (c > -1e8f) mid.push_back(c);
+    }
+    float need = static_cast<float>(std::max(4.0, 0.4 * s.contrast));
+    if (mid.size() >= 5) {
+      std::nth_element(mid.begin(), mid.begin() + mid.size() / 2, mid.end());
+      need = std::max(need, 0.5f * mid[mid.size() / 2]);
+    }
+    auto paint = [&](const Eigen::Vector2d& c) {
+      const float v = contrast_at(c);
+      if (v < -1e8f) return -1;  // cannot tell
+      return v >= need ? 1 : 0;
+    };
+    const double trim = std::min(max_trim, 0.4 * s.length), step = 0.5;
+    for (int e = 0; e < 2; ++e) {
+      const Eigen::Vector2d end = e == 0 ? s.p0 : s.p1;
+      const Eigen::Vector2d out = e == 0 ? Eigen::Vector2d(-s.dir) : s.dir;
+      double t = 0;
+      const int at_end = paint(end);
+      if (at_end == 0) {
+        // Inward to the first of four consecutive paint samples (2 px).
+        int run = 0;
+        double t_in = 0;
+        for (t_in = step; t_in <= trim; t_in += step) {
+          run = paint(end - out * t_in) == 1 ? run + 1 : 0;
+          if (run >= 4) break;
+        }
+        if (run >= 4) t = -(t_in - (run - 1) * step);
+      } else if (at_end == 1) {
+        // Outward while paint (one non-paint sample ends it).
+        while (t + step <= max_extend && paint(end + out * (t + step)) == 1) t += step;
+      }
+      if (t == 0) continue;
+      if (e == 0) {
+        s.p0 = end + out * t;
+      } else {
+        s.p1 = end + out * t;
+      }
+    }
+    s.length = (s.p1 - s.p0).norm();
+    // The paint near each end, where a bay's entrance is judged.
+    const double reach = std::min(0.4 * s.length, max_trim);
+    for (int e = 0; e < 2; ++e) {
+      const Eigen::Vector2d end = e == 0 ? s.p0 : s.p1;
+      const Eigen::Vector2d in = e == 0 ? s.dir : Eigen::Vector2d(-s.dir);
+      std::vector<float> c;
+      for (double t = 1.0; t <= reach; t += 2.0) {
+        const float v = contrast_at(end + in * t);
+        if (v > -1e8f) c.push_back(v);
+      }
+      if (c.size() >= 3) {
+        std::nth_element(c.begin(), c.begin() + c.size() / 2, c.end());
+        s.end_contrast[e] = std::max(0.f, c[c.size() / 2]);
+      }
+    }
+  }
+}
+
 }  // namespace valet::perception

@@ -6,6 +6,8 @@
 #include <Eigen/Core>
 #include <vector>
 
+#include <opencv2/core.hpp>
+
 #include "valet/perception/line_filter.h"
 
 namespace valet::perception {
@@ -18,6 +20,10 @@ struct LineSegment {
   double contrast = 0;     // median filter contrast, grey levels
   double rms = 0;          // TLS residual, px
   int support = 0;         // number of line points
+  // Paint contrast read on the image near each end (p0, p1), grey levels: centre over the
+  // brighter side, median over the last metre or so; -1 when not measured
+  // (refine_segment_ends fills it).
+  float end_contrast[2] = {-1.f, -1.f};
   Eigen::Vector2d normal() const { return {-dir.y(), dir.x()}; }
   // Signed distance of p from the infinite line.
   double offset(const Eigen::Vector2d& p) const { return normal().dot(p - p0); }
@@ -40,5 +46,14 @@ struct LineFitOptions {
 
 std::vector<LineSegment> fit_line_segments(const std::vector<LinePoint>& points,
                                            const LineFitOptions& opt);
+
+// Moves each segment's ends to where the paint ends in `gray` (CV_8U), read along the fitted
+// centre line: the fit's extreme points sit on every scanned line only (every 2nd row or
+// column), and a line merged with a collinear bit of floor texture (paver joints) overshoots.
+// An end is trimmed inward (at most max_trim px) past samples that are not brighter than the
+// floor on both sides, or extended outward (at most max_extend px, inside `roi`) while they
+// are. A sample is paint when its centre beats both sides by 0.4 x the segment's contrast.
+void refine_segment_ends(std::vector<LineSegment>& segs, const cv::Mat& gray, const cv::Mat& roi,
+                         double max_trim, double max_extend);
 
 }  // namespace valet::perception

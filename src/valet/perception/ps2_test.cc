@@ -14,8 +14,9 @@ namespace valet::perception {
 namespace {
 
 // Measured and floors (measured minus about one image's worth), updated with the method.
-constexpr double PS2_POINT_PRECISION_FLOOR = 0.85, PS2_POINT_RECALL_FLOOR = 0.45;
-constexpr double PS2_SLOT_PRECISION_FLOOR = 0.75, PS2_SLOT_RECALL_FLOOR = 0.35;
+// Measured 2026-12-13: points 0.92 (12/13) / 0.50 (12/24), slots 0.86 (6/7) / 0.43 (6/14).
+constexpr double PS2_POINT_PRECISION_FLOOR = 0.80, PS2_POINT_RECALL_FLOOR = 0.45;
+constexpr double PS2_SLOT_PRECISION_FLOOR = 0.70, PS2_SLOT_RECALL_FLOOR = 0.35;
 
 TEST(Ps2Dev, PrecisionRecallFloor) {
   const std::filesystem::path dir = std::string(VALET_SHARED_DIR) + "/data/ps2-dev";
@@ -34,8 +35,8 @@ TEST(Ps2Dev, PrecisionRecallFloor) {
     const auto d = det.detect(img, f);
     auto json_path = e.path();
     json_path.replace_extension(".json");
-    total.add(evaluate_slots(labels_from_json(slots_to_json(d, f), "pred"),
-                             read_slot_labels(json_path)));
+    total.add(
+        evaluate_slots(labels_from_json(slots_to_json(d, f), "pred"), read_slot_labels(json_path)));
     ++images;
   }
   ASSERT_EQ(images, 10);

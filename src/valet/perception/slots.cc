@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 
 #include <opencv2/imgproc.hpp>
 
@@ -22,6 +23,7 @@ std::optional<Vector2d> intersect(const LineSegment& a, const LineSegment& b) {
 // Metric parameters turned into pixels for one image.
 struct Px {
   double tol, min_w, max_w, min_par, max_par, depth_perp, depth_par, ppm;
+  double lot_ppm;  // pixels per full-size-lot metre
 };
 
 // Whether a pixel (rounded) is inside the image and the ROI.
@@ -69,6 +71,13 @@ bool bridged(const cv::Mat& gray, const LineSegment& split, const Vector2d& end,
     if (v >= thr) ++n_bright;
   }
   return n_s == 0 || n_bright >= 0.3 * n_s;
+}
+
+// Whether two lines carry about as much paint: contrast times width, since blur (far from
+// the cameras) spreads a line, lowering its peak response, without removing paint.
+bool painted_alike(const LineSegment& a, const LineSegment& b, double ratio = 0.4) {
+  const double pa = a.contrast * std::max(1.0, a.width), pb = b.contrast * std::max(1.0, b.width);
+  return std::min(pa, pb) >= ratio * std::max(pa, pb);
 }
 
 // T or L junctions: a separating line (split) ending on an entrance line.
@@ -148,7 +157,7 @@ std::vector<MarkingPoint> find_junctions(const std::vector<LineSegment>& segs, c
 std::vector<MarkingPoint> split_only_points(const std::vector<LineSegment>& segs,
                                             const std::vector<MarkingPoint>& junctions,
                                             const Px& px, const Vector2d& vehicle,
-                                            double min_angle_deg) {
+                                            double min_angle_deg, const cv::Mat& roi) {
   std::vector<MarkingPoint> out;
   const double cos_tol = std::cos(6.0 * M_PI / 180.0);
   const double min_sin = std::sin(min_angle_deg * M_PI / 180.0);
@@ -158,8 +167,7 @@ std::vector<MarkingPoint> split_only_points(const std::vector<LineSegment>& segs
       const LineSegment& b = segs[j];
       if (a.length < 2.0 * px.tol || b.length < 2.0 * px.tol) continue;
       if (std::abs(a.dir.dot(b.dir)) < cos_tol) continue;
-      // Two lines that are the only evidence of a bay are painted alike.
-      if (std::min(a.contrast, b.contrast) < 0.4 * std::max(a.contrast, b.contrast)) continue;
+
       const double gap = std::abs(a.offset(b.mid()));
       if (gap < 0.8 * px.min_w) continue;
       // The entrance end of each: the one nearer the vehicle along the line.
@@ -167,9 +175,20 @@ std::vector<MarkingPoint> split_only_points(const std::vector<LineSegment>& segs
           (a.p0 - vehicle).squaredNorm() < (a.p1 - vehicle).squaredNorm() ? a.p0 : a.p1;
       const Vector2d db =
           (b.p0 - vehicle).squaredNorm() < (b.p1 - vehicle).squaredNorm() ? b.p0 : b.p1;
+      // Two lines that are the only evidence of a bay are painted alike where the entrance
+      // is (the image's contrast near those ends; farther on a car's shadow may cover one).
+      const float ca = a.end_contrast[da == a.p0 ? 0 : 1], cb = b.end_contrast[db == b.p0 ? 0 : 1];
+      if (ca > 0 && cb > 0
+              ? std::min(ca, cb) < 0.4f * std::max(ca, cb) || !painted_alike(a, b, 0.25)
+              : !painted_alike(a, b)) {
+        continue;
+      }
       const Vector2d sa = ((a.p0 + a.p1) - 2 * da).normalized();
       const Vector2d sb = ((b.p0 + b.p1) - 2 * db).normalized();
       if (sa.dot(sb) < cos_tol) continue;  // the bay lies on the same side for both
+      // A line end is an entrance only where it was seen to end: just past it the image and
+      // the ROI go on (else the line may run on under the vehicle mask or past the border).
+      if (!inside(roi, da - sa * px.tol, 2) || !inside(roi, db - sb * px.tol, 2)) continue;
       const Vector2d e = db - da;
       const double D = e.norm();
       const double sin_t = std::abs(cross2(e / D, sa));
@@ -178,16 +197,33 @@ std::vector<MarkingPoint> split_only_points(const std::vector<LineSegment>& segs
       const bool across_ok = gap >= px.min_w && gap <= px.max_w;
       const bool parallel_ok = square && D >= px.min_par && D <= px.max_par;
       if (!across_ok && !parallel_ok) continue;
+      // A parallel bay's lines are short (the hypotheses ask the same, 0.8 m over its depth);
+      // checked here, before the search for a row below, which is costly.
+      if (!across_ok && std::max(a.length, b.length) >= px.depth_par + 0.8 * px.lot_ppm) {
+        continue;
+      }
       // Ends offset along the lines (an angled bay) could be any two unrelated lines: ask for a
-      // row, a third parallel line whose end continues the two at the same spacing.
+      // row, a third parallel line whose end continues the two at the same spacing. So must
+      // two short lines a parallel bay apart (the last line of a row and an arrow's shaft in
+      // the aisle are), unless a base line joins their far ends.
       if (!square || !across_ok) {
-        bool row = square;
+        bool row = false;
+        const Vector2d fa = da == a.p0 ? a.p1 : a.p0, fb = db == b.p0 ? b.p1 : b.p0;
         for (int k = 0; k < static_cast<int>(segs.size()) && !row; ++k) {
           if (k == i || k == j) continue;
           const LineSegment& c = segs[k];
-          if (c.length < 2.0 * px.tol || std::abs(c.dir.dot(a.dir)) < cos_tol) continue;
-          for (const Vector2d& dc : {c.p0, c.p1}) {
-            if ((dc - (db + e)).norm() < px.tol || (dc - (da - e)).norm() < px.tol) row = true;
+          if (c.length < 2.0 * px.tol) continue;
+          if (std::abs(c.dir.dot(a.dir)) >= cos_tol) {
+            for (const Vector2d& dc : {c.p0, c.p1}) {
+              if ((dc - (db + e)).norm() < px.tol || (dc - (da - e)).norm() < px.tol) row = true;
+            }
+          } else if (square && std::abs(c.dir.dot(e / D)) >= cos_tol) {
+            // A base line: along the row, through both far ends.
+            const bool near_a = std::abs(c.offset(fa)) < px.tol && c.along(fa) > -px.tol &&
+                                c.along(fa) < c.length + px.tol;
+            const bool near_b = std::abs(c.offset(fb)) < px.tol && c.along(fb) > -px.tol &&
+                                c.along(fb) < c.length + px.tol;
+            row = near_a && near_b;
           }
         }
         if (!row) continue;
@@ -220,6 +256,124 @@ std::vector<MarkingPoint> split_only_points(const std::vector<LineSegment>& segs
   return out;
 }
 
+// Takes the patch pixels inside the bay that look like an object rather than floor (colour far
+// from the floor's outside the entrance, and no detected line) out of `pmask`; returns the
+// share of the bay (beyond its first third) so hidden.
+double hide_occluded(const cv::Mat& image, const cv::Mat& M, const cv::Mat& pf, cv::Mat& pmask) {
+  cv::Mat col;
+  cv::warpAffine(image, col, M, {kPatch, kPatch}, cv::INTER_LINEAR | cv::WARP_INVERSE_MAP,
+                 cv::BORDER_CONSTANT, cv::Scalar::all(0));
+  const double span = 1.0 + 2.0 * kMargin;
+  auto coord = [&](int i) { return -kMargin + (i + 0.5) * span / kPatch; };
+  // Floor: the aisle rows before the entrance, between the two entrance points.
+  double sum[3] = {0, 0, 0}, sq[3] = {0, 0, 0};
+  int n = 0;
+  for (int r = 0; r < kPatch && coord(r) < -0.03; ++r) {
+    for (int c = 0; c < kPatch; ++c) {
+      if (coord(c) < 0.1 || coord(c) > 0.9 || !pmask.at<unsigned char>(r, c)) continue;
+      if (pf.at<float>(r, c) > 0.15f) continue;
+      const cv::Vec3b v = col.at<cv::Vec3b>(r, c);
+      for (int k = 0; k < 3; ++k) {
+        sum[k] += v[k];
+        sq[k] += v[k] * v[k];
+      }
+      ++n;
+    }
+  }
+  if (n < 8) return 0.0;  // no floor to compare with: judge on everything
+  double mu[3], sd = 0;
+  for (int k = 0; k < 3; ++k) {
+    mu[k] = sum[k] / n;
+    sd = std::max(sd, std::sqrt(std::max(0.0, sq[k] / n - mu[k] * mu[k])));
+  }
+  const double thr = std::max(30.0, 2.5 * sd);
+  int inside = 0, hidden = 0;
+  for (int r = 0; r < kPatch; ++r) {
+    const double v = coord(r);
+    if (v < 0.3 || v > 1.0) continue;
+    for (int c = 0; c < kPatch; ++c) {
+      if (!pmask.at<unsigned char>(r, c)) continue;
+      ++inside;
+      if (pf.at<float>(r, c) > 0.15f) continue;
+      const cv::Vec3b p = col.at<cv::Vec3b>(r, c);
+      double dmax = 0;
+      for (int k = 0; k < 3; ++k) dmax = std::max(dmax, std::abs(p[k] - mu[k]));
+      if (dmax > thr) {
+        pmask.at<unsigned char>(r, c) = 0;
+        ++hidden;
+      }
+    }
+  }
+  return inside > 0 ? static_cast<double>(hidden) / inside : 0.0;
+}
+
+// a[i] = max(a[i], b[i]); restrict pointers let the compiler vectorize the byte loop.
+void max_into(unsigned char* __restrict a, const unsigned char* __restrict b, size_t n) {
+  for (size_t i = 0; i < n; ++i) a[i] = std::max(a[i], b[i]);
+}
+
+// Removes from `roi` the regions no camera saw (black: every pixel <= 2 in a 4 x 4 block, so
+// single dark pixels of a shadow stay), grown by 2 px so that their border is never read as a
+// painted edge; at the region's border, where blocks are only partly black, the black pixels
+// of the neighbouring blocks are taken (and grown) one by one. Blocks instead of a
+// morphological opening and dilation over the whole image: a tenth of the time.
+void mask_unseen(const cv::Mat& gray, cv::Mat& roi) {
+  constexpr int B = 4, G = 2;
+  const int bw = gray.cols / B, bh = gray.rows / B;
+  std::vector<unsigned char> dark(static_cast<size_t>(bw) * bh, 0);
+  std::vector<unsigned char> colmax(static_cast<size_t>(bw) * B);
+  bool any = false;
+  for (int by = 0; by < bh; ++by) {
+    // Column maxima over the block row first (a simple loop the compiler vectorizes).
+    std::fill(colmax.begin(), colmax.end(), 0);
+    for (int y = by * B; y < by * B + B; ++y) {
+      const unsigned char* g = gray.ptr<unsigned char>(y);
+      max_into(colmax.data(), g, colmax.size());
+    }
+    for (int bx = 0; bx < bw; ++bx) {
+      const unsigned char* c = &colmax[static_cast<size_t>(bx) * B];
+      if (std::max(std::max(c[0], c[1]), std::max(c[2], c[3])) <= 2) {
+        dark[static_cast<size_t>(by) * bw + bx] = 1;
+        any = true;
+      }
+    }
+  }
+  if (!any) return;
+  auto is_dark = [&](int bx, int by) {
+    return bx >= 0 && by >= 0 && bx < bw && by < bh && dark[static_cast<size_t>(by) * bw + bx];
+  };
+  // Zeroes a rectangle of the ROI, clipped (plain loops: this runs per block and per pixel).
+  auto clear = [&](int x0, int y0, int w, int h) {
+    const int xa = std::max(0, x0), xb = std::min(roi.cols, x0 + w);
+    const int ya = std::max(0, y0), yb = std::min(roi.rows, y0 + h);
+    for (int y = ya; y < yb; ++y) {
+      if (xb > xa) std::memset(roi.ptr<unsigned char>(y) + xa, 0, xb - xa);
+    }
+  };
+  for (int by = 0; by < bh; ++by) {
+    for (int bx = 0; bx < bw; ++bx) {
+      if (is_dark(bx, by)) {
+        const bool inner = is_dark(bx - 1, by) && is_dark(bx + 1, by) && is_dark(bx, by - 1) &&
+                           is_dark(bx, by + 1);
+        const int g = inner ? 0 : G;
+        clear(bx * B - g, by * B - g, B + 2 * g, B + 2 * g);
+        continue;
+      }
+      // A block beside the black region: its own black pixels belong to it.
+      if (!is_dark(bx - 1, by) && !is_dark(bx + 1, by) && !is_dark(bx, by - 1) &&
+          !is_dark(bx, by + 1)) {
+        continue;
+      }
+      for (int y = by * B; y < by * B + B; ++y) {
+        const unsigned char* g = gray.ptr<unsigned char>(y);
+        for (int x = bx * B; x < bx * B + B; ++x) {
+          if (g[x] <= 2) clear(x - G, y - G, 2 * G + 1, 2 * G + 1);
+        }
+      }
+    }
+  }
+}
+
 struct Hypothesis {
   int i, j;  // marking points
   SlotType type;
@@ -248,9 +402,13 @@ std::optional<SlotType> slot_type_from_name(const std::string& s) {
   return std::nullopt;
 }
 
-cv::Mat slot_roi_mask(const cv::Size& size, const cv::Rect& vehicle, double strip_px) {
-  cv::Mat roi(size, CV_8U, cv::Scalar(strip_px > 0 && !vehicle.empty() ? 0 : 255));
-  if (vehicle.empty()) return roi;
+namespace {
+
+// slot_roi_mask into an existing buffer (reused across calls).
+void fill_roi_mask(cv::Mat& roi, const cv::Size& size, const cv::Rect& vehicle, double strip_px) {
+  roi.create(size, CV_8U);
+  roi.setTo(cv::Scalar(strip_px > 0 && !vehicle.empty() ? 0 : 255));
+  if (vehicle.empty()) return;
   if (strip_px > 0) {
     const int s = static_cast<int>(std::lround(strip_px));
     const cv::Rect all(0, 0, size.width, size.height);
@@ -258,6 +416,13 @@ cv::Mat slot_roi_mask(const cv::Size& size, const cv::Rect& vehicle, double stri
     roi(cv::Rect(vehicle.br().x, 0, s, size.height) & all).setTo(255);
   }
   roi(vehicle & cv::Rect(0, 0, size.width, size.height)).setTo(0);
+}
+
+}  // namespace
+
+cv::Mat slot_roi_mask(const cv::Size& size, const cv::Rect& vehicle, double strip_px) {
+  cv::Mat roi;
+  fill_roi_mask(roi, size, vehicle, strip_px);
   return roi;
 }
 
@@ -285,31 +450,34 @@ SlotDetector::SlotDetector(SlotDetectorOptions opt, const TemplateDatabase* db)
 SlotDetection SlotDetector::detect(const cv::Mat& image, const AvmFrame& frame) const {
   CV_Assert(!image.empty());
   const TemplateDatabase& db = db_ ? *db_ : own_db_;
+  // Per-thread scratch images: fresh image-sized buffers on every call cost more in page
+  // faults than the work done on them.
+  thread_local cv::Mat gray_buf, roi_buf;
   cv::Mat gray;
   if (image.channels() == 3) {
-    cv::cvtColor(image, gray, cv::COLOR_BGR2GRAY);
+    cv::cvtColor(image, gray_buf, cv::COLOR_BGR2GRAY);
+    gray = gray_buf;
   } else {
     gray = image;
   }
   const double ppm = frame.px_per_m;
   // Pixels per full-size-lot metre, for the fixed tolerances below.
   const double lot_ppm = ppm * opt_.lot_scale;
-  Px px{opt_.junction_tolerance_m * ppm,  opt_.min_bay_width_m * ppm,
-        opt_.max_bay_width_m * ppm,       opt_.min_parallel_length_m * ppm,
-        opt_.max_parallel_length_m * ppm, opt_.perpendicular_depth_m * ppm,
-        opt_.parallel_depth_m * ppm,      ppm};
+  Px px{opt_.junction_tolerance_m * ppm,
+        opt_.min_bay_width_m * ppm,
+        opt_.max_bay_width_m * ppm,
+        opt_.min_parallel_length_m * ppm,
+        opt_.max_parallel_length_m * ppm,
+        opt_.perpendicular_depth_m * ppm,
+        opt_.parallel_depth_m * ppm,
+        ppm,
+        lot_ppm};
 
   // ROI: the requested region minus pixels no camera saw (black), grown a little so their
   // border is never read as a painted edge.
-  cv::Mat roi = slot_roi_mask(gray.size(), opt_.vehicle_mask, opt_.roi_strip_m * ppm);
-  cv::Mat dark = gray <= 2;
-  if (cv::countNonZero(dark) > 0) {
-    // Opening (5 x 5) then growing by 2 px: one erosion and one 9 x 9 dilation.
-    cv::Mat open;
-    cv::erode(dark, open, cv::getStructuringElement(cv::MORPH_RECT, {5, 5}));
-    cv::dilate(open, open, cv::getStructuringElement(cv::MORPH_RECT, {9, 9}));
-    roi.setTo(0, open);
-  }
+  fill_roi_mask(roi_buf, gray.size(), opt_.vehicle_mask, opt_.roi_strip_m * ppm);
+  cv::Mat roi = roi_buf;
+  mask_unseen(gray, roi);
 
   LineFilterOptions fo = opt_.filter;
   fo.window = std::max(3, static_cast<int>(std::lround(opt_.line_width_m * ppm)));
@@ -326,6 +494,8 @@ SlotDetection SlotDetector::detect(const cv::Mat& image, const AvmFrame& frame) 
   SlotDetection det;
   det.line_points = static_cast<int>(lf.points.size());
   det.lines = fit_line_segments(lf.points, fit);
+  // Ends where the paint ends: entrance points without an entrance line are line ends.
+  refine_segment_ends(det.lines, gray, roi, 0.8 * lot_ppm, 2.0 * fo.step + 1.0);
   const auto& segs = det.lines;
 
   std::vector<MarkingPoint> pts = find_junctions(segs, px, opt_.min_split_angle_deg, gray);
@@ -335,7 +505,7 @@ SlotDetection SlotDetector::detect(const cv::Mat& image, const AvmFrame& frame) 
                           opt_.vehicle_mask.y + opt_.vehicle_mask.height / 2.0);
   }
   {
-    auto extra = split_only_points(segs, pts, px, vehicle_px, opt_.min_split_angle_deg);
+    auto extra = split_only_points(segs, pts, px, vehicle_px, opt_.min_split_angle_deg, roi);
     pts.insert(pts.end(), extra.begin(), extra.end());
   }
   det.candidates = pts;
@@ -389,6 +559,20 @@ SlotDetection SlotDetector::detect(const cv::Mat& image, const AvmFrame& frame) 
             pts[k].split_dir.dot(s) > cos_par) {
           between = true;
         }
+      }
+      // ... nor a separating line starting there whose end was not made a point (a bay seen
+      // through a parked car, or a far end): two bays, not one.
+      for (int k = 0; k < static_cast<int>(segs.size()) && !between; ++k) {
+        const LineSegment& sg = segs[k];
+        if (k == a.split || k == b.split || std::abs(sg.dir.dot(s)) < cos_par) continue;
+        if (sg.length < 2.0 * px.tol) continue;
+        const Vector2d near = s.dot(sg.p1 - sg.p0) > 0 ? sg.p0 : sg.p1;
+        const Vector2d q = near - a.px;
+        const double t = q.dot(eu);
+        // The line's entrance end lies on the entrance between the two points.
+        const double off =
+            (q - t * eu).dot(s) / std::max(0.2, std::abs(s.dot(Vector2d(-eu.y(), eu.x()))));
+        if (t > 0.2 * D && t < 0.8 * D && std::abs(off) < 2.0 * px.tol) between = true;
       }
       if (between) continue;
       hyps.push_back({i, j, type, D, theta});
@@ -506,6 +690,15 @@ SlotDetection SlotDetector::detect(const cv::Mat& image, const AvmFrame& frame) 
       cv::Mat pf;
       patch.convertTo(pf, CV_32F, 1.0 / 255.0);
       cv::GaussianBlur(pf, pf, cv::Size(3, 3), 0.8);
+      // A parked car hides the lines behind it: pixels inside the bay unlike the aisle floor
+      // just outside the entrance, where no line was found, cannot say whether the template's
+      // lines are there, so they leave the comparison (as pixels outside the image do).
+      const double hidden = image.channels() == 3 ? hide_occluded(image, M, pf, pmask) : 0.0;
+      // Nothing left to judge by.
+      if (hidden > 0.95) {
+        det.hypotheses.push_back({a.px, b.px, h.type, 0.0, "", "hidden"});
+        continue;
+      }
       std::vector<std::string> fam;
       if (h.type == SlotType::kParallel) {
         fam = {"parallel"};
@@ -517,7 +710,10 @@ SlotDetection SlotDetector::detect(const cv::Mat& image, const AvmFrame& frame) 
       if (m.index >= 0) slot.template_name = db.templates()[m.index].spec.name();
       // Bays without any entrance line rest on two lines alone: ask for a clearer match.
       const bool weak = !a.has_entrance_line || !b.has_entrance_line;
-      if (slot.score < opt_.min_score + (weak ? 0.15 : 0.0)) continue;
+      if (slot.score < opt_.min_score + (weak ? 0.15 : 0.0)) {
+        det.hypotheses.push_back({a.px, b.px, h.type, slot.score, slot.template_name, "score"});
+        continue;
+      }
     } else {
       slot.score = 1.0;
     }
@@ -656,8 +852,21 @@ SlotDetection SlotDetector::detect(const cv::Mat& image, const AvmFrame& frame) 
       const Vector2d c = 0.5 * (slots[k].corners[0] + slots[k].corners[1]);
       const Vector2d cq = 0.5 * (slots[q].corners[0] + slots[q].corners[1]);
       if ((c - cq).norm() < 0.4 * (slots[q].corners[1] - slots[q].corners[0]).norm()) clash = true;
+      // A marking point lies on one entrance line: bays sharing one have their entrances in
+      // line (neighbours in a row), not across each other.
+      const Vector2d ek = (slots[k].corners[1] - slots[k].corners[0]).normalized();
+      const Vector2d eq = (slots[q].corners[1] - slots[q].corners[0]).normalized();
+      bool shared = false;
+      for (int u = 0; u < 2; ++u) {
+        for (int w = 0; w < 2; ++w) {
+          shared = shared || (slots[k].corners[u] - slots[q].corners[w]).norm() < px.tol;
+        }
+      }
+      if (shared && std::abs(ek.dot(eq)) < std::cos(12.0 * M_PI / 180.0)) clash = true;
     }
     if (!clash) keep.push_back(k);
+    det.hypotheses.push_back({slots[k].corners[0], slots[k].corners[1], slots[k].type,
+                              slots[k].score, slots[k].template_name, clash ? "overlap" : "kept"});
   }
   // Output: the marking points of the kept slots, deduplicated.
   for (int k : keep) {
@@ -700,6 +909,12 @@ cv::Mat draw_slots(const cv::Mat& image, const SlotDetection& det) {
     }
     cv::putText(out, cv::format("%.2f", s.score), P(0.5 * (s.corners[0] + s.corners[2])),
                 cv::FONT_HERSHEY_SIMPLEX, 0.4, col, 1);
+  }
+  // Junction candidates (small, red: with an entrance line; orange: split line end only).
+  for (const auto& m : det.candidates) {
+    cv::circle(out, P(m.px), 2,
+               m.has_entrance_line ? cv::Scalar(0, 0, 255) : cv::Scalar(0, 140, 255), cv::FILLED,
+               cv::LINE_AA);
   }
   for (const auto& m : det.marking_points) {
     cv::circle(out, P(m.px), 5, {0, 255, 255}, 2, cv::LINE_AA);
