@@ -104,9 +104,7 @@ void run_slam(const SlamArgs& a) {
   // The surround module's LUT turns the front fisheye into the five-face cubemap; SLAM works on
   // the same layout's bearings (masked by the fisheye's field of view and the car's own body).
   const surround::Lut lut = surround::build_cubemap_lut(rig, a.camera, a.face_size);
-  auto geometry = std::make_shared<slam::CubemapGeometry>(a.face_size, cam.model.get());
-  geometry->mask_out(
-      [&](const Eigen::Vector3d& b) { return slam::sees_own_body(cam, rig.vehicle, b); });
+  auto geometry = slam::rig_cubemap_geometry(rig, a.camera, a.face_size);
   slam::SlamOptions opt;
   opt.localize_only = a.localize_only;
   opt.deterministic = a.deterministic;

@@ -22,7 +22,7 @@ SlamLocalizer::SlamLocalizer(const camera::Rig& rig, const std::string& camera,
                              const SlamLocalizerOptions& o)
     : cam_(rig.camera(camera)), scale_every_(std::max(1, o.scale_every)) {
   lut_ = surround::build_cubemap_lut(rig, camera, o.face_size);
-  auto geometry = std::make_shared<slam::CubemapGeometry>(o.face_size, cam_.model.get());
+  auto geometry = slam::rig_cubemap_geometry(rig, camera, o.face_size);
   slam::SlamOptions opt;
   // Reproducible runs: tracking waits for the mapping thread at every keyframe.
   opt.deterministic = true;

@@ -94,54 +94,39 @@ Features OrbExtractor::extract(const cv::Mat& image) const {
   f.width = image.cols;
   f.height = image.rows;
   // Even spread: per region, a grid of cells; keep the strongest keypoint of every cell in
-  // turn (round robin over cells, strongest first) until the region's budget is spent. What a
-  // region cannot spend (the sky face, a blank wall) goes to the cells that still have
-  // keypoints, in the same round-robin order, so the frame keeps its full count of features.
+  // turn (round robin over cells, strongest first) until the region's budget is spent.
   const auto& regions = geometry_->regions();
   std::vector<int> keep;
   keep.reserve(opt_.num_features);
-  std::vector<std::vector<int>> cells;  // of every region, in region order
-  std::vector<std::size_t> first_cell;
   for (std::size_t r = 0; r < regions.size(); ++r) {
     const cv::Rect& rect = regions[r];
     const int cw = std::max(1, (rect.width + opt_.cell_size - 1) / opt_.cell_size);
     const int ch = std::max(1, (rect.height + opt_.cell_size - 1) / opt_.cell_size);
-    first_cell.push_back(cells.size());
-    cells.resize(cells.size() + static_cast<std::size_t>(cw) * ch);
+    std::vector<std::vector<int>> cells(static_cast<std::size_t>(cw) * ch);
     for (std::size_t i = 0; i < cand.size(); ++i) {
       const cv::Point p(int(cand[i].pt.x), int(cand[i].pt.y));
       if (!rect.contains(p)) continue;
       const int gx = std::min(cw - 1, (p.x - rect.x) / opt_.cell_size);
       const int gy = std::min(ch - 1, (p.y - rect.y) / opt_.cell_size);
-      cells[first_cell.back() + gy * cw + gx].push_back(static_cast<int>(i));
+      cells[gy * cw + gx].push_back(static_cast<int>(i));
     }
-  }
-  first_cell.push_back(cells.size());
-  for (auto& c : cells) {
-    std::sort(c.begin(), c.end(),
-              [&](int a, int b) { return cand[a].response > cand[b].response; });
-  }
-  std::vector<std::size_t> taken(cells.size(), 0);
-  // Round robin over cells [c0, c1) until `left` keypoints are kept or the cells run dry.
-  auto spend = [&](std::size_t c0, std::size_t c1, int left) {
-    while (left > 0) {
+    for (auto& c : cells) {
+      std::sort(c.begin(), c.end(),
+                [&](int a, int b) { return cand[a].response > cand[b].response; });
+    }
+    int left = budget_[r];
+    for (std::size_t round = 0; left > 0; ++round) {
       bool any = false;
-      for (std::size_t c = c0; c < c1 && left > 0; ++c) {
-        if (taken[c] < cells[c].size()) {
-          keep.push_back(cells[c][taken[c]++]);
+      for (auto& c : cells) {
+        if (round < c.size() && left > 0) {
+          keep.push_back(c[round]);
           --left;
           any = true;
         }
       }
       if (!any) break;
     }
-    return left;
-  };
-  int unspent = 0;
-  for (std::size_t r = 0; r < regions.size(); ++r) {
-    unspent += spend(first_cell[r], first_cell[r + 1], budget_[r]);
   }
-  spend(0, cells.size(), unspent);
   std::sort(keep.begin(), keep.end());
   f.keypoints.reserve(keep.size());
   f.bearings.reserve(keep.size());

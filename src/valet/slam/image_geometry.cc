@@ -89,6 +89,14 @@ bool sees_own_body(const camera::RigCamera& cam, const camera::VehicleGeometry& 
   return s0 <= s1 && s1 > 0;
 }
 
+std::shared_ptr<CubemapGeometry> rig_cubemap_geometry(const camera::Rig& rig,
+                                                      const std::string& camera, int face_size) {
+  const camera::RigCamera& cam = rig.camera(camera);
+  auto g = std::make_shared<CubemapGeometry>(face_size, cam.model.get());
+  g->mask_out([&](const Eigen::Vector3d& b) { return sees_own_body(cam, rig.vehicle, b); });
+  return g;
+}
+
 int CubemapGeometry::face_at(const Eigen::Vector2d& px) const {
   const int x = static_cast<int>(std::floor(px.x() + 0.5));
   const int y = static_cast<int>(std::floor(px.y() + 0.5));

@@ -6,6 +6,7 @@
 #include <array>
 #include <functional>
 #include <memory>
+#include <string>
 #include <vector>
 
 #include <Eigen/Core>
@@ -112,5 +113,10 @@ class CubemapRenderer {
 // world: they hold the estimate still.
 bool sees_own_body(const camera::RigCamera& cam, const camera::VehicleGeometry& g,
                    const Eigen::Vector3d& bearing);
+
+// The cubemap geometry SLAM tracks a rig camera on: masked by the lens's field of view and by
+// the vehicle's own body.
+std::shared_ptr<CubemapGeometry> rig_cubemap_geometry(const camera::Rig& rig,
+                                                      const std::string& camera, int face_size);
 
 }  // namespace valet::slam

@@ -47,10 +47,7 @@ TEST(SlamOutdoor, FirstFramesOfTheOutdoorLotTrackWithMetricFloorScale) {
   SlamOptions opt;
   opt.deterministic = true;
   opt.up_in_camera = cam.T_vehicle_camera.rotation().transpose() * Eigen::Vector3d::UnitZ();
-  auto geometry = std::make_shared<CubemapGeometry>(face, cam.model.get());
-  geometry->mask_out(
-      [&](const Eigen::Vector3d& b) { return sees_own_body(cam, rec.rig().vehicle, b); });
-  Slam slam(geometry, opt);
+  Slam slam(rig_cubemap_geometry(rec.rig(), "front", face), opt);
   struct Logged {
     double t;
     int64_t ref;

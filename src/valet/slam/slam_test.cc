@@ -222,28 +222,6 @@ TEST(TwoView, RefusesABaselineBelowTheNoiseOutdoorsAndAcceptsAGoodOne) {
   EXPECT_GE(good->parallax_inliers, 50);
 }
 
-// A face that shows no texture (the sky outdoors) cannot spend its share of the features; the
-// share goes to the faces that have some, so the frame keeps its full count.
-TEST(OrbExtractor, GivesABlankRegionsShareToTheTexturedOnes) {
-  auto geom = std::make_shared<CubemapGeometry>(160);
-  ExtractorOptions eo;
-  eo.num_features = 400;
-  const OrbExtractor orb(geom, eo);
-  cv::Mat img(geom->height(), geom->width(), CV_8U, cv::Scalar(0));
-  const cv::Rect textured = geom->regions().front();
-  cv::Mat patch = img(textured);
-  cv::RNG rng(9);
-  cv::Mat noise(textured.height / 4, textured.width / 4, CV_8U);
-  rng.fill(noise, cv::RNG::UNIFORM, 0, 256);
-  cv::resize(noise, patch, patch.size(), 0, 0, cv::INTER_NEAREST);
-  const Features f = orb.extract(img);
-  EXPECT_LE(static_cast<int>(f.size()), eo.num_features);
-  // Corners on the patch's border may fall just outside it, in a neighbouring face.
-  int inside = 0;
-  for (const cv::KeyPoint& k : f.keypoints) inside += textured.contains(cv::Point(k.pt));
-  EXPECT_GE(inside, 0.8 * eo.num_features) << f.size() << " features";
-}
-
 TEST(AbsolutePose, RecoversPoseFromBearings) {
   std::mt19937 rng(4);
   const auto pts = random_points(150, rng);

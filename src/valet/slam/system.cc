@@ -698,7 +698,9 @@ bool Slam::detect_and_close_loop(int64_t kf_id, int frame_index,
   for (int64_t n : nbs)
     min_score = std::min(min_score, places_.score(kf->bow, map_.keyframe(n)->bow));
   if (nbs.empty()) min_score = 0.0;
-  const auto cands = places_.query(kf->bow, 5, [&](int64_t id) {
+  // Twenty candidates, not a handful: a few keyframes of a long lap resemble every other one and
+  // would crowd the true revisit out of a short list.
+  const auto cands = places_.query(kf->bow, 20, [&](int64_t id) {
     return id == kf_id || nb_set.count(id) || kf_id - id < opt_.loop_min_gap ||
            map_.keyframe(id) == nullptr;
   });
