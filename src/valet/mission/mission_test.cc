@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <functional>
 #include <random>
 
 #include "valet/motion/closed_loop.h"
@@ -228,10 +229,14 @@ MissionRun make_run(const Lot& lot, MissionConfig cfg, bool with_arrows = true,
   return r;
 }
 
-void drive(MissionRun& r, double limit) {
+// Runs the mission at 50 Hz with 10 Hz cameras; `after_tick` (if set) sees every tick's state
+// change before the car moves.
+void drive(MissionRun& r, double limit,
+           const std::function<void(State before)>& after_tick = nullptr) {
   const double dt = 0.02;
   int tick = 0, frame = 0;
   while (r.t < limit && !r.mission->finished()) {
+    const State before = r.mission->state();
     if (tick % 5 == 0) {  // 10 Hz cameras
       std::map<std::string, cv::Mat> cams{{"front", cv::Mat()}};
       if (r.mission->wants_all_cameras()) {
@@ -241,6 +246,7 @@ void drive(MissionRun& r, double limit) {
     } else {
       r.mission->tick(r.t, nullptr, 0);
     }
+    if (after_tick) after_tick(before);
     r.car->step(dt);
     r.t += dt;
     ++tick;
@@ -251,28 +257,12 @@ TEST(Mission, RunsTheWholeJobAndReturnsToThePickUpPoint) {
   const Lot lot;
   MissionConfig cfg;
   MissionRun r = make_run(lot, cfg);
-  std::vector<std::pair<State, SE2>> seen;
-  const double dt = 0.02;
-  int tick = 0, frame = 0;
   std::optional<SE2> parked_truth;
-  while (r.t < 600 && !r.mission->finished()) {
-    const State before = r.mission->state();
-    if (tick % 5 == 0) {
-      std::map<std::string, cv::Mat> cams{{"front", cv::Mat()}};
-      if (r.mission->wants_all_cameras()) {
-        for (const char* n : {"rear", "left", "right"}) cams[n] = cv::Mat();
-      }
-      r.mission->tick(r.t, &cams, frame++);
-    } else {
-      r.mission->tick(r.t, nullptr, 0);
-    }
+  drive(r, 600, [&](State before) {
     if (r.mission->state() == State::kParked && before != State::kParked) {
       parked_truth = r.car->pose();
     }
-    r.car->step(dt);
-    r.t += dt;
-    ++tick;
-  }
+  });
   ASSERT_EQ(r.mission->state(), State::kDone) << r.mission->failure();
   // The states in the paper's order, each entered once.
   std::vector<State> order;
@@ -292,7 +282,6 @@ TEST(Mission, RunsTheWholeJobAndReturnsToThePickUpPoint) {
   const camera::Rig rig = rideon();
   EXPECT_GE(motion::bay_margin(rig.vehicle, *parked_truth, lot.bays[2]),
             motion::required_margin(rig.vehicle, lot.bays[2]));
-  // Back where it started.
   const SE2 fin = r.car->pose();
   // Back where it started: the keyframes, then docking on the (slightly noisy) pose.
   EXPECT_LT((fin.translation() - lot.start.translation()).norm(), 0.04);
