@@ -150,6 +150,7 @@ class Reader {
   void finish() const {
     if (!node_) return;
     for (const auto& kv : node_) {
+      if (!kv.first.IsScalar()) fail("", "keys must be plain names");
       const std::string k = kv.first.as<std::string>();
       if (!seen_.count(k)) fail(k, "unknown key");
     }
@@ -199,7 +200,7 @@ LineSpec read_line(Reader& r, const Paint& def) {
 
 }  // namespace
 
-Scenario parse_scenario(const std::string& yaml_text, const std::string& source) {
+static Scenario parse_scenario_checked(const std::string& yaml_text, const std::string& source) {
   YAML::Node root;
   try {
     root = YAML::Load(yaml_text);
@@ -393,6 +394,16 @@ Scenario parse_scenario(const std::string& yaml_text, const std::string& source)
     }
   }
   return s;
+}
+
+Scenario parse_scenario(const std::string& yaml_text, const std::string& source) {
+  // The field readers turn every expected conversion failure into a named error; this is the
+  // net for any the YAML library raises elsewhere, so bad input never escapes as a crash.
+  try {
+    return parse_scenario_checked(yaml_text, source);
+  } catch (const YAML::Exception& e) {
+    throw InputError(source + ": line " + std::to_string(e.mark.line + 1) + ": " + e.msg);
+  }
 }
 
 Scenario load_scenario(const std::filesystem::path& path) {

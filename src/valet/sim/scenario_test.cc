@@ -85,6 +85,7 @@ TEST(Scenario, BadInputNamesFileFieldAndProblem) {
   const std::string syntax = error_of("name: x\nextent: [0, 0\n");
   EXPECT_EQ(syntax.rfind("s.yaml: line ", 0), 0u) << syntax;
   EXPECT_EQ(error_of("- a\n- b\n"), "s.yaml: expected a YAML map at the top");
+  EXPECT_EQ(error_of(kMinimal + "floor: {[a, b]: 1}\n"), "s.yaml: floor: keys must be plain names");
   EXPECT_THROW(load_scenario("/nonexistent/lot.yaml"), InputError);
 }
 
