@@ -218,3 +218,26 @@ TEST(Cli, EvalTrajWritesPerPoseErrors) {
   EXPECT_GT(late, 0.2);           // the stall shows at the end
   EXPECT_LT(early, 0.25 * late);  // and pulls the alignment only a little elsewhere
 }
+
+// `valet odometry` on a short rendered recording: the vehicle's motion from the AVM alone
+// follows the truth to within centimetres, and a bad option gets one line and exit 2.
+TEST(Cli, OdometryFollowsARenderedDrive) {
+  const auto dir = std::filesystem::temp_directory_path() / "valet_cli_odometry";
+  std::filesystem::remove_all(dir);
+  const std::string rec = (dir / "rec").string(), out = (dir / "out").string();
+  const RunResult render = run("--quiet sim render --scenario " + std::string(VALET_SOURCE_DIR) +
+                               "/scenarios/rideon-outdoor.yaml --out " + rec + " --frames 40");
+  ASSERT_EQ(render.code, 0) << render.err;
+  const RunResult r = run("--quiet odometry --recording " + rec + " --out " + out);
+  ASSERT_EQ(r.code, 0) << r.err;
+  const nlohmann::json j = nlohmann::json::parse(slurp(out + "/summary.json"));
+  EXPECT_EQ(j.at("frames").get<int>(), 40);
+  EXPECT_EQ(j.at("failed").get<int>(), 0);
+  EXPECT_GT(j.at("eval_se3").at("path_length_m").get<double>(), 0.5);
+  EXPECT_LT(j.at("eval_se3").at("ate_rmse").get<double>(), 0.02);
+  EXPECT_LT(j.at("end_error_m").get<double>(), 0.03);
+  const RunResult bad = run("odometry --recording " + rec + " --out " + out + " --avm-scale 9");
+  EXPECT_EQ(bad.code, 2);
+  EXPECT_NE(bad.err.find("--avm-scale"), std::string::npos) << bad.err;
+  std::filesystem::remove_all(dir);
+}

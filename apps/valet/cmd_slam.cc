@@ -5,7 +5,9 @@
 #include <ctime>
 #include <filesystem>
 #include <fstream>
+#include <map>
 #include <memory>
+#include <optional>
 #include <sstream>
 #include <string>
 #include <vector>
@@ -16,6 +18,7 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include "avm_source.h"
 #include "commands.h"
 #include "eval_common.h"
 #include "valet/common/error.h"
@@ -27,6 +30,7 @@
 #include "valet/slam/scale.h"
 #include "valet/slam/system.h"
 #include "valet/slam/trajectory_eval.h"
+#include "valet/surround/ground_odometry.h"
 #include "valet/surround/views.h"
 
 namespace valet::cli {
@@ -39,7 +43,7 @@ using geometry::Sim3;
 struct SlamArgs {
   std::string recording, out, map_in, map_out, camera = "front";
   bool localize_only = false, timing = false, no_floor_scale = false, deterministic = false,
-       no_floor_prior = false;
+       no_floor_prior = false, no_odometry = false;
   int face_size = 256, max_frames = 0, features = 1500;
   std::vector<int> scale_frames;  // two frame indices
   double scale_distance = 0;      // metres between them
@@ -114,6 +118,14 @@ void run_slam(const SlamArgs& a) {
   }
   opt.extractor.num_features = a.features;
   opt.seed = a.seed;
+  // Ground odometry from the AVM of all the rig's cameras: metric motion between frames.
+  std::optional<AvmSource> avm;
+  std::optional<surround::GroundOdometry> odometry;
+  if (!a.no_odometry) {
+    avm = make_avm(rig);
+    odometry.emplace(avm->geometry, surround::ground_coverage(avm->lut));
+    opt.T_vehicle_camera = cam.T_vehicle_camera;
+  }
   slam::Slam slam(geometry, opt);
   slam::MapMetadata meta;
   meta.geometry = geometry_name(a.face_size);
@@ -127,6 +139,11 @@ void run_slam(const SlamArgs& a) {
     }
     meta.metric = in_meta.metric;
     meta.scale = in_meta.scale;
+    if (odometry && !meta.metric) {
+      throw InputError(a.map_in +
+                       ": map has no metric scale, so odometry cannot be used with "
+                       "it (pass --no-odometry)");
+    }
     slam.set_map(std::move(m));
     spdlog::info("slam: loaded {} keyframes, {} points from {}", slam.map().num_keyframes(),
                  slam.map().num_points(), a.map_in);
@@ -143,8 +160,8 @@ void run_slam(const SlamArgs& a) {
     double ms;
   };
   std::vector<FrameLog> log;
-  std::vector<double> track_ms;
-  int lost = 0, relocalized = 0, first_tracked = -1;
+  std::vector<double> track_ms, odometry_ms;
+  int lost = 0, relocalized = 0, first_tracked = -1, odometry_failed = 0, odometry_only = 0;
   Progress progress("slam", n);
   for (int i = 0; i < n; ++i) {
     const io::FrameSet fs_ = rec.frame(i);
@@ -160,9 +177,30 @@ void run_slam(const SlamArgs& a) {
     }
     const cv::Mat src[1] = {grey};
     const cv::Mat cube = lut.apply(std::span<const cv::Mat>(src, 1));
+    std::optional<SE3> odo_pose;
+    if (odometry) {
+      const double t_odo = thread_cpu_ms();
+      std::map<std::string, cv::Mat> greys;
+      for (const auto& [name, img] : fs_.images) {
+        if (name == a.camera) {
+          greys[name] = grey;
+        } else {
+          cv::cvtColor(img, greys[name], cv::COLOR_BGR2GRAY);
+        }
+      }
+      const surround::GroundMotion m = odometry->add(avm->render(greys, fs_.index));
+      odometry_ms.push_back(thread_cpu_ms() - t_odo);
+      if (m.ok || i == 0) {
+        const geometry::SE2& p = odometry->pose();
+        odo_pose = SE3(Eigen::Matrix3d(Eigen::AngleAxisd(p.theta(), Eigen::Vector3d::UnitZ())),
+                       Eigen::Vector3d(p.x(), p.y(), 0.0));
+      } else {
+        ++odometry_failed;
+      }
+    }
     // Thread CPU time: on a shared machine wall time measures the neighbours.
     const double t0 = thread_cpu_ms();
-    const slam::FrameResult r = slam.track_image(cube, fs_.timestamp, fs_.index);
+    const slam::FrameResult r = slam.track_image(cube, fs_.timestamp, fs_.index, odo_pose);
     const double ms = thread_cpu_ms() - t0;
     track_ms.push_back(ms);
     FrameLog fl{fs_.index, fs_.timestamp, r, SE3(), ms};
@@ -174,6 +212,7 @@ void run_slam(const SlamArgs& a) {
       ++lost;
     }
     relocalized += r.relocalized;
+    odometry_only += r.odometry_only;
     if (r.loop_closed) spdlog::info("slam: loop closed at frame {}", fs_.index);
     log.push_back(fl);
     progress.tick();
@@ -189,7 +228,14 @@ void run_slam(const SlamArgs& a) {
     if (auto T_ref = slam.keyframe_pose(f.r.reference_keyframe)) return f.T_c_ref * *T_ref;
     return std::nullopt;
   };
-  if (!a.localize_only && !meta.metric) {
+  const bool odometry_metric = !slam.map().keyframes().empty() &&
+                               slam.map().keyframes().begin()->second->odometry.has_value();
+  if (!a.localize_only && !meta.metric && odometry_metric) {
+    // Metric since initialization: the two-view baseline was the odometry's.
+    meta.metric = true;
+    meta.scale = 1.0;
+    scale_info = {{"method", "ground odometry"}, {"scale", 1.0}};
+  } else if (!a.localize_only && !meta.metric) {
     double s = 0;
     if (a.scale_frames.size() == 2) {
       std::optional<SE3> p1, p2;
@@ -242,12 +288,12 @@ void run_slam(const SlamArgs& a) {
     // Per frame: what tracking did, for finding where and why a run went wrong.
     std::ostringstream t;
     t << "# index,timestamp,state,tracked,new_keyframe,reference_keyframe,relocalized,"
-         "loop_closed,cpu_ms\n";
+         "loop_closed,cpu_ms,odometry_only\n";
     for (const FrameLog& f : log) {
       t << f.index << ',' << fmt::format("{:.6f}", f.t) << ',' << slam::track_state_name(f.r.state)
         << ',' << f.r.tracked << ',' << f.r.new_keyframe << ',' << f.r.reference_keyframe << ','
         << int(f.r.relocalized) << ',' << int(f.r.loop_closed) << ',' << fmt::format("{:.2f}", f.ms)
-        << '\n';
+        << ',' << int(f.r.odometry_only) << '\n';
     }
     write_text(out / "tracking.csv", t.str());
   }
@@ -266,6 +312,8 @@ void run_slam(const SlamArgs& a) {
   summary["first_tracked_frame"] = first_tracked >= 0 ? log[first_tracked].index : -1;
   summary["lost_after_init"] = lost;
   summary["relocalizations"] = relocalized;
+  // Frames whose pose came from the ground odometry alone (seen too little to track).
+  summary["odometry_only"] = odometry_only;
   summary["keyframes"] = slam.map().num_keyframes();
   summary["points"] = slam.map().num_points();
   summary["loops"] = slam.loops().size();
@@ -275,6 +323,10 @@ void run_slam(const SlamArgs& a) {
   summary["cpu_ms_per_frame"] = {{"median", percentile(track_ms, 0.5)},
                                  {"p90", percentile(track_ms, 0.9)},
                                  {"max", percentile(track_ms, 1.0)}};
+  if (odometry) {
+    summary["odometry"] = {{"frames_without_motion", odometry_failed},
+                           {"cpu_ms_per_frame_median", percentile(odometry_ms, 0.5)}};
+  }
   if (rec.has_ground_truth()) {
     for (int i = 0; i < n; ++i) {
       const auto poses = rec.camera_poses(i);
@@ -295,10 +347,10 @@ void run_slam(const SlamArgs& a) {
   }
   write_text(out / "summary.json", summary.dump(1));
   std::printf(
-      "slam: %d frames, %zu tracked (%d lost after init, %d relocalizations), %zu "
-      "keyframes, %zu points, %zu loops%s\n",
-      n, frames.size(), lost, relocalized, slam.map().num_keyframes(), slam.map().num_points(),
-      slam.loops().size(), meta.metric ? ", metric" : "");
+      "slam: %d frames, %zu tracked (%d of them on odometry alone; %d lost after init, %d "
+      "relocalizations), %zu keyframes, %zu points, %zu loops%s\n",
+      n, frames.size(), odometry_only, lost, relocalized, slam.map().num_keyframes(),
+      slam.map().num_points(), slam.loops().size(), meta.metric ? ", metric" : "");
   if (summary.contains("eval_sim3")) {
     std::printf("slam: ATE %.3f (%.2f %% of %.1f m, sim3-aligned), scale error %.2f %%\n",
                 summary["eval_sim3"]["ate_rmse"].get<double>(),
@@ -373,6 +425,8 @@ void register_slam(CLI::App& app) {
   s->add_flag("--no-floor-scale", a->no_floor_scale, "leave the map unscaled without a distance");
   s->add_flag("--no-floor-prior", a->no_floor_prior,
               "no camera-height prior in the bundle adjustments (scale may drift)");
+  s->add_flag("--no-odometry", a->no_odometry,
+              "front camera only: no ground odometry from the AVM (scale from the floor)");
   s->add_option("--blackout", a->blackout, "frames FIRST LAST replaced by black (tests)")
       ->expected(2);
   s->add_option("--seed", a->seed, "random seed")->capture_default_str();

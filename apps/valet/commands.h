@@ -17,5 +17,6 @@ void register_eval_slots(CLI::App& app);  // cmd_detect.cc: `valet eval slots|ar
 void register_motion(CLI::App& app);  // cmd_motion.cc: `valet motion eval`, `valet sim park|follow`
 void register_slam(CLI::App& app);    // cmd_slam.cc: `valet slam`, `valet eval traj`
 void register_mission(CLI::App& app);  // cmd_mission.cc: `valet sim mission`
+void register_odometry(CLI::App& app);  // cmd_odometry.cc: `valet odometry`
 
 }  // namespace valet::cli

@@ -34,6 +34,7 @@ int main(int argc, char** argv) {
   valet::cli::register_detect(app);
   valet::cli::register_eval_slots(app);
   valet::cli::register_slam(app);
+  valet::cli::register_odometry(app);
 
   try {
     app.parse(argc, argv);

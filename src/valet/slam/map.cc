@@ -257,6 +257,9 @@ void Map::transform(const Sim3& S) {
     // T_cw' = T_cw * S^-1, with the scale moved into the translation.
     const Sim3 c = Sim3(kf->T_cw) * S.inverse();
     kf->T_cw = SE3(c.quaternion(), c.translation() / c.scale());
+    // Odometry lives in its own frame; only its units follow the map's.
+    if (kf->odometry)
+      kf->odometry = SE3(kf->odometry->quaternion(), kf->odometry->translation() * S.scale());
   }
 }
 

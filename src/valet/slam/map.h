@@ -7,6 +7,7 @@
 #include <cstdint>
 #include <map>
 #include <memory>
+#include <optional>
 #include <set>
 #include <unordered_map>
 #include <vector>
@@ -39,16 +40,19 @@ struct MapPoint {
 
 struct KeyFrame {
   int64_t id = kNone;
-  int frame_index = 0;   // the recording frame it was made from
+  int frame_index = 0;  // the recording frame it was made from
   double timestamp = 0;
-  SE3 T_cw;              // map → camera
+  SE3 T_cw;  // map → camera
   Features features;
-  std::vector<int64_t> points;  // map point per keypoint, kNone where none
+  std::vector<int64_t> points;          // map point per keypoint, kNone where none
   std::map<int64_t, int> covisibility;  // keyframe id → shared points (≥ threshold)
   int64_t parent = kNone;               // spanning tree
   std::set<int64_t> children, loop_edges;
   BowVector bow;
   bool fixed = false;  // never moved by local BA (the first keyframe)
+  // The camera's pose in the odometry frame when it was made (ground odometry, map units);
+  // in-memory only: a loaded map's keyframes have none.
+  std::optional<SE3> odometry;
 
   Eigen::Vector3d center() const { return T_cw.inverse().translation(); }
 };

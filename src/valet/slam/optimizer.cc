@@ -33,7 +33,8 @@ void tangent_residual(const Eigen::Matrix<double, 2, 3>& B, double inv_sigma,
 
 // Pose (quaternion x y z w, translation) and point.
 struct BearingError {
-  BearingError(const Eigen::Vector3d& b, double sigma) : B(tangent_basis(b)), inv_sigma(1 / sigma) {}
+  BearingError(const Eigen::Vector3d& b, double sigma)
+      : B(tangent_basis(b)), inv_sigma(1 / sigma) {}
   template <typename T>
   bool operator()(const T* q, const T* t, const T* X, T* r) const {
     const Eigen::Map<const Eigen::Quaternion<T>> Q(q);
@@ -47,7 +48,8 @@ struct BearingError {
 
 // The camera's height above a floor point, against the map's floor height.
 struct FloorHeightError {
-  FloorHeightError(const Eigen::Vector3d& up, double h, double sigma) : up(up), h(h), inv(1 / sigma) {}
+  FloorHeightError(const Eigen::Vector3d& up, double h, double sigma)
+      : up(up), h(h), inv(1 / sigma) {}
   template <typename T>
   bool operator()(const T* q, const T* t, const T* X, T* r) const {
     const Eigen::Map<const Eigen::Quaternion<T>> Q(q);
@@ -59,6 +61,32 @@ struct FloorHeightError {
   }
   Eigen::Vector3d up;
   double h, inv;
+};
+
+// Two keyframes' relative pose T_a_b = T_aw * T_bw^-1 against a measured one (odometry):
+// E = Z^-1 * T_a_b, residual (t_E / sigma_t, 2 vec(q_E) / sigma_r).
+struct RelativePoseError {
+  RelativePoseError(const SE3& Z, double sigma_t, double sigma_r)
+      : qz_inv(Z.quaternion().conjugate()), tz(Z.translation()), it(1 / sigma_t), ir(1 / sigma_r) {}
+  template <typename T>
+  bool operator()(const T* qa, const T* ta, const T* qb, const T* tb, T* r) const {
+    const Eigen::Map<const Eigen::Quaternion<T>> Qa(qa), Qb(qb);
+    const Eigen::Map<const Eigen::Matrix<T, 3, 1>> Ta(ta), Tb(tb);
+    const Eigen::Quaternion<T> Qab = Qa * Qb.conjugate();
+    const Eigen::Matrix<T, 3, 1> tab = Ta - Qab * Tb;
+    const Eigen::Quaternion<T> Qz = qz_inv.cast<T>();
+    const Eigen::Matrix<T, 3, 1> tE = Qz * (tab - tz.cast<T>());
+    const Eigen::Quaternion<T> QE = Qz * Qab;
+    const T sign = QE.w() < T(0) ? T(-1) : T(1);
+    for (int k = 0; k < 3; ++k) {
+      r[k] = tE(k) * T(it);
+      r[3 + k] = T(2) * sign * QE.vec()(k) * T(ir);
+    }
+    return true;
+  }
+  Eigen::Quaterniond qz_inv;
+  Eigen::Vector3d tz;
+  double it, ir;
 };
 
 struct PoseParams {
@@ -74,7 +102,9 @@ struct PoseParams {
     t[1] = T.translation().y();
     t[2] = T.translation().z();
   }
-  SE3 pose() const { return SE3(Eigen::Quaterniond(q[3], q[0], q[1], q[2]), Eigen::Vector3d(t[0], t[1], t[2])); }
+  SE3 pose() const {
+    return SE3(Eigen::Quaterniond(q[3], q[0], q[1], q[2]), Eigen::Vector3d(t[0], t[1], t[2]));
+  }
 };
 
 double obs_sigma(const BaOptions& opt, int octave) {
@@ -139,6 +169,26 @@ int bundle_adjust(Map& map, const std::set<int64_t>& moving, const std::set<int6
     }
   }
   if (obs.empty()) return 0;
+  if (opt.odometry_sigma_frac > 0) {
+    const KeyFrame* prev = nullptr;
+    for (auto& [id, P] : poses) {  // by id: creation order
+      const KeyFrame* kf = map.keyframe(id);
+      if (!kf->odometry) continue;
+      if (prev != nullptr && !(fixed.count(id) && fixed.count(prev->id))) {
+        const SE3 Z = prev->odometry->inverse() * *kf->odometry;
+        const double d = Z.translation().norm();
+        if (d <= opt.odometry_max_gap) {
+          const double st = std::max(opt.odometry_sigma_min, opt.odometry_sigma_frac * d);
+          const double sr = opt.odometry_sigma_r + opt.odometry_sigma_r_per_unit * d;
+          PoseParams& A = poses.at(prev->id);
+          auto* cost = new ceres::AutoDiffCostFunction<RelativePoseError, 6, 4, 3, 4, 3>(
+              new RelativePoseError(Z, st, sr));
+          problem.AddResidualBlock(cost, new ceres::HuberLoss(3.0), A.q, A.t, P.q, P.t);
+        }
+      }
+      prev = kf;
+    }
+  }
   for (auto& [id, P] : poses) {
     if (!problem.HasParameterBlock(P.q)) continue;
     problem.SetManifold(P.q, new ceres::EigenQuaternionManifold);
@@ -196,11 +246,20 @@ namespace {
 // Hand-written rather than Ceres: a 6x6 system per iteration, exact Jacobians at every
 // iterate, and no problem construction: a tracking frame costs well under a millisecond.
 void gauss_newton_pose(const std::vector<PoseObservation>& obs, const std::vector<bool>& use,
-                       SE3* T, bool robust, int iterations) {
+                       SE3* T, bool robust, int iterations, const PosePrior* prior) {
   const double huber = std::sqrt(kChi2Two);
   for (int it = 0; it < iterations; ++it) {
     Eigen::Matrix<double, 6, 6> H = Eigen::Matrix<double, 6, 6>::Zero();
     Eigen::Matrix<double, 6, 1> g = Eigen::Matrix<double, 6, 1>::Zero();
+    if (prior != nullptr) {
+      // e = log(exp(delta) T T_prior^-1) ~ e0 + delta for small errors.
+      const Eigen::Matrix<double, 6, 1> e0 = (*T * prior->T_cw.inverse()).log();
+      Eigen::Matrix<double, 6, 1> w;
+      w << Eigen::Vector3d::Constant(1 / (prior->sigma_t * prior->sigma_t)),
+          Eigen::Vector3d::Constant(1 / (prior->sigma_r * prior->sigma_r));
+      H.diagonal() += w;
+      g += w.cwiseProduct(e0);
+    }
     const Eigen::Matrix3d R = T->rotation();
     const Eigen::Vector3d t = T->translation();
     for (std::size_t i = 0; i < obs.size(); ++i) {
@@ -238,17 +297,18 @@ void gauss_newton_pose(const std::vector<PoseObservation>& obs, const std::vecto
 }  // namespace
 
 int optimize_pose(const std::vector<PoseObservation>& obs, SE3* T_cw, std::vector<bool>* inlier,
-                  int rounds, int iterations) {
+                  int rounds, int iterations, const PosePrior* prior) {
   const std::size_t n = obs.size();
   inlier->assign(n, true);
   if (n < 3) return 0;
   int count = 0;
   for (int round = 0; round < rounds; ++round) {
     // The last round is plain least squares on the inliers.
-    gauss_newton_pose(obs, *inlier, T_cw, round + 1 < rounds, iterations);
+    gauss_newton_pose(obs, *inlier, T_cw, round + 1 < rounds, iterations, prior);
     count = 0;
     for (std::size_t i = 0; i < n; ++i) {
-      const bool ok = whitened_error2(*T_cw, obs[i].point, obs[i].bearing, obs[i].sigma) <= kChi2Two;
+      const bool ok =
+          whitened_error2(*T_cw, obs[i].point, obs[i].bearing, obs[i].sigma) <= kChi2Two;
       (*inlier)[i] = ok;
       count += ok;
     }
@@ -287,6 +347,16 @@ int local_bundle_adjustment(Map& map, int64_t kf_id, const BaOptions& opt) {
   for (const auto& [w, k] : ranked) {
     if (static_cast<int>(fixed.size()) >= opt.max_fixed_keyframes) break;
     fixed.insert(k);
+  }
+  // Odometry links reach back: the keyframe made before each moving one holds it in place.
+  if (opt.odometry_sigma_frac > 0) {
+    for (int64_t id : std::set<int64_t>(moving)) {
+      if (!map.keyframe(id)->odometry) continue;
+      auto it = map.keyframes().find(id);
+      if (it == map.keyframes().begin()) continue;
+      --it;
+      if (it->second->odometry && !moving.count(it->first)) fixed.insert(it->first);
+    }
   }
   // Without a fixed keyframe the gauge is free: pin the oldest local one.
   if (fixed.empty()) {

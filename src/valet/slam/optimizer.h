@@ -30,16 +30,27 @@ struct PoseObservation {
 double whitened_error2(const geometry::SE3& T_cw, const Eigen::Vector3d& X,
                        const Eigen::Vector3d& bearing, double sigma);
 
+// A measured pose (e.g. the last frame's pose moved by ground odometry): residual
+// log(T_cw * T_prior^-1) as (translation, rotation), whitened by the two sigmas.
+struct PosePrior {
+  geometry::SE3 T_cw;
+  double sigma_t = 0.01;    // map units
+  double sigma_r = 0.0035;  // rad
+};
+
 // Pose-only optimization (points fixed): `rounds` Gauss-Newton passes (Huber-weighted, the last
-// one plain) that re-classify outliers between passes, ORB-SLAM style. Returns the inlier count; `inlier` gets the per-observation verdict.
+// one plain) that re-classify outliers between passes, ORB-SLAM style. Returns the inlier count;
+// `inlier` gets the per-observation verdict. With a prior, the pose is also held to it, which
+// keeps it determined where the bearings are not (e.g. only far points: no translation).
 int optimize_pose(const std::vector<PoseObservation>& obs, geometry::SE3* T_cw,
-                  std::vector<bool>* inlier, int rounds = 4, int iterations = 10);
+                  std::vector<bool>* inlier, int rounds = 4, int iterations = 10,
+                  const PosePrior* prior = nullptr);
 
 struct BaOptions {
   int iterations = 10;
-  double sigma_pixel_angle = 0.004;  // angle of one level-0 pixel, rad
+  double sigma_pixel_angle = 0.004;      // angle of one level-0 pixel, rad
   std::vector<double> level_scale{1.0};  // pyramid scale per level
-  int max_local_keyframes = 15;  // the strongest covisible keyframes move in local BA
+  int max_local_keyframes = 15;          // the strongest covisible keyframes move in local BA
   int max_fixed_keyframes = 10;
   // With the mapping thread: the map's mutex. The BA then takes it to read the problem and to
   // write the result back, and solves without it, so tracking goes on meanwhile. Keyframes or
@@ -54,8 +65,17 @@ struct BaOptions {
   Eigen::Vector3d up_in_camera = -Eigen::Vector3d::UnitY();
   double floor_height = 0;  // map units
   double floor_cone_deg = 60;
-  double floor_gate = 0.25;  // fraction of floor_height
+  double floor_gate = 0.25;   // fraction of floor_height
   double floor_sigma = 0.05;  // fraction of floor_height
+  // Odometry edges (docs/slam.md): consecutive keyframes (by id) that both carry an odometry
+  // pose (KeyFrame::odometry, map units) are held to their measured relative pose with
+  // sigma_t = max(odometry_sigma_min, odometry_sigma_frac * distance) and
+  // sigma_r = odometry_sigma_r + odometry_sigma_r_per_unit * distance. Off when frac is 0.
+  double odometry_sigma_frac = 0;
+  double odometry_sigma_min = 0.01;
+  double odometry_sigma_r = 0.01;           // rad
+  double odometry_sigma_r_per_unit = 0.01;  // rad per map unit travelled
+  double odometry_max_gap = 5.0;            // map units; longer segments are not linked
 };
 
 // Local bundle adjustment around keyframe `kf`: it and its covisible keyframes move, the other

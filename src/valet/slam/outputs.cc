@@ -60,7 +60,8 @@ std::string loop_events_json(const std::vector<LoopEvent>& loops, const Map& map
                  {"loop_keyframe", e.loop_keyframe},
                  {"loop_frame", lk ? lk->frame_index : -1},
                  {"matches", e.inliers},
-                 {"sim3_scale", e.scale}});
+                 {"sim3_scale", e.scale},
+                 {"corrected", e.corrected}});
   }
   return j.dump(1);
 }
@@ -104,11 +105,14 @@ cv::Mat draw_top_view(const Map& map, const std::vector<StampedPose>& frames,
   }
   for (std::size_t i = 1; i < frames.size(); ++i) {
     cv::line(img, px(plane(frames[i - 1].T_world_body.translation())),
-             px(plane(frames[i].T_world_body.translation())), cv::Scalar(60, 170, 60), 1, cv::LINE_AA);
+             px(plane(frames[i].T_world_body.translation())), cv::Scalar(60, 170, 60), 1,
+             cv::LINE_AA);
   }
   const KeyFrame* prev = nullptr;
   for (const auto& [id, kf] : map.keyframes()) {
-    if (prev) cv::line(img, px(plane(prev->center())), px(plane(kf->center())), cv::Scalar(200, 90, 30), 1, cv::LINE_AA);
+    if (prev)
+      cv::line(img, px(plane(prev->center())), px(plane(kf->center())), cv::Scalar(200, 90, 30), 1,
+               cv::LINE_AA);
     cv::circle(img, px(plane(kf->center())), 2, cv::Scalar(200, 90, 30), cv::FILLED);
     for (int64_t l : kf->loop_edges) {
       if (const KeyFrame* o = map.keyframe(l)) {

@@ -112,14 +112,24 @@ BaOptions Slam::ba_options(int iterations) const {
     o.up_in_camera = *opt_.up_in_camera;
     o.floor_height = floor_height_;
   }
+  if (opt_.T_vehicle_camera) {
+    o.odometry_sigma_frac = opt_.odometry_ba_sigma_frac;
+    o.odometry_sigma_min *= odometry_scale_;
+    o.odometry_sigma_r_per_unit /= odometry_scale_;
+    o.odometry_max_gap *= odometry_scale_;
+  }
   return o;
 }
 
 void Slam::estimate_floor_height() {
-  if (!opt_.up_in_camera || floor_height_ > 0 ||
-      static_cast<int>(map_.num_keyframes()) < opt_.floor_prior_keyframes) {
+  if (!opt_.up_in_camera || floor_height_ > 0) return;
+  const auto first = map_.keyframes().begin();
+  if (opt_.T_vehicle_camera && first != map_.keyframes().end() && first->second->odometry) {
+    // A metric map (from the odometry): the floor is where the rig says, below the camera.
+    floor_height_ = opt_.T_vehicle_camera->translation().z() * odometry_scale_;
     return;
   }
+  if (static_cast<int>(map_.num_keyframes()) < opt_.floor_prior_keyframes) return;
   const Eigen::Vector3d up = opt_.up_in_camera->normalized();
   const double min_cos = std::cos(BaOptions().floor_cone_deg * M_PI / 180.0);
   std::vector<double> per_kf;
@@ -142,14 +152,20 @@ void Slam::estimate_floor_height() {
                 per_kf.size());
 }
 
-FrameResult Slam::track_image(const cv::Mat& image, double timestamp, int index) {
-  return track(extractor_.extract(image), timestamp, index);
+FrameResult Slam::track_image(const cv::Mat& image, double timestamp, int index,
+                              const std::optional<SE3>& odometry) {
+  return track(extractor_.extract(image), timestamp, index, odometry);
 }
 
-FrameResult Slam::track(Features features, double timestamp, int index) {
+FrameResult Slam::track(Features features, double timestamp, int index,
+                        const std::optional<SE3>& odometry) {
   Frame f;
   f.index = index;
   f.timestamp = timestamp;
+  if (odometry && opt_.T_vehicle_camera) {
+    const SE3 c = *odometry * *opt_.T_vehicle_camera;
+    f.odometry = SE3(c.quaternion(), c.translation() * odometry_scale_);
+  }
   f.features = std::move(features);
   if (f.features.grid_empty()) f.features.build_grid();
   f.points.assign(f.features.size(), kNone);
@@ -196,11 +212,17 @@ FrameResult Slam::track_locked(Frame& f, std::unique_lock<std::mutex>& lock) {
     }
   }
   bool ok = false;
+  frame_prior_ = odometry_prior(f);
   if (state_ == TrackState::kTracking) {
-    ok = velocity_ && track_motion_model(f);
+    ok = (velocity_ || frame_prior_) && track_motion_model(f);
     if (!ok) ok = track_reference_keyframe(f);
   } else {
-    ok = relocalize(f);
+    // Lost with odometry: the last tracked frame moved by it is a pose to search from.
+    if (frame_prior_) ok = track_motion_model(f);
+    if (!ok) {
+      frame_prior_.reset();
+      ok = relocalize(f);
+    }
     r.relocalized = ok;
     if (ok) last_reloc_frame_ = index;
   }
@@ -212,6 +234,33 @@ FrameResult Slam::track_locked(Frame& f, std::unique_lock<std::mutex>& lock) {
     if (!ok) spdlog::debug("slam: frame {}: only {} local-map inliers", index, tracked);
   } else if (state_ == TrackState::kTracking) {
     spdlog::debug("slam: frame {}: motion model and reference keyframe both failed", index);
+  }
+  if (!ok && frame_prior_ && last_) {
+    // Too little to see, but the ground odometry still measures the motion: carry the pose on
+    // it (dead reckoning) and keep making keyframes, so points seen from the new places can be
+    // triangulated and tracking can pick up again.
+    f.T_cw = frame_prior_->T_cw;
+    std::fill(f.points.begin(), f.points.end(), kNone);
+    state_ = TrackState::kTracking;
+    r.state = state_;
+    r.odometry_only = true;
+    r.tracked = 0;
+    if (!opt_.localize_only && f.index - last_kf_frame_ >= opt_.odometry_keyframe_gap) {
+      const int64_t kf = insert_keyframe(f);
+      r.new_keyframe = kf;
+      {
+        const std::lock_guard<std::mutex> q(queue_mutex_);
+        queue_.push_back({kf, index});
+      }
+      queue_cv_.notify_one();
+      if (opt_.deterministic) wait_idle(lock);
+      if (const KeyFrame* k = map_.keyframe(kf)) f.T_cw = k->T_cw;
+    }
+    velocity_.reset();
+    r.T_cw = f.T_cw;
+    r.reference_keyframe = ref_kf_;
+    last_ = std::move(f);
+    return r;
   }
   if (!ok) {
     state_ = TrackState::kLost;
@@ -333,8 +382,22 @@ void Slam::try_initialize(Frame& f) {
     return;
   }
   std::nth_element(depth.begin(), depth.begin() + depth.size() / 2, depth.end());
-  map_.transform(
-      Sim3(1.0 / depth[depth.size() / 2], Eigen::Quaterniond::Identity(), Eigen::Vector3d::Zero()));
+  double unit = 1.0 / depth[depth.size() / 2];
+  if (init_ref_->odometry && f.odometry) {
+    // Metric from the start: the baseline the odometry measured (map units per metre stay 1).
+    const double odo = (init_ref_->odometry->inverse() * *f.odometry).translation().norm();
+    const double vis = b->center().norm();
+    if (odo < opt_.odometry_min_baseline * odometry_scale_ || vis <= 0) {
+      spdlog::debug("slam: frame {}: odometry baseline {:.3f} m too short to fix the scale",
+                    f.index, odo);
+      map_.clear();
+      return;
+    }
+    unit = odo / vis;
+  }
+  map_.transform(Sim3(unit, Eigen::Quaterniond::Identity(), Eigen::Vector3d::Zero()));
+  a->odometry = init_ref_->odometry;
+  b->odometry = f.odometry;
   a->bow = places_.bow(a->features.descriptors);
   b->bow = places_.bow(b->features.descriptors);
   places_.add(a->id, a->bow);
@@ -353,6 +416,17 @@ void Slam::try_initialize(Frame& f) {
                 map_.num_points(), res->median_parallax_deg);
 }
 
+std::optional<PosePrior> Slam::odometry_prior(const Frame& f) const {
+  if (!f.odometry || !last_ || !last_->odometry) return std::nullopt;
+  const SE3 T_last_cur = last_->odometry->inverse() * *f.odometry;
+  PosePrior p;
+  p.T_cw = T_last_cur.inverse() * last_->T_cw;
+  p.sigma_t = opt_.odometry_sigma_t * odometry_scale_ +
+              opt_.odometry_sigma_frac * T_last_cur.translation().norm();
+  p.sigma_r = opt_.odometry_sigma_r;
+  return p;
+}
+
 int Slam::optimize_frame(Frame& f) {
   std::vector<PoseObservation> obs;
   std::vector<int> idx;
@@ -367,7 +441,8 @@ int Slam::optimize_frame(Frame& f) {
   }
   if (obs.size() < 6) return 0;
   std::vector<bool> inlier;
-  const int n = optimize_pose(obs, &f.T_cw, &inlier);
+  const int n =
+      optimize_pose(obs, &f.T_cw, &inlier, 4, 10, frame_prior_ ? &*frame_prior_ : nullptr);
   for (std::size_t k = 0; k < idx.size(); ++k) {
     if (!inlier[k]) f.points[idx[k]] = kNone;
   }
@@ -375,7 +450,7 @@ int Slam::optimize_frame(Frame& f) {
 }
 
 bool Slam::track_motion_model(Frame& f) {
-  f.T_cw = *velocity_ * last_->T_cw;
+  f.T_cw = frame_prior_ ? frame_prior_->T_cw : *velocity_ * last_->T_cw;
   std::vector<int64_t> pts;
   for (int64_t p : last_->points) {
     if (p != kNone) pts.push_back(p);
@@ -418,7 +493,7 @@ bool Slam::track_reference_keyframe(Frame& f) {
   const KeyFrame* kf = map_.keyframe(ref_kf_);
   if (kf == nullptr || !last_) return false;
   if (match_keyframe(*kf, f.features, &f.points) < 15) return false;
-  f.T_cw = last_->T_cw;
+  f.T_cw = frame_prior_ ? frame_prior_->T_cw : last_->T_cw;
   return optimize_frame(f) >= 10;
 }
 
@@ -499,6 +574,7 @@ int64_t Slam::insert_keyframe(const Frame& f) {
   k->timestamp = f.timestamp;
   k->T_cw = f.T_cw;
   k->features = f.features;
+  k->odometry = f.odometry;
   KeyFrame* kf = map_.add_keyframe(std::move(k));
   for (std::size_t i = 0; i < f.points.size(); ++i) {
     if (map_.point(f.points[i]) == nullptr) continue;
@@ -510,6 +586,11 @@ int64_t Slam::insert_keyframe(const Frame& f) {
     map_.update_point_descriptor(pid);
   }
   map_.update_connections(kf->id);
+  if (kf->parent == kNone && ref_kf_ != kNone && map_.keyframe(ref_kf_) != nullptr) {
+    // Nothing shared with the map (made on odometry alone): hang it under the last reference.
+    kf->parent = ref_kf_;
+    map_.keyframe(ref_kf_)->children.insert(kf->id);
+  }
   kf->bow = places_.bow(kf->features.descriptors);
   ref_kf_ = kf->id;
   last_kf_frame_ = f.index;
@@ -539,16 +620,34 @@ int Slam::create_points(int64_t kf_id) {
   int created = 0;
   const double max_cos = std::cos(opt_.min_parallax_deg * M_PI / 180.0);
   const double epi = 3.0 * sigma(2);
-  for (int64_t nb_id : map_.covisible(kf_id, opt_.triangulation_neighbours)) {
+  std::vector<int64_t> neighbours = map_.covisible(kf_id, opt_.triangulation_neighbours);
+  if (kf->odometry) {
+    // With odometry the poses of the last keyframes are known even where they share few
+    // points (e.g. after dead reckoning): triangulate against them too.
+    int added = 0;
+    for (auto it = map_.keyframes().find(kf_id); it != map_.keyframes().begin() && added < 3;) {
+      --it;
+      if (!it->second->odometry) break;
+      if (std::find(neighbours.begin(), neighbours.end(), it->first) == neighbours.end()) {
+        neighbours.push_back(it->first);
+      }
+      ++added;
+    }
+  }
+  for (int64_t nb_id : neighbours) {
     KeyFrame* nb = map_.keyframe(nb_id);
     // Skip neighbours too close for any parallax.
     std::vector<double> depth;
     for (int64_t pid : nb->points) {
       if (const MapPoint* p = map_.point(pid)) depth.push_back((nb->T_cw * p->position).norm());
     }
-    if (depth.empty()) continue;
-    std::nth_element(depth.begin(), depth.begin() + depth.size() / 2, depth.end());
-    if ((kf->center() - nb->center()).norm() < 0.01 * depth[depth.size() / 2]) continue;
+    const double baseline = (kf->center() - nb->center()).norm();
+    if (depth.empty()) {
+      if (!kf->odometry || baseline < opt_.odometry_min_baseline * odometry_scale_) continue;
+    } else {
+      std::nth_element(depth.begin(), depth.begin() + depth.size() / 2, depth.end());
+      if (baseline < 0.01 * depth[depth.size() / 2]) continue;
+    }
     for (const Match& m : match_for_triangulation(*kf, *nb, epi)) {
       if (kf->points[m.a] != kNone || nb->points[m.b] != kNone) continue;
       const Eigen::Vector3d& b1 = kf->features.bearings[m.a];
@@ -693,6 +792,38 @@ bool Slam::detect_and_close_loop(int64_t kf_id, int frame_index,
   if (last_loop_kf_ != kNone && kf_id - last_loop_kf_ < 10) return false;
   const auto nbs = map_.covisible(kf_id);
   const std::set<int64_t> nb_set(nbs.begin(), nbs.end());
+  // Back at a place mapped long ago with so little drift that tracking already matched its
+  // points: the loop is closed by data association, with nothing to correct. Reported like a
+  // corrected loop (it is the revisit), with a loop edge, so followers of loops see it.
+  for (int64_t n : nbs) {
+    const KeyFrame* old = map_.keyframe(n);
+    if (old == nullptr || kf_id - n < opt_.loop_min_gap || kf->loop_edges.count(n)) continue;
+    double path = 0;
+    const KeyFrame* prev = nullptr;
+    for (auto it = map_.keyframes().find(n); it != map_.keyframes().end() && it->first <= kf_id;
+         ++it) {
+      if (prev != nullptr) path += (it->second->center() - prev->center()).norm();
+      prev = it->second.get();
+    }
+    // A loop, not a long straight: the way round is four times the distance between them.
+    if (path <= 4.0 * (kf->center() - old->center()).norm()) continue;
+    kf->loop_edges.insert(n);
+    map_.keyframe(n)->loop_edges.insert(kf_id);
+    LoopEvent ev;
+    ev.frame_index = frame_index;
+    ev.keyframe = kf_id;
+    ev.loop_keyframe = n;
+    ev.inliers = kf->covisibility.count(n) ? kf->covisibility.at(n) : 0;
+    ev.corrected = false;
+    loops_.push_back(ev);
+    last_loop_kf_ = kf_id;
+    ++map_generation_;
+    spdlog::info(
+        "slam: loop closed at frame {}: keyframe {} ↔ {} already tracked ({} shared "
+        "points, no correction needed)",
+        frame_index, kf_id, n, ev.inliers);
+    return true;
+  }
   // The weakest covisible neighbour's score sets the bar for a candidate.
   double min_score = 1.0;
   for (int64_t n : nbs)
@@ -864,6 +995,7 @@ void Slam::set_map(Map map) {
   last_ref_ = kNone;
   seen_generation_ = map_generation_;
   floor_height_ = 0;
+  odometry_scale_ = 1;  // a loaded map is taken to be metric when odometry is given
 }
 
 void Slam::apply_scale(double s) {
@@ -871,7 +1003,13 @@ void Slam::apply_scale(double s) {
   const std::lock_guard<std::mutex> lock(map_mutex_);
   map_.transform(Sim3(s, Eigen::Quaterniond::Identity(), Eigen::Vector3d::Zero()));
   floor_height_ *= s;
-  if (last_) last_->T_cw = SE3(last_->T_cw.quaternion(), last_->T_cw.translation() * s);
+  odometry_scale_ *= s;
+  if (last_) {
+    last_->T_cw = SE3(last_->T_cw.quaternion(), last_->T_cw.translation() * s);
+    if (last_->odometry) {
+      last_->odometry = SE3(last_->odometry->quaternion(), last_->odometry->translation() * s);
+    }
+  }
   if (velocity_) velocity_ = SE3(velocity_->quaternion(), velocity_->translation() * s);
   for (auto& [id, link] : culled_) {
     link.second = SE3(link.second.quaternion(), link.second.translation() * s);

@@ -67,6 +67,19 @@ struct SlamOptions {
   // the camera at that height above the floor points it sees (BaOptions::floor_height).
   std::optional<Eigen::Vector3d> up_in_camera;
   int floor_prior_keyframes = 10;
+  // Ground odometry (docs/slam.md): the rig's camera extrinsics, needed to turn the vehicle
+  // odometry passed to track() into camera motion. With odometry the map is made metric at
+  // initialization (the two-view baseline is set to the odometry's), every frame's pose is
+  // predicted from the last one moved by the odometry and held to that prediction with
+  // odometry_sigma_t + odometry_sigma_frac * step and odometry_sigma_r, and the bundle
+  // adjustments link consecutive keyframes by it (BaOptions::odometry_sigma_frac).
+  std::optional<geometry::SE3> T_vehicle_camera;
+  double odometry_sigma_t = 0.005;       // m per frame
+  double odometry_sigma_frac = 0.05;     // of the frame's step
+  double odometry_sigma_r = 0.01;        // rad per frame (rotation is what bearings measure best)
+  double odometry_ba_sigma_frac = 0.02;  // keyframe links, of the distance between them
+  double odometry_min_baseline = 0.05;   // m: a shorter two-view baseline cannot fix the scale
+  int odometry_keyframe_gap = 5;         // frames between keyframes while on odometry alone
   int max_queued_keyframes = 2;
   uint32_t seed = 1;
 };
@@ -81,6 +94,8 @@ struct FrameResult {
   geometry::SE3 T_cw;  // valid when state == kTracking
   int tracked = 0;     // inlier map points
   bool relocalized = false;
+  // Seen too little to track: the pose is the last one moved by the odometry (dead reckoning).
+  bool odometry_only = false;
   int64_t new_keyframe = kNone;
   int64_t reference_keyframe = kNone;  // the frame's pose is kept relative to it
   bool loop_closed = false;
@@ -91,6 +106,9 @@ struct LoopEvent {
   int64_t keyframe = kNone, loop_keyframe = kNone;
   int inliers = 0;
   double scale = 1.0;  // of the Sim(3) correction (scale drift)
+  // false: the revisit was already tracked against the old keyframe's points (drift small
+  // enough for plain data association), so nothing was corrected.
+  bool corrected = true;
 };
 
 class Slam {
@@ -100,10 +118,13 @@ class Slam {
   Slam(const Slam&) = delete;
   Slam& operator=(const Slam&) = delete;
 
-  // Grey 8-bit image of the geometry's size.
-  FrameResult track_image(const cv::Mat& image, double timestamp, int index);
+  // Grey 8-bit image of the geometry's size. `odometry`: the vehicle's pose in the odometry
+  // frame (metres, e.g. surround::GroundOdometry), used with SlamOptions::T_vehicle_camera.
+  FrameResult track_image(const cv::Mat& image, double timestamp, int index,
+                          const std::optional<geometry::SE3>& odometry = std::nullopt);
   // Features made elsewhere (tests, other front ends); bearings and descriptors filled.
-  FrameResult track(Features features, double timestamp, int index);
+  FrameResult track(Features features, double timestamp, int index,
+                    const std::optional<geometry::SE3>& odometry = std::nullopt);
 
   // Blocks until the mapping thread has processed every queued keyframe. map() and loops() are
   // safe to read after it while no frame is being tracked.
@@ -136,6 +157,7 @@ class Slam {
     std::vector<int64_t> points;
     std::vector<bool> outlier;
     geometry::SE3 T_cw;
+    std::optional<geometry::SE3> odometry;  // camera pose in the odometry frame, map units
   };
 
   void try_initialize(Frame& f);
@@ -143,7 +165,9 @@ class Slam {
   bool track_reference_keyframe(Frame& f);
   bool relocalize(Frame& f);
   int track_local_map(Frame& f);
-  int optimize_frame(Frame& f);
+  int optimize_frame(Frame& f);  // with frame_prior_ when set
+  // The last frame's pose moved by the odometry between it and f (when both have one).
+  std::optional<PosePrior> odometry_prior(const Frame& f) const;
   bool need_keyframe(const Frame& f) const;
   int64_t insert_keyframe(const Frame& f);
   FrameResult track_locked(Frame& f, std::unique_lock<std::mutex>& lock);
@@ -181,7 +205,9 @@ class Slam {
   std::vector<LoopEvent> loops_;
   int64_t last_loop_kf_ = kNone;
   uint32_t rng_state_;
-  double floor_height_ = 0;  // map units, 0 until estimated
+  double floor_height_ = 0;               // map units, 0 until estimated
+  double odometry_scale_ = 1;             // map units per odometry metre
+  std::optional<PosePrior> frame_prior_;  // the frame being tracked, from odometry_prior()
   void estimate_floor_height();
 
   // Threads. map_mutex_ guards everything above; queue_mutex_ the queue and the busy flag.

@@ -2,6 +2,7 @@
 // projecting 3-D points through the cubemap geometry (no rendering), with pixel noise,
 // descriptor bit flips and clutter.
 #include <cmath>
+#include <optional>
 #include <random>
 
 #include <gtest/gtest.h>
@@ -24,8 +25,36 @@ struct DriveLog {
 
 constexpr double kRadius = 10.0, kHeight = 0.4, kPitch = 25.0 * M_PI / 180.0, kStep = 0.25;
 
+// The vehicle on the ring: on the ground, heading along the direction of travel (the camera
+// sits on it at a fixed mount, see mount()).
+SE3 ring_vehicle_pose(double s) {
+  const double a = s / kRadius;
+  const Eigen::Matrix3d R(Eigen::AngleAxisd(a + M_PI / 2, Eigen::Vector3d::UnitZ()));
+  return SE3(R, Eigen::Vector3d(kRadius * std::cos(a), kRadius * std::sin(a), 0.0));
+}
+SE3 mount() {
+  return ring_vehicle_pose(0).inverse() * ring_camera_pose(kRadius, kHeight, kPitch, 0);
+}
+
+// Odometry with a scale error and a heading drift per metre, like the AVM's: every step's
+// motion is scaled and turned a little more, and the steps are chained.
+struct NoisyOdometry {
+  double scale = 1.0, yaw_per_m = 0.0;
+  SE3 at(double s) const {
+    SE3 pose;
+    const int n = static_cast<int>(std::lround(s / kStep));
+    for (int k = 0; k < n; ++k) {
+      const SE3 d = ring_vehicle_pose(k * kStep).inverse() * ring_vehicle_pose((k + 1) * kStep);
+      const Eigen::Matrix3d turn(Eigen::AngleAxisd(yaw_per_m * kStep, Eigen::Vector3d::UnitZ()));
+      pose = pose * SE3(turn * d.rotation(), d.translation() * scale);
+    }
+    return pose;
+  }
+};
+
 DriveLog drive(Slam& slam, const SyntheticWorld& world, int frames, uint32_t seed, int first = 0,
-          double s0 = 0.0, int blackout_begin = -1, int blackout_end = -1) {
+               double s0 = 0.0, int blackout_begin = -1, int blackout_end = -1,
+               const NoisyOdometry* odometry = nullptr) {
   DriveLog run;
   std::mt19937 rng(seed);
   ObserveOptions oo;
@@ -42,7 +71,9 @@ DriveLog drive(Slam& slam, const SyntheticWorld& world, int frames, uint32_t see
     } else {
       f = observe_world(world, T_wc, slam.geometry(), oo, rng);
     }
-    const FrameResult r = slam.track(std::move(f), 0.1 * i, i);
+    std::optional<SE3> odo;
+    if (odometry != nullptr) odo = odometry->at(s);
+    const FrameResult r = slam.track(std::move(f), 0.1 * i, i, odo);
     run.results.push_back(r);
     if (r.state == TrackState::kTracking) {
       run.initialized = true;
@@ -92,6 +123,63 @@ TEST(SlamSystem, RelocalizesAfterABlackout) {
   for (const FrameResult& r : run.results) relocalized |= r.relocalized;
   EXPECT_TRUE(relocalized);
   EXPECT_EQ(run.results.back().state, TrackState::kTracking);
+}
+
+TEST(SlamSystem, GroundOdometryMakesTheMapMetric) {
+  const SyntheticWorld world = make_ring_world(7.0, 13.0, 3000, 2000, 13);
+  SlamOptions opt;
+  opt.T_vehicle_camera = mount();
+  opt.up_in_camera.reset();  // no floor prior: the scale can only come from the odometry
+  Slam slam(cubemap(), opt);
+  NoisyOdometry odo;
+  odo.scale = 1.01;        // 1 % long
+  odo.yaw_per_m = 0.0025;  // 0.14° per metre, as measured on the AVM (docs/surround.md)
+  const DriveLog run = drive(slam, world, 200, 7, 0, 0.0, -1, -1, &odo);
+  ASSERT_TRUE(run.initialized);
+  EXPECT_EQ(run.lost_after_init, 0);
+  for (const auto& [id, kf] : slam.map().keyframes()) EXPECT_TRUE(kf->odometry.has_value());
+  // Without any scale step the map is metric: the similarity aligning it to the truth has
+  // scale 1 within the odometry's error.
+  const TrajectoryErrors e = evaluate_trajectory(run.est, run.gt, Alignment::kSim3);
+  EXPECT_LT(e.scale_error_percent, 2.0) << "scale " << e.scale;
+  EXPECT_LT(e.ate_percent, 0.5);
+  // And without odometry the same drive has an arbitrary scale.
+  SlamOptions mono = opt;
+  mono.T_vehicle_camera.reset();
+  Slam plain(cubemap(), mono);
+  const DriveLog r2 = drive(plain, world, 200, 7);
+  ASSERT_TRUE(r2.initialized);
+  EXPECT_GT(evaluate_trajectory(r2.est, r2.gt, Alignment::kSim3).scale_error_percent, 10.0);
+}
+
+TEST(SlamSystem, GroundOdometryCarriesThePoseThroughABlackout) {
+  const SyntheticWorld world = make_ring_world(7.0, 13.0, 3000, 2000, 14);
+  SlamOptions opt;
+  opt.T_vehicle_camera = mount();
+  Slam slam(cubemap(), opt);
+  NoisyOdometry odo;
+  odo.scale = 1.01;
+  odo.yaw_per_m = 0.0025;
+  const DriveLog run = drive(slam, world, 160, 8, 0, 0.0, 100, 120, &odo);
+  ASSERT_TRUE(run.initialized);
+  int on_odometry = 0;
+  for (std::size_t i = 0; i < run.results.size(); ++i) {
+    const FrameResult& r = run.results[i];
+    if (i >= 100 && i < 120) {
+      // Nothing seen: the pose is dead reckoning, never lost.
+      EXPECT_EQ(r.state, TrackState::kTracking) << i;
+      EXPECT_TRUE(r.odometry_only) << i;
+      EXPECT_FALSE(r.relocalized) << i;
+      on_odometry += r.odometry_only;
+    }
+  }
+  EXPECT_EQ(on_odometry, 20);
+  EXPECT_EQ(run.lost_after_init, 0);
+  // Tracking by sight again afterwards, and the whole run stays accurate.
+  EXPECT_FALSE(run.results.back().odometry_only);
+  EXPECT_GT(run.results.back().tracked, 100);
+  const TrajectoryErrors e = evaluate_trajectory(run.est, run.gt, Alignment::kSim3);
+  EXPECT_LT(e.ate_percent, 0.5);
 }
 
 }  // namespace
