@@ -183,7 +183,9 @@ int bundle_adjust(Map& map, const std::set<int64_t>& moving, const std::set<int6
           PoseParams& A = poses.at(prev->id);
           auto* cost = new ceres::AutoDiffCostFunction<RelativePoseError, 6, 4, 3, 4, 3>(
               new RelativePoseError(Z, st, sr));
-          problem.AddResidualBlock(cost, new ceres::HuberLoss(3.0), A.q, A.t, P.q, P.t);
+          // Not robust: a failed odometry frame gives no pose at all, so every link is a
+          // measurement, and a few wrong points must not drag a keyframe away from it.
+          problem.AddResidualBlock(cost, nullptr, A.q, A.t, P.q, P.t);
         }
       }
       prev = kf;

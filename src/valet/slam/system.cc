@@ -795,9 +795,11 @@ bool Slam::detect_and_close_loop(int64_t kf_id, int frame_index,
   // Back at a place mapped long ago with so little drift that tracking already matched its
   // points: the loop is closed by data association, with nothing to correct. Reported like a
   // corrected loop (it is the revisit), with a loop edge, so followers of loops see it.
-  for (int64_t n : nbs) {
+  const bool recent_loop = last_loop_kf_ != kNone && kf_id - last_loop_kf_ < opt_.loop_min_gap;
+  for (int64_t n : recent_loop ? std::vector<int64_t>() : nbs) {
     const KeyFrame* old = map_.keyframe(n);
     if (old == nullptr || kf_id - n < opt_.loop_min_gap || kf->loop_edges.count(n)) continue;
+    if (!kf->covisibility.count(n) || kf->covisibility.at(n) < opt_.loop_min_inliers) continue;
     double path = 0;
     const KeyFrame* prev = nullptr;
     for (auto it = map_.keyframes().find(n); it != map_.keyframes().end() && it->first <= kf_id;
@@ -852,7 +854,9 @@ bool Slam::detect_and_close_loop(int64_t kf_id, int frame_index,
       b2.push_back(p2.back().normalized());
     }
     if (p1.size() < 20) continue;
-    auto s = sim3_ransac(p1, p2, b1, b2, 4.0 * sigma(2), 300, 20, rng_state_++);
+    // A metric map (from odometry) has no scale to correct: an SE(3) loop.
+    const bool metric = map_.keyframes().begin()->second->odometry.has_value();
+    auto s = sim3_ransac(p1, p2, b1, b2, 4.0 * sigma(2), 300, 20, rng_state_++, metric);
     if (!s) continue;
     // More matches by projecting the candidate's neighbourhood with the Sim(3) guess.
     const Sim3 S_kw = s->S_12 * Sim3(cand->T_cw);

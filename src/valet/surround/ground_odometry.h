@@ -21,7 +21,7 @@ struct GroundOdometryOptions {
   int max_corners = 300;
   double corner_quality = 0.005;  // of the strongest corner (cv::goodFeaturesToTrack)
   double corner_spacing_px = 10;
-  int flow_window_px = 21;
+  int flow_window_px = 11;
   int flow_levels = 3;
   double max_fb_error_px = 0.5;      // forward-backward flow disagreement
   double inlier_threshold_m = 0.01;  // RANSAC, on the ground
