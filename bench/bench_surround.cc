@@ -14,6 +14,7 @@
 
 #include "valet/camera/models.h"
 #include "valet/camera/rig.h"
+#include "valet/surround/ground_odometry.h"
 #include "valet/surround/lut.h"
 #include "valet/surround/views.h"
 
@@ -66,7 +67,10 @@ void BM_LutApply(benchmark::State& state) {
   }
   state.counters["entries"] = double(f.avm.size());
 }
-BENCHMARK(BM_LutApply)->Unit(benchmark::kMillisecond)->UseRealTime()->ComputeStatistics("min", min_of);
+BENCHMARK(BM_LutApply)
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime()
+    ->ComputeStatistics("min", min_of);
 
 void BM_LutApplyGray(benchmark::State& state) {
   Fixture& f = fixture();
@@ -76,7 +80,10 @@ void BM_LutApplyGray(benchmark::State& state) {
     benchmark::DoNotOptimize(out.data);
   }
 }
-BENCHMARK(BM_LutApplyGray)->Unit(benchmark::kMillisecond)->UseRealTime()->ComputeStatistics("min", min_of);
+BENCHMARK(BM_LutApplyGray)
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime()
+    ->ComputeStatistics("min", min_of);
 
 void BM_LutApplyGains(benchmark::State& state) {
   Fixture& f = fixture();
@@ -89,7 +96,10 @@ void BM_LutApplyGains(benchmark::State& state) {
     benchmark::DoNotOptimize(out.data);
   }
 }
-BENCHMARK(BM_LutApplyGains)->Unit(benchmark::kMillisecond)->UseRealTime()->ComputeStatistics("min", min_of);
+BENCHMARK(BM_LutApplyGains)
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime()
+    ->ComputeStatistics("min", min_of);
 
 void BM_LutApplyThreads(benchmark::State& state) {
   Fixture& f = fixture();
@@ -101,7 +111,10 @@ void BM_LutApplyThreads(benchmark::State& state) {
     benchmark::DoNotOptimize(out.data);
   }
 }
-BENCHMARK(BM_LutApplyThreads)->Unit(benchmark::kMillisecond)->UseRealTime()->ComputeStatistics("min", min_of);
+BENCHMARK(BM_LutApplyThreads)
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime()
+    ->ComputeStatistics("min", min_of);
 
 void BM_RoiSideStrips(benchmark::State& state) {
   Fixture& f = fixture();
@@ -114,7 +127,10 @@ void BM_RoiSideStrips(benchmark::State& state) {
   }
   state.counters["entries"] = double(f.roi.size());
 }
-BENCHMARK(BM_RoiSideStrips)->Unit(benchmark::kMillisecond)->UseRealTime()->ComputeStatistics("min", min_of);
+BENCHMARK(BM_RoiSideStrips)
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime()
+    ->ComputeStatistics("min", min_of);
 
 void BM_CubemapFrontGray(benchmark::State& state) {
   Fixture& f = fixture();
@@ -126,7 +142,10 @@ void BM_CubemapFrontGray(benchmark::State& state) {
   }
   state.counters["face"] = 320;
 }
-BENCHMARK(BM_CubemapFrontGray)->Unit(benchmark::kMillisecond)->UseRealTime()->ComputeStatistics("min", min_of);
+BENCHMARK(BM_CubemapFrontGray)
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime()
+    ->ComputeStatistics("min", min_of);
 
 void BM_CubemapFrontBgr(benchmark::State& state) {
   Fixture& f = fixture();
@@ -137,7 +156,10 @@ void BM_CubemapFrontBgr(benchmark::State& state) {
     benchmark::DoNotOptimize(out.data);
   }
 }
-BENCHMARK(BM_CubemapFrontBgr)->Unit(benchmark::kMillisecond)->UseRealTime()->ComputeStatistics("min", min_of);
+BENCHMARK(BM_CubemapFrontBgr)
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime()
+    ->ComputeStatistics("min", min_of);
 
 // (i) No table: every AVM pixel through the camera models (the same geometry and weights the
 // table stores), float bilinear, blend.
@@ -173,7 +195,10 @@ void BM_ProjectEveryPixel(benchmark::State& state) {
     benchmark::DoNotOptimize(out.data);
   }
 }
-BENCHMARK(BM_ProjectEveryPixel)->Unit(benchmark::kMillisecond)->UseRealTime()->ComputeStatistics("min", min_of);
+BENCHMARK(BM_ProjectEveryPixel)
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime()
+    ->ComputeStatistics("min", min_of);
 
 // (ii) The OpenCV chain of public surround-view code: per camera a precomputed fisheye
 // undistortion map (cv::fisheye::initUndistortRectifyMap, fixed-point CV_16SC2) applied with
@@ -197,7 +222,8 @@ struct OpenCvChain {
     for (int y = 0; y < g.height(); ++y) {
       for (int x = 0; x < g.width(); ++x) {
         const int n = sampler.sample(g.to_ground(Eigen::Vector2d(x, y)), &s);
-        for (int k = 0; k < n; ++k) w[std::size_t(s[k].camera)].at<float>(y, x) = float(s[k].weight);
+        for (int k = 0; k < n; ++k)
+          w[std::size_t(s[k].camera)].at<float>(y, x) = float(s[k].weight);
       }
     }
     for (std::size_t c = 0; c < f.avm.header().sources.size(); ++c) {
@@ -252,7 +278,10 @@ void BM_OpenCvChain(benchmark::State& state) {
     benchmark::DoNotOptimize(out.data);
   }
 }
-BENCHMARK(BM_OpenCvChain)->Unit(benchmark::kMillisecond)->UseRealTime()->ComputeStatistics("min", min_of);
+BENCHMARK(BM_OpenCvChain)
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime()
+    ->ComputeStatistics("min", min_of);
 
 void BM_BuildAvmLut(benchmark::State& state) {
   Fixture& f = fixture();
@@ -262,6 +291,32 @@ void BM_BuildAvmLut(benchmark::State& state) {
   }
 }
 BENCHMARK(BM_BuildAvmLut)->Unit(benchmark::kMillisecond)->UseRealTime()->Iterations(3);
+
+// Ground odometry on the passenger AVM (600x600, its real coverage mask): one frame's corners,
+// flow both ways and RANSAC. The frames are a textured floor slid 8 cm and 0.5° per frame.
+void BM_GroundOdometry(benchmark::State& state) {
+  Fixture& f = fixture();
+  const cv::Mat coverage = surround::ground_coverage(f.avm);
+  cv::Mat floor(1400, 1400, CV_8U);
+  cv::RNG(3).fill(floor, cv::RNG::NORMAL, 128, 40);
+  cv::GaussianBlur(floor, floor, cv::Size(0, 0), 1.5);
+  std::vector<cv::Mat> frames;
+  for (int i = 0; i < 32; ++i) {
+    cv::Mat rot = cv::getRotationMatrix2D(cv::Point2f(700, 700 + 4.8f * i), 0.5 * i, 1.0);
+    rot.at<double>(1, 2) -= 4.8 * i + 400;  // 8 cm per frame at 60 px/m, up the image
+    rot.at<double>(0, 2) -= 400;
+    cv::Mat a;
+    cv::warpAffine(floor, a, rot, cv::Size(600, 600));
+    frames.push_back(a);
+  }
+  surround::GroundOdometry odo(f.opt.geometry, coverage);
+  std::size_t i = 0;
+  for (auto _ : state) {
+    const surround::GroundMotion m = odo.add(frames[i++ % frames.size()]);
+    benchmark::DoNotOptimize(m.inliers);
+  }
+}
+BENCHMARK(BM_GroundOdometry)->Unit(benchmark::kMillisecond)->ComputeStatistics("min", min_of);
 
 }  // namespace
 
