@@ -1,7 +1,7 @@
 find_package(TBB REQUIRED)
 
 valet_library(surround
-  SOURCES lut.cc views.cc
+  SOURCES lut.cc views.cc visibility.cc
   DEPS valet_camera valet_common opencv_core opencv_imgproc TBB::tbb Eigen3::Eigen)
 
 valet_test(surround_test

@@ -16,6 +16,7 @@
 #include "valet/common/error.h"
 #include "valet/surround/lut.h"
 #include "valet/surround/views.h"
+#include "valet/surround/visibility.h"
 
 namespace valet::surround {
 namespace {
@@ -88,7 +89,8 @@ cv::Mat render_ground(const camera::RigCamera& c, Tex tex, int channels = 1) {
       const Eigen::Vector3d g = t - t.z() / r.z() * r;
       const double val = std::clamp(tex(g.x(), g.y()), 0.0, 255.0);
       for (int ch = 0; ch < channels; ++ch) {
-        img.ptr<std::uint8_t>(v)[u * channels + ch] = std::uint8_t(std::lround(val * (1.0 - 0.2 * ch)));
+        img.ptr<std::uint8_t>(v)[u * channels + ch] =
+            std::uint8_t(std::lround(val * (1.0 - 0.2 * ch)));
       }
     }
   }
@@ -147,7 +149,7 @@ TEST(Lut, QuantizesAndNormalizes) {
   std::vector<LutSample> s = {{0, 0, 1.25f, 2.5f, 1.0f},
                               {1, 1, 3.0f, 4.0f, 3.0f},
                               {1, 0, 5.0f, 6.0f, 1.0f},
-                              {2, 0, 9.0f, 9.0f, 1.0f},    // last pixel: still sampled
+                              {2, 0, 9.0f, 9.0f, 1.0f},   // last pixel: still sampled
                               {3, 0, 9.5f, 1.0f, 1.0f}};  // outside: dropped
   const Lut lut = Lut::build(h, s);
   ASSERT_EQ(lut.size(), 4u);
@@ -205,8 +207,7 @@ TEST(Avm, BuildsFromSyntheticRigWithMaskAndSeams) {
   EXPECT_EQ(lut.height(), 600);
   ASSERT_EQ(lut.header().sources.size(), 4u);
   // Everything outside the footprint is covered; some pixels blend two cameras.
-  const std::size_t footprint_px =
-      std::size_t((4.7 + 0.2) * 60) * std::size_t((1.85 + 0.2) * 60);
+  const std::size_t footprint_px = std::size_t((4.7 + 0.2) * 60) * std::size_t((1.85 + 0.2) * 60);
   EXPECT_NEAR(double(lut.covered_pixels()), 600.0 * 600.0 - double(footprint_px), 600.0 * 4);
   EXPECT_GT(lut.size(), lut.covered_pixels() + 10000);
   // The footprint centre is empty.
@@ -258,12 +259,13 @@ TEST(Avm, GroundPointsLandWithinHalfPixel) {
   double worst_src = 0.0;
   for (std::size_t i = 0; i < lut.size(); i += 7) {
     const std::uint32_t t = lut.target(i);
-    const Eigen::Vector2d g =
-        opt.geometry.to_ground(Eigen::Vector2d(t % std::uint32_t(lut.width()), t / std::uint32_t(lut.width())));
+    const Eigen::Vector2d g = opt.geometry.to_ground(
+        Eigen::Vector2d(t % std::uint32_t(lut.width()), t / std::uint32_t(lut.width())));
     const camera::RigCamera& c = rig.camera(lut.header().sources[lut.camera(i)].name);
     Eigen::Vector2d px;
     c.model->project(c.T_vehicle_camera.inverse() * Eigen::Vector3d(g.x(), g.y(), 0), &px);
-    worst_src = std::max(worst_src, (px - Eigen::Vector2d(lut.source_x(i), lut.source_y(i))).norm());
+    worst_src =
+        std::max(worst_src, (px - Eigen::Vector2d(lut.source_x(i), lut.source_y(i))).norm());
   }
   EXPECT_LT(worst_src, 1.0 / kSubpixelOne);
 
@@ -362,7 +364,9 @@ TEST(Avm, GainCompensationEqualizesOverlaps) {
   AvmOptions opt;
   opt.geometry = default_avm_geometry(rig);
   const Lut lut = build_avm_lut(rig, opt);
-  auto tex = [](double x, double y) { return 120.0 + 40.0 * std::sin(x * 3.0) * std::cos(y * 2.0); };
+  auto tex = [](double x, double y) {
+    return 120.0 + 40.0 * std::sin(x * 3.0) * std::cos(y * 2.0);
+  };
   std::vector<cv::Mat> imgs = render_all(rig, lut, tex);
   // The left camera is 30 % darker.
   int left = -1;
@@ -402,8 +406,8 @@ TEST(Avm, GainCompensationEqualizesOverlaps) {
       cv::absdiff(out, expect, diff);
       double worst;
       cv::minMaxLoc(diff.reshape(1), nullptr, &worst);
-      EXPECT_LE(worst, gain == 1.0 ? 0.0 : gain) << "gain " << gain << " channels "
-                                                 << src->front().channels();
+      EXPECT_LE(worst, gain == 1.0 ? 0.0 : gain)
+          << "gain " << gain << " channels " << src->front().channels();
     }
   }
 }
@@ -465,10 +469,10 @@ TEST(Cubemap, FacesAreRotationsAndUnfoldContinuously) {
   ASSERT_TRUE(cube.pixel_to_bearing({199, 150}, &b1));
   ASSERT_TRUE(cube.pixel_to_bearing({200, 150}, &b2));
   EXPECT_NEAR(std::acos(b1.dot(b2)), 1.0 / 100, 1e-4);  // a face-edge pixel spans 1/face rad
-  ASSERT_TRUE(cube.pixel_to_bearing({150, 99}, &b1));  // up / front seam
+  ASSERT_TRUE(cube.pixel_to_bearing({150, 99}, &b1));   // up / front seam
   ASSERT_TRUE(cube.pixel_to_bearing({150, 100}, &b2));
   EXPECT_NEAR(std::acos(b1.dot(b2)), 1.0 / 100, 1e-4);  // a face-edge pixel spans 1/face rad
-  EXPECT_FALSE(cube.pixel_to_bearing({10, 10}, &b1));  // empty corner
+  EXPECT_FALSE(cube.pixel_to_bearing({10, 10}, &b1));   // empty corner
   Eigen::Vector2d px;
   EXPECT_FALSE(cube.bearing_to_pixel({0, 0, -1}, &px));  // no back face
 }
@@ -519,7 +523,8 @@ TEST(LutFile, RoundTripAndRefusals) {
   opt.geometry.ppm = 30;
   opt.geometry.extent_width = opt.geometry.extent_height = 8;
   const Lut lut = build_avm_lut(rig, opt);
-  const fs::path dir = fs::temp_directory_path() / ("valet_surround_test_" + std::to_string(::getpid()));
+  const fs::path dir =
+      fs::temp_directory_path() / ("valet_surround_test_" + std::to_string(::getpid()));
   fs::create_directories(dir);
   const fs::path file = dir / "avm.lut";
   lut.save(file);
@@ -610,7 +615,8 @@ TEST(Homography, RigidEquivalentHomographyGivesSameTable) {
 // vehicle.
 TEST(ShippedRigs, AllViewsBuild) {
   for (const char* name : {"passenger", "rideon", "surround-sample"}) {
-    const fs::path file = fs::path(VALET_SOURCE_DIR) / "data" / "rigs" / (std::string(name) + ".yaml");
+    const fs::path file =
+        fs::path(VALET_SOURCE_DIR) / "data" / "rigs" / (std::string(name) + ".yaml");
     if (!fs::exists(file)) continue;
     SCOPED_TRACE(name);
     const Rig rig = camera::load_rig(file);
@@ -631,7 +637,8 @@ TEST(ShippedRigs, AllViewsBuild) {
     std::printf("%s: AVM %s, %zu entries, coverage %.4f of the non-vehicle pixels\n", name,
                 opt.geometry.describe().c_str(), avm.size(), coverage);
     EXPECT_GT(coverage, 0.995);  // the sample's front camera cannot see right below its bumper
-    const Lut roi = build_roi_lut(rig, opt, side_strip_rois(rig, opt.geometry, 0.3 * opt.geometry.extent_width));
+    const Lut roi = build_roi_lut(
+        rig, opt, side_strip_rois(rig, opt.geometry, 0.3 * opt.geometry.extent_width));
     EXPECT_GT(roi.size(), 0u);
     EXPECT_LT(roi.size(), avm.size());
     const Lut cube = build_cubemap_lut(rig, "front", 128);
@@ -639,6 +646,66 @@ TEST(ShippedRigs, AllViewsBuild) {
     const Lut persp = build_perspective_lut(rig, "rear", PerspectiveView::from_fov(320, 240, 100));
     EXPECT_EQ(persp.covered_pixels(), 320u * 240u);
   }
+}
+
+TEST(Visibility, SegmentHitsRotatedBox) {
+  // A 4 x 1 m box turned by 90 degrees: it spans x in [-0.5, 0.5], y in [-2, 2], z in [0, 1].
+  const UprightBox box{{0.0, 0.0}, M_PI / 2, {2.0, 0.5}, 0.0, 1.0};
+  EXPECT_TRUE(segment_hits_box({-3, 1.5, 0.5}, {3, 1.5, 0.5}, box));
+  // Past its end along the (turned) long side, and over its top.
+  EXPECT_FALSE(segment_hits_box({-3, 2.2, 0.5}, {3, 2.2, 0.5}, box));
+  EXPECT_FALSE(segment_hits_box({-3, 0.0, 1.2}, {3, 0.0, 1.2}, box));
+  // Unturned, the same segment would miss it (the box would span y in [-0.5, 0.5]).
+  EXPECT_FALSE(
+      segment_hits_box({-3, 1.5, 0.5}, {3, 1.5, 0.5}, {{0.0, 0.0}, 0.0, {2.0, 0.5}, 0, 1}));
+  // A segment that stops short of the box.
+  EXPECT_FALSE(segment_hits_box({-3, 0.0, 0.5}, {-1, 0.0, 0.5}, box));
+}
+
+// The rule behind the visible-bay ground truth: border margin, own-car mask, a parked car's
+// footprint and the ground its body hides from the camera that images the point.
+TEST(Visibility, BorderOwnCarFootprintAndShadow) {
+  const Rig rig = synthetic_rig(640, 480);
+  AvmOptions opt;
+  opt.geometry.extent_width = opt.geometry.extent_height = 10.0;
+  opt.geometry.ppm = 60.0;
+  opt.geometry.center = {1.4, 0.0};
+  const AvmVisibility vis(rig, opt);  // border 0.5 m, hidden at half the weight
+  // The vehicle stands at (10, 5) in the world, facing north: vehicle (x, y) is world
+  // (10 - y, 5 + x).
+  const geometry::SE3 T_wv(Eigen::Matrix3d(Eigen::AngleAxisd(M_PI / 2, Eigen::Vector3d::UnitZ())),
+                           Eigen::Vector3d(10.0, 5.0, 0.0));
+  auto world = [&](double x, double y) {
+    const Eigen::Vector3d w = T_wv * Eigen::Vector3d(x, y, 0.0);
+    return Eigen::Vector2d(w.x(), w.y());
+  };
+  std::vector<UprightBox> none;
+  // Beside the car on the left, 3 m out: the left camera sees it.
+  EXPECT_EQ(vis.classify(world(2.0, 3.0), T_wv, none), GroundVisibility::kVisible);
+  // 0.3 m from the left border (y = 5 m is the edge) and 0.7 m from it.
+  EXPECT_EQ(vis.classify(world(2.0, 4.7), T_wv, none), GroundVisibility::kOutside);
+  EXPECT_EQ(vis.classify(world(2.0, 4.3), T_wv, none), GroundVisibility::kVisible);
+  EXPECT_EQ(vis.classify(world(2.0, 5.5), T_wv, none), GroundVisibility::kOutside);
+  // Under the own car.
+  EXPECT_EQ(vis.classify(world(1.0, 0.0), T_wv, none), GroundVisibility::kOwnCar);
+  // A parked car's body (0.25-0.8 m up) between the left camera (y 0.95 m, 1 m up) and the
+  // point at y = 3 m: the ray is 0.5 m up at y = 2 m, inside the body.
+  const Eigen::Vector2d car_c = world(2.0, 2.0);
+  const std::vector<UprightBox> car{{car_c, M_PI / 2, {2.25, 0.8}, 0.25, 0.8}};
+  EXPECT_EQ(vis.classify(world(2.0, 3.0), T_wv, car), GroundVisibility::kOccluded);
+  // Inside its footprint.
+  EXPECT_EQ(vis.classify(world(2.0, 2.2), T_wv, car), GroundVisibility::kOccluded);
+  // The ground between the camera and the car is seen (the shadow falls away from the camera).
+  EXPECT_EQ(vis.classify(world(2.0, 1.15), T_wv, car), GroundVisibility::kVisible);
+  // A low box (a curb, 0.15 m) does not hide the point behind it.
+  const std::vector<UprightBox> curb{{car_c, M_PI / 2, {2.25, 0.1}, 0.0, 0.15}};
+  EXPECT_EQ(vis.classify(world(2.0, 3.0), T_wv, curb), GroundVisibility::kVisible);
+  // A car standing ahead of the vehicle does not hide the point on the left.
+  const std::vector<UprightBox> ahead{{world(7.0, 0.0), M_PI / 2, {2.25, 0.9}, 0.25, 1.4}};
+  EXPECT_EQ(vis.classify(world(2.0, 3.0), T_wv, ahead), GroundVisibility::kVisible);
+  // Stricter options: a wider border.
+  const AvmVisibility wide(rig, opt, {1.0, 0.5});
+  EXPECT_EQ(wide.classify(world(2.0, 4.3), T_wv, none), GroundVisibility::kOutside);
 }
 
 }  // namespace
