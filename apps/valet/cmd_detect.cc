@@ -24,7 +24,10 @@
 #include "valet/perception/scale_line.h"
 #include "valet/perception/slot_eval.h"
 #include "valet/perception/slots.h"
+#include "valet/sim/scenario.h"
+#include "valet/sim/world.h"
 #include "valet/surround/views.h"
+#include "valet/surround/visibility.h"
 
 namespace valet::cli {
 namespace {
@@ -71,12 +74,24 @@ pc::TemplateDatabase load_templates(const std::string& dir) {
 }
 
 // Ground-truth slot labels of one frame of a simulated recording: the world's bays projected
-// into this frame's AVM, kept when both entrance points are inside the image.
-pc::SlotLabels frame_gt(const io::RecordingReader& rec, int i, const pc::AvmFrame& f) {
-  pc::SlotLabels l;
+// into this frame's AVM, kept when both entrance points are inside the image ("all bays").
+// With `vis` (and the world's upright boxes) each entrance point is also classified by the
+// visibility rule of surround/visibility.h, and bays or points the AVM does not show are
+// marked ignored in `visible` (the PS2.0 convention: only what the image shows is labelled).
+struct FrameGt {
+  pc::SlotLabels all, visible;
+  std::vector<std::array<surround::GroundVisibility, 2>> point_vis;  // per entrance
+};
+
+FrameGt frame_gt(const io::RecordingReader& rec, int i, const pc::AvmFrame& f,
+                 const surround::AvmVisibility* vis = nullptr,
+                 const std::vector<surround::UprightBox>* boxes = nullptr) {
+  FrameGt out;
+  pc::SlotLabels& l = out.all;
   l.px_per_m = f.px_per_m;
   const auto& world = *rec.world();
-  const geometry::SE3 T_vw = rec.trajectory().at(i).pose.inverse();
+  const geometry::SE3 T_wv = rec.trajectory().at(i).pose;
+  const geometry::SE3 T_vw = T_wv.inverse();
   const double margin = 0.15 * f.px_per_m;
   auto to_px = [&](const Eigen::Vector2d& w) {
     const Eigen::Vector3d v = T_vw * Eigen::Vector3d(w.x(), w.y(), 0.0);
@@ -86,18 +101,40 @@ pc::SlotLabels frame_gt(const io::RecordingReader& rec, int i, const pc::AvmFram
     return p.x() >= margin && p.y() >= margin && p.x() < f.width - margin &&
            p.y() < f.height - margin;
   };
+  std::vector<bool> point_visible;
   for (const auto& b : world.bays) {
     const Eigen::Vector2d e0 = to_px(b.corners[0]), e1 = to_px(b.corners[1]);
     if (!in_img(e0) || !in_img(e1)) continue;
     l.entrances.push_back({e0, e1});
     l.occupied.push_back(b.occupied);
-    for (const auto& p : {e0, e1}) {
-      bool dup = false;
-      for (const auto& q : l.points) dup = dup || (q - p).norm() < 2.0;
-      if (!dup) l.points.push_back(p);
+    std::array<surround::GroundVisibility, 2> pv{surround::GroundVisibility::kVisible,
+                                                 surround::GroundVisibility::kVisible};
+    if (vis) {
+      for (int k = 0; k < 2; ++k) pv[k] = vis->classify(b.corners[k], T_wv, *boxes);
+    }
+    out.point_vis.push_back(pv);
+    for (int k = 0; k < 2; ++k) {
+      const Eigen::Vector2d& p = k == 0 ? e0 : e1;
+      const bool seen = pv[k] == surround::GroundVisibility::kVisible;
+      int dup = -1;
+      for (size_t q = 0; q < l.points.size() && dup < 0; ++q) {
+        if ((l.points[q] - p).norm() < 2.0) dup = static_cast<int>(q);
+      }
+      if (dup < 0) {
+        l.points.push_back(p);
+        point_visible.push_back(seen);
+      } else if (seen) {
+        point_visible[dup] = true;
+      }
     }
   }
-  return l;
+  out.visible = l;
+  for (const auto& pv : out.point_vis) {
+    out.visible.ignored.push_back(pv[0] != surround::GroundVisibility::kVisible ||
+                                  pv[1] != surround::GroundVisibility::kVisible);
+  }
+  for (bool v : point_visible) out.visible.point_ignored.push_back(!v);
+  return out;
 }
 
 std::string frame_name(int index) { return fmt::format("{:06d}", index); }
@@ -192,7 +229,7 @@ void run_detect_slots(const SlotArgs& a) {
       cv::Mat vis = pc::draw_slots(img, d);
       if (rec.world() && rec.has_ground_truth()) {
         // Ground-truth entrances (magenta) over the detections.
-        const pc::SlotLabels gt = frame_gt(rec, i, avm.frame);
+        const pc::SlotLabels gt = frame_gt(rec, i, avm.frame).all;
         for (const auto& e : gt.entrances) {
           const cv::Point2d p0(e[0].x(), e[0].y()), p1(e[1].x(), e[1].y());
           cv::line(vis, p0, p1, {255, 0, 255}, 1, cv::LINE_AA);
@@ -304,41 +341,108 @@ nlohmann::json run_arrows(const ArrowArgs& a) {
 }
 
 struct EvalSlotArgs {
-  std::string pred, gt, json;
+  std::string pred, gt, json, scenario;
   double tol = 10.0;
 };
+
+// The world's upright boxes (parked cars, pillars, walls) for the visibility rule. The
+// recording's world.json has the bays but not the boxes, so they come from the scenario the
+// recording was rendered from, rebuilt exactly as `valet sim render` builds it; its bays must
+// be the recording's.
+std::vector<surround::UprightBox> scenario_boxes(const std::string& scenario_path,
+                                                 const io::GtWorld& rec_world,
+                                                 const std::string& rec_path) {
+  const sim::World w = sim::build_world(sim::load_scenario(scenario_path));
+  bool same = w.gt.bays.size() == rec_world.bays.size();
+  for (size_t k = 0; same && k < w.gt.bays.size(); ++k) {
+    for (int c = 0; c < 4; ++c) {
+      same = same && (w.gt.bays[k].corners[c] - rec_world.bays[k].corners[c]).norm() < 1e-6;
+    }
+  }
+  if (!same) {
+    throw InputError(scenario_path + ": --scenario: its bays are not those of " + rec_path);
+  }
+  std::vector<surround::UprightBox> boxes;
+  for (const sim::Box& b : w.boxes) boxes.push_back({b.center, b.heading, b.half, b.z0, b.z1});
+  return boxes;
+}
+
+void print_counts(const std::string& title, const pc::SlotEvalCounts& t) {
+  fmt::print("{}marking points: precision {:.4f} ({}/{})  recall {:.4f} ({}/{})\n", title,
+             t.point_precision(), t.point_tp, t.point_pred, t.point_recall(), t.point_tp,
+             t.point_gt);
+  fmt::print("{}slots:          precision {:.4f} ({}/{})  recall {:.4f} ({}/{})\n", title,
+             t.slot_precision(), t.slot_tp, t.slot_pred, t.slot_recall(), t.slot_tp, t.slot_gt);
+}
 
 void run_eval_slots(const EvalSlotArgs& a) {
   if (!fs::is_directory(a.pred)) throw InputError(a.pred + ": not a directory");
   if (!fs::is_directory(a.gt)) throw InputError(a.gt + ": not a directory");
-  pc::SlotEvalCounts total;
+  pc::SlotEvalCounts total, total_vis;
+  bool have_vis = false;
+  // Why ground-truth bays were missed (all-bays count): an entrance point at the border or
+  // under the own-car mask; hidden by a box; or both points visible.
+  int missed_border = 0, missed_occluded = 0, missed_visible = 0;
   nlohmann::json per = nlohmann::json::array();
   int files = 0;
-  auto add = [&](const std::string& name, const pc::SlotLabels& pred, const pc::SlotLabels& gt) {
+  // The unmatched entrances themselves, [[x0, y0], [x1, y1]] px, for looking at misses.
+  auto entrances = [](const pc::SlotLabels& l, const std::vector<int>& ids) {
+    nlohmann::json v = nlohmann::json::array();
+    for (int k : ids) {
+      const auto& e = l.entrances[k];
+      v.push_back({{e[0].x(), e[0].y()}, {e[1].x(), e[1].y()}});
+    }
+    return v;
+  };
+  auto add = [&](const std::string& name, const pc::SlotLabels& pred, const pc::SlotLabels& gt,
+                 const FrameGt* fg) {
     const auto c = pc::evaluate_slots(pred, gt, a.tol);
     total.add(c);
     ++files;
-    // The unmatched entrances themselves, [[x0, y0], [x1, y1]] px, for looking at misses.
-    auto entrances = [](const pc::SlotLabels& l, const std::vector<int>& ids) {
-      nlohmann::json v = nlohmann::json::array();
-      for (int k : ids) {
-        const auto& e = l.entrances[k];
-        v.push_back({{e[0].x(), e[0].y()}, {e[1].x(), e[1].y()}});
+    nlohmann::json o = {{"name", name},
+                        {"points", {c.point_tp, c.point_pred, c.point_gt}},
+                        {"slots", {c.slot_tp, c.slot_pred, c.slot_gt}},
+                        {"occupied_reported_empty", c.occupied_reported_empty},
+                        {"missed", entrances(gt, c.missed_slots)},
+                        {"missed_occupied",
+                         [&] {
+                           nlohmann::json v = nlohmann::json::array();
+                           for (int k : c.missed_slots) {
+                             v.push_back(static_cast<bool>(gt.occupied[k]));
+                           }
+                           return v;
+                         }()},
+                        {"false", entrances(pred, c.false_slots)}};
+    if (fg) {
+      const auto cv = pc::evaluate_slots(pred, fg->visible, a.tol);
+      total_vis.add(cv);
+      have_vis = true;
+      o["visible_points"] = {cv.point_tp, cv.point_pred, cv.point_gt};
+      o["visible_slots"] = {cv.slot_tp, cv.slot_pred, cv.slot_gt};
+      nlohmann::json causes = nlohmann::json::array();
+      for (int k : c.missed_slots) {
+        const auto& pv = fg->point_vis[k];
+        auto any = [&](auto pred_fn) { return pred_fn(pv[0]) || pred_fn(pv[1]); };
+        using GV = surround::GroundVisibility;
+        std::string cause;
+        if (any([](GV v) { return v == GV::kOutside || v == GV::kOwnCar; })) {
+          cause = "border";
+          ++missed_border;
+        } else if (any([](GV v) { return v == GV::kOccluded; })) {
+          cause = "occluded";
+          ++missed_occluded;
+        } else {
+          cause = "visible";
+          ++missed_visible;
+        }
+        causes.push_back(
+            {{"cause", cause},
+             {"points",
+              {surround::ground_visibility_name(pv[0]), surround::ground_visibility_name(pv[1])}}});
       }
-      return v;
-    };
-    per.push_back({{"name", name},
-                   {"points", {c.point_tp, c.point_pred, c.point_gt}},
-                   {"slots", {c.slot_tp, c.slot_pred, c.slot_gt}},
-                   {"occupied_reported_empty", c.occupied_reported_empty},
-                   {"missed", entrances(gt, c.missed_slots)},
-                   {"missed_occupied",
-                    [&] {
-                      nlohmann::json v = nlohmann::json::array();
-                      for (int k : c.missed_slots) v.push_back(static_cast<bool>(gt.occupied[k]));
-                      return v;
-                    }()},
-                   {"false", entrances(pred, c.false_slots)}});
+      o["missed_cause"] = causes;
+    }
+    per.push_back(o);
   };
   if (fs::exists(fs::path(a.gt) / "frames.csv")) {
     // A simulated recording: ground truth from its world.json and trajectory.
@@ -346,6 +450,10 @@ void run_eval_slots(const EvalSlotArgs& a) {
     if (!rec.world() || !rec.has_ground_truth()) {
       throw InputError(a.gt + ": recording has no ground truth (groundtruth/world.json)");
     }
+    std::vector<surround::UprightBox> boxes;
+    if (!a.scenario.empty()) boxes = scenario_boxes(a.scenario, *rec.world(), a.gt);
+    std::unique_ptr<surround::AvmVisibility> vis;
+    surround::AvmGeometry vis_geometry;
     for (int i = 0; i < rec.frame_count(); ++i) {
       const std::string name = frame_name(rec.entry(i).index);
       const fs::path p = fs::path(a.pred) / (name + ".json");
@@ -363,9 +471,27 @@ void run_eval_slots(const EvalSlotArgs& a) {
       } catch (const std::exception& e) {
         throw InputError(p.string() + ": avm: " + e.what());
       }
-      add(name, pc::read_slot_labels(p), frame_gt(rec, i, f));
+      if (!a.scenario.empty()) {
+        // The AVM as `detect slots --recording` built it (make_avm): default blending.
+        surround::AvmGeometry g;
+        g.ppm = f.px_per_m;
+        g.extent_width = f.width / f.px_per_m;
+        g.extent_height = f.height / f.px_per_m;
+        g.center = f.center;
+        if (!vis || g.width() != vis_geometry.width() || g.height() != vis_geometry.height() ||
+            g.ppm != vis_geometry.ppm || g.center != vis_geometry.center) {
+          surround::AvmOptions o;
+          o.geometry = g;
+          vis = std::make_unique<surround::AvmVisibility>(rec.rig(), o);
+          vis_geometry = g;
+        }
+      }
+      const FrameGt fg = frame_gt(rec, i, f, vis.get(), &boxes);
+      add(name, pc::read_slot_labels(p), fg.all, vis ? &fg : nullptr);
     }
   } else {
+    if (!a.scenario.empty())
+      throw InputError("--scenario: only with a simulated recording as --gt");
     std::vector<fs::path> gts;
     for (const auto& e : fs::directory_iterator(a.gt)) {
       if (e.path().extension() == ".json") gts.push_back(e.path());
@@ -379,28 +505,44 @@ void run_eval_slots(const EvalSlotArgs& a) {
       } else {
         spdlog::warn("{}: no prediction, counted as empty", p.string());
       }
-      add(g.stem().string(), pred, pc::read_slot_labels(g));
+      add(g.stem().string(), pred, pc::read_slot_labels(g), nullptr);
     }
   }
   if (files == 0) throw InputError(a.gt + ": no label files");
   fmt::print("{} images\n", files);
-  fmt::print("marking points: precision {:.4f} ({}/{})  recall {:.4f} ({}/{})\n",
-             total.point_precision(), total.point_tp, total.point_pred, total.point_recall(),
-             total.point_tp, total.point_gt);
-  fmt::print("slots:          precision {:.4f} ({}/{})  recall {:.4f} ({}/{})\n",
-             total.slot_precision(), total.slot_tp, total.slot_pred, total.slot_recall(),
-             total.slot_tp, total.slot_gt);
+  print_counts("", total);
   fmt::print("occupied bays reported empty: {}  empty bays reported occupied: {}\n",
              total.occupied_reported_empty, total.empty_reported_occupied);
+  if (have_vis) {
+    fmt::print(
+        "visible bays only (surround/visibility.h; {} predicted bays on hidden ones not "
+        "counted):\n",
+        total_vis.slot_ignored);
+    print_counts("  ", total_vis);
+    fmt::print("missed bays: {} at the border or under the own car, {} hidden, {} visible\n",
+               missed_border, missed_occluded, missed_visible);
+  }
   if (!a.json.empty()) {
-    write_json(a.json, {{"images", files},
+    nlohmann::json j = {{"images", files},
                         {"point_precision", total.point_precision()},
                         {"point_recall", total.point_recall()},
                         {"slot_precision", total.slot_precision()},
                         {"slot_recall", total.slot_recall()},
                         {"occupied_reported_empty", total.occupied_reported_empty},
                         {"empty_reported_occupied", total.empty_reported_occupied},
-                        {"per_image", per}});
+                        {"per_image", per}};
+    if (have_vis) {
+      j["visible"] = {{"point_precision", total_vis.point_precision()},
+                      {"point_recall", total_vis.point_recall()},
+                      {"slot_precision", total_vis.slot_precision()},
+                      {"slot_recall", total_vis.slot_recall()},
+                      {"slots", {total_vis.slot_tp, total_vis.slot_pred, total_vis.slot_gt}},
+                      {"points", {total_vis.point_tp, total_vis.point_pred, total_vis.point_gt}},
+                      {"ignored_predictions", total_vis.slot_ignored}};
+      j["missed_by_cause"] = {
+          {"border", missed_border}, {"occluded", missed_occluded}, {"visible", missed_visible}};
+    }
+    write_json(a.json, j);
   }
 }
 
@@ -566,6 +708,9 @@ void register_eval_slots(CLI::App& app) {
   slots->add_option("--tolerance", ea->tol, "marking point tolerance at 60 px/m, px")
       ->capture_default_str();
   slots->add_option("--json", ea->json, "write the figures as JSON");
+  slots->add_option("--scenario", ea->scenario,
+                    "with a simulated recording: the scenario it was rendered from; adds the "
+                    "figures over visible bays and why bays were missed");
   slots->callback([ea]() { run_eval_slots(*ea); });
 
   auto ar = std::make_shared<EvalArrowArgs>();

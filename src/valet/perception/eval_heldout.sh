@@ -7,7 +7,10 @@
 #
 # Renders into OUT (default /tmp/valet-heldout), runs `valet detect slots` on every recording
 # (passenger lots with --avm-scale 1.6: their aisles, sized by the car's turning circle, put the
-# bays beyond PS2.0's 10 m AVM) and prints `valet eval slots` per lot and over all of them.
+# bays beyond PS2.0's 10 m AVM) and prints `valet eval slots` per lot and over all of them:
+# over all bays whose entrance is inside the AVM, and over the bays the AVM shows (the
+# visibility rule of src/valet/surround/visibility.h, with each lot's scenario for its parked
+# cars), with the missed bays by cause.
 set -euo pipefail
 VALET=${VALET:-build/valet}
 OUT=${1:-/tmp/valet-heldout}
@@ -36,23 +39,32 @@ for lot in "${LOTS[@]}"; do
   rm -rf "$OUT/$name-pred" "$OUT/all-pred/$name"
   "$VALET" --quiet detect slots --recording "$OUT/$name" --out "$OUT/$name-pred" --avm-scale "$scale"
   echo "== $name"
-  "$VALET" eval slots --pred "$OUT/$name-pred" --gt "$OUT/$name" --json "$OUT/$name-eval.json"
+  "$VALET" eval slots --pred "$OUT/$name-pred" --gt "$OUT/$name" --scenario "$OUT/$name.yaml" \
+    --json "$OUT/$name-eval.json"
 done
 [ "$MODE" = --render-only ] && exit 0
 # Totals over the five lots.
 python3 - "$OUT" <<'PY'
 import json, sys, glob
-t = dict(pt=0, pp=0, pg=0, st=0, sp=0, sg=0, ore=0, ero=0, n=0)
+r = lambda a, b: a / b if b else 1.0
+keys = ("pt", "pp", "pg", "st", "sp", "sg")
+t = dict.fromkeys(keys + ("ore", "ero", "n"), 0)
+v = dict.fromkeys(keys, 0)
+cause = dict(border=0, occluded=0, visible=0)
 for f in sorted(glob.glob(sys.argv[1] + "/*-eval.json")):
     d = json.load(open(f))
     for p in d["per_image"]:
         t["n"] += 1
-        t["pt"] += p["points"][0]; t["pp"] += p["points"][1]; t["pg"] += p["points"][2]
-        t["st"] += p["slots"][0]; t["sp"] += p["slots"][1]; t["sg"] += p["slots"][2]
+        for acc, pk, sk in ((t, "points", "slots"), (v, "visible_points", "visible_slots")):
+            acc["pt"] += p[pk][0]; acc["pp"] += p[pk][1]; acc["pg"] += p[pk][2]
+            acc["st"] += p[sk][0]; acc["sp"] += p[sk][1]; acc["sg"] += p[sk][2]
     t["ore"] += d["occupied_reported_empty"]; t["ero"] += d["empty_reported_occupied"]
-r = lambda a, b: a / b if b else 1.0
+    for k in cause: cause[k] += d["missed_by_cause"][k]
 print(f"== all: {t['n']} AVM frames")
-print(f"marking points: precision {r(t['pt'], t['pp']):.4f} ({t['pt']}/{t['pp']})  recall {r(t['pt'], t['pg']):.4f} ({t['pt']}/{t['pg']})")
-print(f"slots:          precision {r(t['st'], t['sp']):.4f} ({t['st']}/{t['sp']})  recall {r(t['st'], t['sg']):.4f} ({t['st']}/{t['sg']})")
+for title, a in (("all bays", t), ("visible bays", v)):
+    print(f"{title}:")
+    print(f"  marking points: precision {r(a['pt'], a['pp']):.4f} ({a['pt']}/{a['pp']})  recall {r(a['pt'], a['pg']):.4f} ({a['pt']}/{a['pg']})")
+    print(f"  slots:          precision {r(a['st'], a['sp']):.4f} ({a['st']}/{a['sp']})  recall {r(a['st'], a['sg']):.4f} ({a['st']}/{a['sg']})")
 print(f"occupied bays reported empty: {t['ore']}  empty bays reported occupied: {t['ero']}")
+print(f"missed bays (all-bays count): {cause['border']} entrance at the border or under the own car, {cause['occluded']} hidden by a car or obstacle, {cause['visible']} visible")
 PY

@@ -118,6 +118,8 @@ void SlotEvalCounts::add(const SlotEvalCounts& o) {
   slot_tp += o.slot_tp;
   slot_pred += o.slot_pred;
   slot_gt += o.slot_gt;
+  slot_ignored += o.slot_ignored;
+  point_ignored += o.point_ignored;
   occupied_reported_empty += o.occupied_reported_empty;
   empty_reported_occupied += o.empty_reported_occupied;
 }
@@ -125,35 +127,55 @@ void SlotEvalCounts::add(const SlotEvalCounts& o) {
 SlotEvalCounts evaluate_slots(const SlotLabels& pred, const SlotLabels& gt,
                               double tolerance_px_at_60) {
   const double tol = tolerance_px_at_60 * gt.px_per_m / 60.0;
+  auto point_ign = [&](int k) {
+    return k < static_cast<int>(gt.point_ignored.size()) && gt.point_ignored[k];
+  };
+  auto slot_ign = [&](size_t k) { return k < gt.ignored.size() && gt.ignored[k]; };
   SlotEvalCounts c;
   c.point_pred = static_cast<int>(pred.points.size());
-  c.point_gt = static_cast<int>(gt.points.size());
+  for (int k = 0; k < static_cast<int>(gt.points.size()); ++k) c.point_gt += point_ign(k) ? 0 : 1;
   const auto mp = match_points(pred.points, gt.points, tol);
-  for (int m : mp) c.point_tp += m >= 0 ? 1 : 0;
+  for (int m : mp) {
+    if (m >= 0 && point_ign(m)) {
+      --c.point_pred;
+      ++c.point_ignored;
+    } else if (m >= 0) {
+      ++c.point_tp;
+    }
+  }
   c.slot_pred = static_cast<int>(pred.entrances.size());
-  c.slot_gt = static_cast<int>(gt.entrances.size());
+  for (size_t k = 0; k < gt.entrances.size(); ++k) c.slot_gt += slot_ign(k) ? 0 : 1;
   std::vector<char> used(gt.entrances.size(), 0);
   for (size_t i = 0; i < pred.entrances.size(); ++i) {
     const auto& p = pred.entrances[i];
-    const int tp_before = c.slot_tp;
-    for (size_t k = 0; k < gt.entrances.size(); ++k) {
-      if (used[k]) continue;
-      const auto& g = gt.entrances[k];
-      const bool same = (p[0] - g[0]).norm() <= tol && (p[1] - g[1]).norm() <= tol;
-      const bool swapped = (p[0] - g[1]).norm() <= tol && (p[1] - g[0]).norm() <= tol;
-      if (same || swapped) {
-        used[k] = 1;
-        ++c.slot_tp;
-        const bool pred_occ = i < pred.occupied.size() && pred.occupied[i];
-        if (gt.occupied[k] && !pred_occ) ++c.occupied_reported_empty;
-        if (!gt.occupied[k] && pred_occ) ++c.empty_reported_occupied;
-        break;
+    // A bay that counts first, then an ignored one.
+    int hit = -1;
+    for (int pass = 0; pass < 2 && hit < 0; ++pass) {
+      for (size_t k = 0; k < gt.entrances.size() && hit < 0; ++k) {
+        if (used[k] || slot_ign(k) != (pass == 1)) continue;
+        const auto& g = gt.entrances[k];
+        const bool same = (p[0] - g[0]).norm() <= tol && (p[1] - g[1]).norm() <= tol;
+        const bool swapped = (p[0] - g[1]).norm() <= tol && (p[1] - g[0]).norm() <= tol;
+        if (same || swapped) hit = static_cast<int>(k);
       }
     }
-    if (c.slot_tp == tp_before) c.false_slots.push_back(static_cast<int>(i));
+    if (hit < 0) {
+      c.false_slots.push_back(static_cast<int>(i));
+      continue;
+    }
+    used[hit] = 1;
+    if (slot_ign(hit)) {
+      --c.slot_pred;
+      ++c.slot_ignored;
+    } else {
+      ++c.slot_tp;
+    }
+    const bool pred_occ = i < pred.occupied.size() && pred.occupied[i];
+    if (gt.occupied[hit] && !pred_occ) ++c.occupied_reported_empty;
+    if (!gt.occupied[hit] && pred_occ) ++c.empty_reported_occupied;
   }
   for (size_t k = 0; k < used.size(); ++k) {
-    if (!used[k]) c.missed_slots.push_back(static_cast<int>(k));
+    if (!used[k] && !slot_ign(k)) c.missed_slots.push_back(static_cast<int>(k));
   }
   return c;
 }

@@ -24,6 +24,11 @@ struct SlotLabels {
   std::vector<Eigen::Vector2d> points;
   std::vector<std::array<Eigen::Vector2d, 2>> entrances;
   std::vector<bool> occupied;  // per entrance; false when unknown
+  // "Don't care" labels (a bay or point the image does not show, see surround/visibility.h):
+  // not counted as ground truth, and a prediction matching one is counted neither right nor
+  // false. Per entrance / per point; empty: none ignored.
+  std::vector<bool> ignored;
+  std::vector<bool> point_ignored;
   double px_per_m = 60.0;
 };
 // Reads either format; throws InputError naming the file on bad content.
@@ -33,10 +38,13 @@ SlotLabels labels_from_json(const nlohmann::json& j, const std::string& source);
 struct SlotEvalCounts {
   int point_tp = 0, point_pred = 0, point_gt = 0;
   int slot_tp = 0, slot_pred = 0, slot_gt = 0;
+  int slot_ignored = 0;   // predictions matching an ignored bay (in neither count)
+  int point_ignored = 0;  // predicted points matching an ignored point
+  // Occupancy is judged on every matched bay, ignored ones included.
   int occupied_reported_empty = 0;  // GT occupied bays matched by a prediction marked empty
   int empty_reported_occupied = 0;  // GT empty bays matched by a prediction marked occupied
   // Per image only (add() does not merge them): which labels went unmatched, for diagnosis.
-  std::vector<int> missed_slots;  // indices into gt.entrances
+  std::vector<int> missed_slots;  // indices into gt.entrances (ignored ones not listed)
   std::vector<int> false_slots;   // indices into pred.entrances
   void add(const SlotEvalCounts& o);
   double point_precision() const { return point_pred ? double(point_tp) / point_pred : 1.0; }

@@ -188,6 +188,42 @@ TEST(SlotEval, Ps2RuleCountsBothEntrancePointsInEitherOrder) {
   EXPECT_EQ(c2.occupied_reported_empty, 1);
 }
 
+// Ignored labels (bays the image does not show): neither ground truth nor, when a prediction
+// matches one, a false detection; the bays that count are matched first.
+TEST(SlotEval, IgnoredLabelsAreNeitherMissedNorFalse) {
+  SlotLabels gt, pred;
+  gt.points = {{100, 100}, {100, 250}, {100, 400}, {100, 550}};
+  gt.entrances = {
+      {gt.points[0], gt.points[1]}, {gt.points[1], gt.points[2]}, {gt.points[2], gt.points[3]}};
+  gt.occupied = {false, true, false};
+  gt.ignored = {false, true, true};
+  gt.point_ignored = {false, false, false, true};
+  // The first bay, the (occupied, ignored) second one reported empty, and a bay that is none.
+  pred.points = {{100, 102}, {100, 252}, {100, 398}, {300, 300}};
+  pred.entrances = {{pred.points[0], pred.points[1]},
+                    {pred.points[1], pred.points[2]},
+                    {pred.points[3], {300, 450}}};
+  pred.occupied = {false, false, false};
+  const auto c = evaluate_slots(pred, gt);
+  EXPECT_EQ(c.slot_gt, 1);
+  EXPECT_EQ(c.slot_tp, 1);
+  EXPECT_EQ(c.slot_pred, 2);  // the ignored bay's match is not counted
+  EXPECT_EQ(c.slot_ignored, 1);
+  EXPECT_EQ(c.false_slots, std::vector<int>{2});
+  EXPECT_TRUE(c.missed_slots.empty());      // the third bay is ignored, so not missed
+  EXPECT_EQ(c.occupied_reported_empty, 1);  // occupancy counts on ignored bays too
+  EXPECT_EQ(c.point_gt, 3);
+  EXPECT_EQ(c.point_tp, 3);
+  EXPECT_EQ(c.point_pred, 4);
+  // Without the flags the same predictions miss the third bay.
+  gt.ignored.clear();
+  gt.point_ignored.clear();
+  const auto all = evaluate_slots(pred, gt);
+  EXPECT_EQ(all.slot_gt, 3);
+  EXPECT_EQ(all.slot_tp, 2);
+  EXPECT_EQ(all.missed_slots, std::vector<int>{2});
+}
+
 TEST(Templates, SaveLoadRoundTripAndShippedDatabaseIsCurrent) {
   const auto db = TemplateDatabase::generate();
   ASSERT_GT(db.templates().size(), 100u);
