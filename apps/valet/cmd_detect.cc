@@ -148,7 +148,8 @@ struct SlotArgs {
   bool debug = false;
 };
 
-// Junction candidates and every scored hypothesis, for finding out why a bay was missed.
+// Junction candidates, fitted lines and every scored hypothesis, for finding out why a bay was
+// missed.
 nlohmann::json debug_json(const pc::SlotDetection& d) {
   nlohmann::json j;
   j["candidates"] = nlohmann::json::array();
@@ -156,6 +157,14 @@ nlohmann::json debug_json(const pc::SlotDetection& d) {
     j["candidates"].push_back({{"px", {m.px.x(), m.px.y()}},
                                {"split", {m.split_dir.x(), m.split_dir.y()}},
                                {"entrance_line", m.has_entrance_line}});
+  }
+  j["lines"] = nlohmann::json::array();
+  for (const auto& l : d.lines) {
+    j["lines"].push_back({{"p0", {l.p0.x(), l.p0.y()}},
+                          {"p1", {l.p1.x(), l.p1.y()}},
+                          {"width", l.width},
+                          {"contrast", l.contrast},
+                          {"end_contrast", {l.end_contrast[0], l.end_contrast[1]}}});
   }
   j["hypotheses"] = nlohmann::json::array();
   for (const auto& h : d.hypotheses) {
