@@ -140,6 +140,33 @@ TEST(LineEnds, TrimmedToThePaintAndExtendedToIt) {
   EXPECT_NEAR(segs[1].length, 99, 2.5);
 }
 
+TEST(LineEnds, WornPaintBridgedAcrossShortGapsOnly) {
+  // Solid paint from x = 80 to 179; before it worn pieces [62, 72) and [40, 55) with 7-8 px of
+  // floor between, and a last piece [10, 20) 20 px farther on.
+  cv::Mat img(100, 200, CV_8U);
+  cv::randn(img, 90, 4);
+  for (const auto& [x0, x1] : {std::pair{80, 180}, {62, 72}, {40, 55}, {10, 20}}) {
+    cv::rectangle(img, cv::Rect(x0, 46, x1 - x0, 8), cv::Scalar(200), cv::FILLED);
+  }
+  LineSegment s;
+  s.dir = {1, 0};
+  s.width = 8;
+  s.contrast = 100;
+  s.p0 = {80, 49.5};
+  s.p1 = {179, 49.5};
+  s.length = 99;
+  std::vector<LineSegment> plain = {s}, bridged = {s};
+  refine_segment_ends(plain, img, cv::Mat(), 30, 6);
+  EXPECT_NEAR(plain[0].p0.x(), 80, 1.5);  // without bridging the end stays at the solid paint
+  refine_segment_ends(bridged, img, cv::Mat(), 30, 6, 70, 12);
+  EXPECT_NEAR(bridged[0].p0.x(), 40, 1.5);  // across both short gaps, not the 20 px one
+  EXPECT_NEAR(bridged[0].p1.x(), 179, 1.5);
+  // The same pieces past a longer floor gap than allowed: not joined.
+  std::vector<LineSegment> strict = {s};
+  refine_segment_ends(strict, img, cv::Mat(), 30, 6, 70, 5);
+  EXPECT_NEAR(strict[0].p0.x(), 80, 1.5);
+}
+
 TEST(LineFilter, LeavesASquareImageAndItsMaskUntouched) {
   // The vertical filter scans a transposed copy; with a square image the copy must not be the
   // caller's own buffer (later steps read the image and mask as they were).

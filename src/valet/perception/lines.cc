@@ -241,7 +241,7 @@ float bilinear(const cv::Mat& g, const cv::Mat& roi, double x, double y) {
 }  // namespace
 
 void refine_segment_ends(std::vector<LineSegment>& segs, const cv::Mat& gray, const cv::Mat& roi,
-                         double max_trim, double max_extend) {
+                         double max_trim, double max_extend, double max_bridge, double max_gap_px) {
   CV_Assert(gray.type() == CV_8UC1);
   for (LineSegment& s : segs) {
     const Eigen::Vector2d n = s.normal();
@@ -294,6 +294,28 @@ void refine_segment_ends(std::vector<LineSegment>& segs, const cv::Mat& gray, co
       } else if (at_end == 1) {
         // Outward while paint (one non-paint sample ends it).
         while (t + step <= max_extend && paint(end + out * (t + step)) == 1) t += step;
+      }
+      // Worn paint: pieces with floor between. Past gaps of at most max_gap_px, paint that goes
+      // on along the line (runs of 2 px, not specks) moves the end out, up to max_bridge, as
+      // long as at least a third of the way is paint.
+      if (max_bridge > 0 && at_end != -1) {
+        double last = t;
+        int run = 0, gap = 0, n_paint = 0, n_all = 0;
+        for (double u = t + step; u <= t + max_bridge; u += step) {
+          const int v = paint(end + out * u);
+          if (v < 0) break;
+          ++n_all;
+          if (v == 1) {
+            ++n_paint;
+            ++run;
+            gap = 0;
+            if (run >= 4) last = u;
+          } else {
+            run = 0;
+            if (++gap * step > max_gap_px) break;
+          }
+        }
+        if (last > t && n_paint >= 0.35 * n_all) t = last;
       }
       if (t == 0) continue;
       if (e == 0) {

@@ -53,7 +53,10 @@ std::vector<LineSegment> fit_line_segments(const std::vector<LinePoint>& points,
 // An end is trimmed inward (at most max_trim px) past samples that are not brighter than the
 // floor on both sides, or extended outward (at most max_extend px, inside `roi`) while they
 // are. A sample is paint when its centre beats both sides by 0.4 x the segment's contrast.
+// With max_bridge > 0 an end then goes on outward across gaps of floor of at most max_gap_px
+// (worn paint), to the last run of paint within max_bridge, if a third of the way is paint.
 void refine_segment_ends(std::vector<LineSegment>& segs, const cv::Mat& gray, const cv::Mat& roi,
-                         double max_trim, double max_extend);
+                         double max_trim, double max_extend, double max_bridge = 0,
+                         double max_gap_px = 0);
 
 }  // namespace valet::perception
