@@ -206,7 +206,10 @@ std::vector<MarkingPoint> split_only_points(const std::vector<LineSegment>& segs
       // row, a third parallel line whose end continues the two at the same spacing. So must
       // two short lines a parallel bay apart (the last line of a row and an arrow's shaft in
       // the aisle are), unless a base line joins their far ends.
-      if (!square || !across_ok) {
+      // An angled row beside the aisle the vehicle drives: its entrance runs along the
+      // vehicle's heading (the AVM's vertical).
+      const bool along_heading = std::abs(e.x()) / D < std::sin(5.0 * M_PI / 180.0);
+      if ((!square || !across_ok) && !(across_ok && along_heading)) {
         bool row = false;
         const Vector2d fa = da == a.p0 ? a.p1 : a.p0, fb = db == b.p0 ? b.p1 : b.p0;
         for (int k = 0; k < static_cast<int>(segs.size()) && !row; ++k) {
@@ -575,6 +578,20 @@ SlotDetection SlotDetector::detect(const cv::Mat& image, const AvmFrame& frame) 
         const double off =
             (q - t * eu).dot(s) / std::max(0.2, std::abs(s.dot(Vector2d(-eu.y(), eu.x()))));
         if (t > 0.2 * D && t < 0.8 * D && std::abs(off) < 2.0 * px.tol) between = true;
+        if (!between) {
+          // ... or one that runs from the aisle across the entrance into the bay (its end in
+          // the aisle merged with some mark there): also two bays.
+          const Vector2d nn(-eu.y(), eu.x());
+          const Vector2d far = near == sg.p0 ? sg.p1 : sg.p0;
+          const double den = cross2(eu, sg.dir);
+          if (std::abs(den) > 1e-6) {
+            const double tc = cross2(sg.p0 - a.px, sg.dir) / den;
+            if (tc > 0.2 * D && tc < 0.8 * D && nn.dot(near - a.px) < 2.0 * px.tol &&
+                nn.dot(far - a.px) > 3.0 * px.tol) {
+              between = true;
+            }
+          }
+        }
       }
       if (between) continue;
       hyps.push_back({i, j, type, D, theta});

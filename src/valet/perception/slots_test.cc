@@ -129,6 +129,42 @@ TEST_F(SyntheticSlots, AngledBays) {
   for (const auto& sl : d.slots) EXPECT_EQ(sl.type, SlotType::kAngled);
 }
 
+// One angled bay alone: two split lines and nothing else (no entrance line, no third line to
+// make a row, no base line). Found when its entrance runs along the vehicle's heading, as
+// beside the aisle it drives; turned 30 degrees away from that, two lines alone are no bay.
+TEST_F(SyntheticSlots, LoneAngledBayAlongTheHeading) {
+  auto two_lines = [](Scene& sc, const Vector2d& start, const Vector2d& along) {
+    const Vector2d into(-along.y(), along.x());  // left of the vehicle for along = down
+    const double a = 60.0 * M_PI / 180.0;
+    const Vector2d split = std::cos(a) * along + std::sin(a) * into;
+    const double len = 2.6 * kPpm / std::sin(a);
+    for (int i = 0; i < 2; ++i) {
+      const Vector2d p = start + i * 2.8 * kPpm * along;
+      paint(sc.img, p, p + len * split);
+    }
+    sc.entrances.push_back({start, start + 2.8 * kPpm * along});
+  };
+  Scene s = floor_scene(11);
+  two_lines(s, {190, 150}, {0, 1});
+  expect_found(s, SlotDetector(opt()).detect(s.img, frame), "lone_angled");
+  Scene t = floor_scene(12);
+  two_lines(t, {170, 150}, {-std::sin(M_PI / 6), std::cos(M_PI / 6)});
+  EXPECT_TRUE(SlotDetector(opt()).detect(t.img, frame).slots.empty());
+}
+
+// A short mark in the aisle in line with a separating line (merged with it into one line that
+// seems to start in the aisle): the two bays beside that line are not one parallel bay.
+TEST_F(SyntheticSlots, LineRunningOnIntoTheAisleSplitsTheEntrance) {
+  Scene s = floor_scene(13);
+  bay_row(s, {200, 40}, {0, 1}, {-1, 0}, 2, 2.6, 2.6, 90, false, false);
+  paint(s.img, {214, 196}, {246, 196});
+  const auto d = SlotDetector(opt()).detect(s.img, frame);
+  for (const auto& sl : d.slots) {
+    EXPECT_LT((sl.corners[1] - sl.corners[0]).norm(), 1.5 * 2.6 * kPpm)
+        << "one bay across two: " << sl.corners[0].transpose() << " " << sl.corners[1].transpose();
+  }
+}
+
 TEST_F(SyntheticSlots, MetricCornersFollowTheAvmFrame) {
   Scene s = floor_scene(5);
   bay_row(s, {400, 60}, {0, 1}, {1, 0}, 1, 2.5, 5.0, 90, false);
