@@ -129,6 +129,25 @@ TEST_F(SyntheticSlots, AngledBays) {
   for (const auto& sl : d.slots) EXPECT_EQ(sl.type, SlotType::kAngled);
 }
 
+// Separating lines painted as short stubs off a painted entrance line (common on real lots):
+// two T junctions on one entrance line are strong evidence, so they make a bay on a weaker
+// template match (the full-depth templates expect the lines to go on) than two line ends
+// would. Here the stubs match at about 0.66: above the T pair's threshold, below the others'.
+TEST_F(SyntheticSlots, StubLinesOffAnEntranceLine) {
+  Scene s = floor_scene(14);
+  const Vector2d start(200, 60), along(0, 1), into(-1, 0);
+  const double sp = 2.6 * kPpm;
+  paint(s.img, start - 0.6 * kPpm * along, start + (2 * sp + 0.6 * kPpm) * along);
+  for (int i = 0; i <= 2; ++i) {
+    const Vector2d p = start + i * sp * along;
+    paint(s.img, p, p + 0.8 * kPpm * into);
+    if (i < 2) s.entrances.push_back({p, p + sp * along});
+  }
+  SlotDetectorOptions o = opt();
+  o.min_score = 0.75;
+  expect_found(s, SlotDetector(o).detect(s.img, frame), "stubs");
+}
+
 // One angled bay alone: two split lines and nothing else (no entrance line, no third line to
 // make a row, no base line). Found when its entrance runs along the vehicle's heading, as
 // beside the aisle it drives; turned 30 degrees away from that, two lines alone are no bay.
