@@ -167,6 +167,33 @@ TEST(LineEnds, WornPaintBridgedAcrossShortGapsOnly) {
   EXPECT_NEAR(strict[0].p0.x(), 80, 1.5);
 }
 
+TEST(LineEnds, AWornLineBridgesFartherThanASolidOne) {
+  // Two lines from x = 80 to 179, one solid (row 30), one worn (row 70: floor at 100-105,
+  // 130-135 and 160-165); before both, paint at [50, 70) and [20, 40) with 10 px of floor
+  // between. Bridging reaches 40 px: the solid line's end gets to 50, the worn one's to 20.
+  cv::Mat img(100, 200, CV_8U);
+  cv::randn(img, 90, 4);
+  for (const auto& [x0, x1] : {std::pair{80, 180}, {50, 70}, {20, 40}}) {
+    cv::rectangle(img, cv::Rect(x0, 26, x1 - x0, 8), cv::Scalar(200), cv::FILLED);
+  }
+  for (const auto& [x0, x1] :
+       {std::pair{80, 100}, {106, 130}, {136, 160}, {166, 180}, {50, 70}, {20, 40}}) {
+    cv::rectangle(img, cv::Rect(x0, 66, x1 - x0, 8), cv::Scalar(200), cv::FILLED);
+  }
+  std::vector<LineSegment> segs(2);
+  for (int k = 0; k < 2; ++k) {
+    segs[k].dir = {1, 0};
+    segs[k].width = 8;
+    segs[k].contrast = 100;
+    segs[k].p0 = {80, k == 0 ? 29.5 : 69.5};
+    segs[k].p1 = {179, k == 0 ? 29.5 : 69.5};
+    segs[k].length = 99;
+  }
+  refine_segment_ends(segs, img, cv::Mat(), 30, 6, 40, 12);
+  EXPECT_NEAR(segs[0].p0.x(), 50, 1.5);
+  EXPECT_NEAR(segs[1].p0.x(), 20, 1.5);
+}
+
 TEST(LineFilter, LeavesASquareImageAndItsMaskUntouched) {
   // The vertical filter scans a transposed copy; with a square image the copy must not be the
   // caller's own buffer (later steps read the image and mask as they were).

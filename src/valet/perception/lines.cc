@@ -276,6 +276,19 @@ void refine_segment_ends(std::vector<LineSegment>& segs, const cv::Mat& gray, co
       if (v < -1e8f) return -1;  // cannot tell
       return v >= need ? 1 : 0;
     };
+    // A worn line (floor showing along a tenth of its length or more) may go on past gaps
+    // farther than a solid one, whose end is more likely where it stops.
+    double bridge = max_bridge;
+    if (max_bridge > 0) {
+      int n_in = 0, n_paint = 0;
+      for (double t = 0; t <= s.length; t += 2.0) {
+        const int v = paint(s.p0 + s.dir * t);
+        if (v < 0) continue;
+        ++n_in;
+        n_paint += v;
+      }
+      if (n_in >= 5 && n_paint < 0.9 * n_in) bridge *= 2.0;
+    }
     const double trim = std::min(max_trim, 0.4 * s.length), step = 0.5;
     for (int e = 0; e < 2; ++e) {
       const Eigen::Vector2d end = e == 0 ? s.p0 : s.p1;
@@ -301,7 +314,7 @@ void refine_segment_ends(std::vector<LineSegment>& segs, const cv::Mat& gray, co
       if (max_bridge > 0 && at_end != -1) {
         double last = t;
         int run = 0, gap = 0, n_paint = 0, n_all = 0;
-        for (double u = t + step; u <= t + max_bridge; u += step) {
+        for (double u = t + step; u <= t + bridge; u += step) {
           const int v = paint(end + out * u);
           if (v < 0) break;
           ++n_all;

@@ -54,7 +54,8 @@ std::vector<LineSegment> fit_line_segments(const std::vector<LinePoint>& points,
 // floor on both sides, or extended outward (at most max_extend px, inside `roi`) while they
 // are. A sample is paint when its centre beats both sides by 0.4 x the segment's contrast.
 // With max_bridge > 0 an end then goes on outward across gaps of floor of at most max_gap_px
-// (worn paint), to the last run of paint within max_bridge, if a third of the way is paint.
+// (worn paint), to the last run of paint within max_bridge (twice that for a line that is
+// itself worn: floor along a tenth of its length or more), if a third of the way is paint.
 void refine_segment_ends(std::vector<LineSegment>& segs, const cv::Mat& gray, const cv::Mat& roi,
                          double max_trim, double max_extend, double max_bridge = 0,
                          double max_gap_px = 0);

@@ -498,7 +498,8 @@ SlotDetection SlotDetector::detect(const cv::Mat& image, const AvmFrame& frame) 
   det.line_points = static_cast<int>(lf.points.size());
   det.lines = fit_line_segments(lf.points, fit);
   // Ends where the paint ends: entrance points without an entrance line are line ends.
-  // Worn lines: their ends carry on past gaps of up to 0.4 m of floor, for up to 1 m.
+  // Worn lines: their ends carry on past gaps of up to 0.4 m of floor, for up to 1 m (2 m
+  // when the line itself is worn).
   refine_segment_ends(det.lines, gray, roi, 0.8 * lot_ppm, 2.0 * fo.step + 1.0, 1.0 * lot_ppm,
                       0.4 * lot_ppm);
   const auto& segs = det.lines;
