@@ -205,11 +205,11 @@ std::vector<MarkingPoint> split_only_points(const std::vector<LineSegment>& segs
       // Ends offset along the lines (an angled bay) could be any two unrelated lines: ask for a
       // row, a third parallel line whose end continues the two at the same spacing. So must
       // two short lines a parallel bay apart (the last line of a row and an arrow's shaft in
-      // the aisle are), unless a base line joins their far ends.
-      // An angled row beside the aisle the vehicle drives: its entrance runs along the
-      // vehicle's heading (the AVM's vertical).
+      // the aisle are), unless a base line joins their far ends. Neither is needed for a bay
+      // beside the aisle the vehicle drives, whose entrance runs along the vehicle's heading
+      // (the AVM's vertical): such a pair is what a row beside the aisle looks like.
       const bool along_heading = std::abs(e.x()) / D < std::sin(5.0 * M_PI / 180.0);
-      if ((!square || !across_ok) && !(across_ok && along_heading)) {
+      if ((!square || !across_ok) && !along_heading) {
         bool row = false;
         const Vector2d fa = da == a.p0 ? a.p1 : a.p0, fb = db == b.p0 ? b.p1 : b.p0;
         for (int k = 0; k < static_cast<int>(segs.size()) && !row; ++k) {

@@ -171,6 +171,18 @@ TEST_F(SyntheticSlots, LoneAngledBayAlongTheHeading) {
   EXPECT_TRUE(SlotDetector(opt()).detect(t.img, frame).slots.empty());
 }
 
+// A lone parallel bay: two short lines across the heading a bay's length apart, nothing else
+// (no entrance or base line, no neighbour): found, as its entrance runs along the heading.
+TEST_F(SyntheticSlots, LoneParallelBayAlongTheHeading) {
+  Scene s = floor_scene(15);
+  for (const double y : {100.0, 460.0}) paint(s.img, {400, y}, {400 + 2.2 * kPpm, y});
+  s.entrances.push_back({Vector2d(400, 100), Vector2d(400, 460)});
+  const auto d = SlotDetector(opt()).detect(s.img, frame);
+  expect_found(s, d, "lone_parallel");
+  ASSERT_EQ(d.slots.size(), 1u);
+  EXPECT_EQ(d.slots[0].type, SlotType::kParallel);
+}
+
 // A short mark in the aisle in line with a separating line (merged with it into one line that
 // seems to start in the aisle): the two bays beside that line are not one parallel bay.
 TEST_F(SyntheticSlots, LineRunningOnIntoTheAisleSplitsTheEntrance) {
