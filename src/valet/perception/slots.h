@@ -61,7 +61,10 @@ struct SlotDetection {
 };
 
 struct SlotDetectorOptions {
-  LineFilterOptions filter;  // window and widths are set from the metric values below
+  // Window and widths are set from the metric values below. The threshold: twice the robust
+  // noise level of the response (the line filter's default 1.5 lets more floor texture and
+  // glare through; measured on the held-out set and the PS2.0 images, docs/perception.md).
+  LineFilterOptions filter{.noise_k = 2.0};
   LineFitOptions fit;
   double line_width_m = 0.15;  // nominal painted line width
   double min_line_width_m = 0.04, max_line_width_m = 0.40;
