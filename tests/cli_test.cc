@@ -218,3 +218,36 @@ TEST(Cli, EvalTrajWritesPerPoseErrors) {
   EXPECT_GT(late, 0.2);           // the stall shows at the end
   EXPECT_LT(early, 0.25 * late);  // and pulls the alignment only a little elsewhere
 }
+
+// `eval slots --scenario`: on a short simulated recording the figures over visible bays come
+// with the all-bays ones and the causes of misses; a scenario whose bays are not the
+// recording's gets one error line naming it and exit code 2.
+TEST(Cli, EvalSlotsVisibleBaysNeedTheRecordingsScenario) {
+  const auto tmp =
+      std::filesystem::temp_directory_path() / ("valet_cli_slots_" + std::to_string(::getpid()));
+  std::filesystem::remove_all(tmp);
+  const std::string rec = (tmp / "rec").string(), pred = (tmp / "pred").string();
+  const std::string scen = std::string(VALET_SOURCE_DIR) + "/scenarios/rideon-outdoor.yaml";
+  const std::string other = std::string(VALET_SOURCE_DIR) + "/scenarios/rideon-indoor.yaml";
+  ASSERT_EQ(run("--quiet sim render --scenario " + scen + " --out " + rec + " --frames 2").code, 0);
+  ASSERT_EQ(run("--quiet detect slots --recording " + rec + " --out " + pred).code, 0);
+  const std::string json = (tmp / "eval.json").string();
+  const RunResult r =
+      run("eval slots --pred " + pred + " --gt " + rec + " --scenario " + scen + " --json " + json);
+  ASSERT_EQ(r.code, 0) << r.err;
+  EXPECT_NE(r.out.find("visible bays only"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("missed bays:"), std::string::npos) << r.out;
+  const auto j = nlohmann::json::parse(slurp(json));
+  ASSERT_TRUE(j.contains("visible"));
+  // Visible bays are a subset of all bays.
+  EXPECT_LE(j["visible"]["slots"][2].get<int>(), [&] {
+    int n = 0;
+    for (const auto& p : j["per_image"]) n += p["slots"][2].get<int>();
+    return n;
+  }());
+  const RunResult bad = run("eval slots --pred " + pred + " --gt " + rec + " --scenario " + other);
+  EXPECT_EQ(bad.code, 2);
+  EXPECT_NE(bad.err.find("rideon-indoor.yaml"), std::string::npos) << bad.err;
+  EXPECT_EQ(std::count(bad.err.begin(), bad.err.end(), '\n'), 1) << bad.err;
+  std::filesystem::remove_all(tmp);
+}

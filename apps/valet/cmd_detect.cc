@@ -356,20 +356,21 @@ struct EvalSlotArgs {
 
 // The world's upright boxes (parked cars, pillars, walls) for the visibility rule. The
 // recording's world.json has the bays but not the boxes, so they come from the scenario the
-// recording was rendered from, rebuilt exactly as `valet sim render` builds it; its bays must
-// be the recording's.
+// recording was rendered from, rebuilt exactly as `valet sim render` builds it; its name and
+// bays must be the recording's.
 std::vector<surround::UprightBox> scenario_boxes(const std::string& scenario_path,
                                                  const io::GtWorld& rec_world,
                                                  const std::string& rec_path) {
   const sim::World w = sim::build_world(sim::load_scenario(scenario_path));
-  bool same = w.gt.bays.size() == rec_world.bays.size();
+  bool same = w.gt.scenario == rec_world.scenario && w.gt.bays.size() == rec_world.bays.size();
   for (size_t k = 0; same && k < w.gt.bays.size(); ++k) {
     for (int c = 0; c < 4; ++c) {
       same = same && (w.gt.bays[k].corners[c] - rec_world.bays[k].corners[c]).norm() < 1e-6;
     }
   }
   if (!same) {
-    throw InputError(scenario_path + ": --scenario: its bays are not those of " + rec_path);
+    throw InputError(scenario_path + ": --scenario: not the lot " + rec_path +
+                     " was rendered from ('" + rec_world.scenario + "')");
   }
   std::vector<surround::UprightBox> boxes;
   for (const sim::Box& b : w.boxes) boxes.push_back({b.center, b.heading, b.half, b.z0, b.z1});
