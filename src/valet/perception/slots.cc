@@ -205,8 +205,11 @@ std::vector<MarkingPoint> split_only_points(const std::vector<LineSegment>& segs
       // Ends offset along the lines (an angled bay) could be any two unrelated lines: ask for a
       // row, a third parallel line whose end continues the two at the same spacing. So must
       // two short lines a parallel bay apart (the last line of a row and an arrow's shaft in
-      // the aisle are), unless a base line joins their far ends.
-      if (!square || !across_ok) {
+      // the aisle are), unless a base line joins their far ends. Neither is needed for a bay
+      // beside the aisle the vehicle drives, whose entrance runs along the vehicle's heading
+      // (the AVM's vertical): such a pair is what a row beside the aisle looks like.
+      const bool along_heading = std::abs(e.x()) / D < std::sin(5.0 * M_PI / 180.0);
+      if ((!square || !across_ok) && !along_heading) {
         bool row = false;
         const Vector2d fa = da == a.p0 ? a.p1 : a.p0, fb = db == b.p0 ? b.p1 : b.p0;
         for (int k = 0; k < static_cast<int>(segs.size()) && !row; ++k) {
@@ -495,7 +498,10 @@ SlotDetection SlotDetector::detect(const cv::Mat& image, const AvmFrame& frame) 
   det.line_points = static_cast<int>(lf.points.size());
   det.lines = fit_line_segments(lf.points, fit);
   // Ends where the paint ends: entrance points without an entrance line are line ends.
-  refine_segment_ends(det.lines, gray, roi, 0.8 * lot_ppm, 2.0 * fo.step + 1.0);
+  // Worn lines: their ends carry on past gaps of up to 0.4 m of floor, for up to 1 m (2 m
+  // when the line itself is worn).
+  refine_segment_ends(det.lines, gray, roi, 0.8 * lot_ppm, 2.0 * fo.step + 1.0, 1.0 * lot_ppm,
+                      0.4 * lot_ppm);
   const auto& segs = det.lines;
 
   std::vector<MarkingPoint> pts = find_junctions(segs, px, opt_.min_split_angle_deg, gray);
@@ -573,6 +579,20 @@ SlotDetection SlotDetector::detect(const cv::Mat& image, const AvmFrame& frame) 
         const double off =
             (q - t * eu).dot(s) / std::max(0.2, std::abs(s.dot(Vector2d(-eu.y(), eu.x()))));
         if (t > 0.2 * D && t < 0.8 * D && std::abs(off) < 2.0 * px.tol) between = true;
+        if (!between) {
+          // ... or one that runs from the aisle across the entrance into the bay (its end in
+          // the aisle merged with some mark there): also two bays.
+          const Vector2d nn(-eu.y(), eu.x());
+          const Vector2d far = near == sg.p0 ? sg.p1 : sg.p0;
+          const double den = cross2(eu, sg.dir);
+          if (std::abs(den) > 1e-6) {
+            const double tc = cross2(sg.p0 - a.px, sg.dir) / den;
+            if (tc > 0.2 * D && tc < 0.8 * D && nn.dot(near - a.px) < 2.0 * px.tol &&
+                nn.dot(far - a.px) > 3.0 * px.tol) {
+              between = true;
+            }
+          }
+        }
       }
       if (between) continue;
       hyps.push_back({i, j, type, D, theta});
@@ -708,9 +728,11 @@ SlotDetection SlotDetector::detect(const cv::Mat& image, const AvmFrame& frame) 
       const auto m = db.best_match(pf, pmask, fam, slot.angle_deg, 15.0);
       slot.score = std::max(0.0, m.score);
       if (m.index >= 0) slot.template_name = db.templates()[m.index].spec.name();
-      // Bays without any entrance line rest on two lines alone: ask for a clearer match.
+      // Bays without any entrance line rest on two lines alone: ask for a clearer match. Two
+      // junctions on a painted entrance line are strong evidence by themselves: a weaker match
+      // will do (separating lines painted as short stubs match full-depth templates poorly).
       const bool weak = !a.has_entrance_line || !b.has_entrance_line;
-      if (slot.score < opt_.min_score + (weak ? 0.15 : 0.0)) {
+      if (slot.score < opt_.min_score + (weak ? 0.15 : -0.15)) {
         det.hypotheses.push_back({a.px, b.px, h.type, slot.score, slot.template_name, "score"});
         continue;
       }

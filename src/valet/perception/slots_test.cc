@@ -129,6 +129,73 @@ TEST_F(SyntheticSlots, AngledBays) {
   for (const auto& sl : d.slots) EXPECT_EQ(sl.type, SlotType::kAngled);
 }
 
+// Separating lines painted as short stubs off a painted entrance line (common on real lots):
+// two T junctions on one entrance line are strong evidence, so they make a bay on a weaker
+// template match (the full-depth templates expect the lines to go on) than two line ends
+// would. Here the stubs match at about 0.66: above the T pair's threshold, below the others'.
+TEST_F(SyntheticSlots, StubLinesOffAnEntranceLine) {
+  Scene s = floor_scene(14);
+  const Vector2d start(200, 60), along(0, 1), into(-1, 0);
+  const double sp = 2.6 * kPpm;
+  paint(s.img, start - 0.6 * kPpm * along, start + (2 * sp + 0.6 * kPpm) * along);
+  for (int i = 0; i <= 2; ++i) {
+    const Vector2d p = start + i * sp * along;
+    paint(s.img, p, p + 0.8 * kPpm * into);
+    if (i < 2) s.entrances.push_back({p, p + sp * along});
+  }
+  SlotDetectorOptions o = opt();
+  o.min_score = 0.75;
+  expect_found(s, SlotDetector(o).detect(s.img, frame), "stubs");
+}
+
+// One angled bay alone: two split lines and nothing else (no entrance line, no third line to
+// make a row, no base line). Found when its entrance runs along the vehicle's heading, as
+// beside the aisle it drives; turned 30 degrees away from that, two lines alone are no bay.
+TEST_F(SyntheticSlots, LoneAngledBayAlongTheHeading) {
+  auto two_lines = [](Scene& sc, const Vector2d& start, const Vector2d& along) {
+    const Vector2d into(-along.y(), along.x());  // left of the vehicle for along = down
+    const double a = 60.0 * M_PI / 180.0;
+    const Vector2d split = std::cos(a) * along + std::sin(a) * into;
+    const double len = 2.6 * kPpm / std::sin(a);
+    for (int i = 0; i < 2; ++i) {
+      const Vector2d p = start + i * 2.8 * kPpm * along;
+      paint(sc.img, p, p + len * split);
+    }
+    sc.entrances.push_back({start, start + 2.8 * kPpm * along});
+  };
+  Scene s = floor_scene(11);
+  two_lines(s, {190, 150}, {0, 1});
+  expect_found(s, SlotDetector(opt()).detect(s.img, frame), "lone_angled");
+  Scene t = floor_scene(12);
+  two_lines(t, {170, 150}, {-std::sin(M_PI / 6), std::cos(M_PI / 6)});
+  EXPECT_TRUE(SlotDetector(opt()).detect(t.img, frame).slots.empty());
+}
+
+// A lone parallel bay: two short lines across the heading a bay's length apart, nothing else
+// (no entrance or base line, no neighbour): found, as its entrance runs along the heading.
+TEST_F(SyntheticSlots, LoneParallelBayAlongTheHeading) {
+  Scene s = floor_scene(15);
+  for (const double y : {100.0, 460.0}) paint(s.img, {400, y}, {400 + 2.2 * kPpm, y});
+  s.entrances.push_back({Vector2d(400, 100), Vector2d(400, 460)});
+  const auto d = SlotDetector(opt()).detect(s.img, frame);
+  expect_found(s, d, "lone_parallel");
+  ASSERT_EQ(d.slots.size(), 1u);
+  EXPECT_EQ(d.slots[0].type, SlotType::kParallel);
+}
+
+// A short mark in the aisle in line with a separating line (merged with it into one line that
+// seems to start in the aisle): the two bays beside that line are not one parallel bay.
+TEST_F(SyntheticSlots, LineRunningOnIntoTheAisleSplitsTheEntrance) {
+  Scene s = floor_scene(13);
+  bay_row(s, {200, 40}, {0, 1}, {-1, 0}, 2, 2.6, 2.6, 90, false, false);
+  paint(s.img, {214, 196}, {246, 196});
+  const auto d = SlotDetector(opt()).detect(s.img, frame);
+  for (const auto& sl : d.slots) {
+    EXPECT_LT((sl.corners[1] - sl.corners[0]).norm(), 1.5 * 2.6 * kPpm)
+        << "one bay across two: " << sl.corners[0].transpose() << " " << sl.corners[1].transpose();
+  }
+}
+
 TEST_F(SyntheticSlots, MetricCornersFollowTheAvmFrame) {
   Scene s = floor_scene(5);
   bay_row(s, {400, 60}, {0, 1}, {1, 0}, 1, 2.5, 5.0, 90, false);
@@ -186,6 +253,42 @@ TEST(SlotEval, Ps2RuleCountsBothEntrancePointsInEitherOrder) {
   const auto c2 = evaluate_slots(pred, gt);
   EXPECT_EQ(c2.slot_tp, 2);
   EXPECT_EQ(c2.occupied_reported_empty, 1);
+}
+
+// Ignored labels (bays the image does not show): neither ground truth nor, when a prediction
+// matches one, a false detection; the bays that count are matched first.
+TEST(SlotEval, IgnoredLabelsAreNeitherMissedNorFalse) {
+  SlotLabels gt, pred;
+  gt.points = {{100, 100}, {100, 250}, {100, 400}, {100, 550}};
+  gt.entrances = {
+      {gt.points[0], gt.points[1]}, {gt.points[1], gt.points[2]}, {gt.points[2], gt.points[3]}};
+  gt.occupied = {false, true, false};
+  gt.ignored = {false, true, true};
+  gt.point_ignored = {false, false, false, true};
+  // The first bay, the (occupied, ignored) second one reported empty, and a bay that is none.
+  pred.points = {{100, 102}, {100, 252}, {100, 398}, {300, 300}};
+  pred.entrances = {{pred.points[0], pred.points[1]},
+                    {pred.points[1], pred.points[2]},
+                    {pred.points[3], {300, 450}}};
+  pred.occupied = {false, false, false};
+  const auto c = evaluate_slots(pred, gt);
+  EXPECT_EQ(c.slot_gt, 1);
+  EXPECT_EQ(c.slot_tp, 1);
+  EXPECT_EQ(c.slot_pred, 2);  // the ignored bay's match is not counted
+  EXPECT_EQ(c.slot_ignored, 1);
+  EXPECT_EQ(c.false_slots, std::vector<int>{2});
+  EXPECT_TRUE(c.missed_slots.empty());      // the third bay is ignored, so not missed
+  EXPECT_EQ(c.occupied_reported_empty, 1);  // occupancy counts on ignored bays too
+  EXPECT_EQ(c.point_gt, 3);
+  EXPECT_EQ(c.point_tp, 3);
+  EXPECT_EQ(c.point_pred, 4);
+  // Without the flags the same predictions miss the third bay.
+  gt.ignored.clear();
+  gt.point_ignored.clear();
+  const auto all = evaluate_slots(pred, gt);
+  EXPECT_EQ(all.slot_gt, 3);
+  EXPECT_EQ(all.slot_tp, 2);
+  EXPECT_EQ(all.missed_slots, std::vector<int>{2});
 }
 
 TEST(Templates, SaveLoadRoundTripAndShippedDatabaseIsCurrent) {

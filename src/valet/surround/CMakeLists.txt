@@ -1,7 +1,7 @@
 find_package(TBB REQUIRED)
 
 valet_library(surround
-  SOURCES lut.cc views.cc ground_odometry.cc
+  SOURCES lut.cc views.cc ground_odometry.cc visibility.cc
   DEPS valet_camera valet_geometry valet_common opencv_core opencv_imgproc opencv_video TBB::tbb
        Eigen3::Eigen)
 
