@@ -133,7 +133,7 @@ TEST(SlamSystem, GroundOdometryMakesTheMapMetric) {
   Slam slam(cubemap(), opt);
   NoisyOdometry odo;
   odo.scale = 1.01;        // 1 % long
-  odo.yaw_per_m = 0.0025;  // 0.14° per metre, as measured on the AVM (docs/surround.md)
+  odo.yaw_per_m = 0.0025;  // 0.14° per metre; the AVM's is 0.04-0.19 (docs/surround.md)
   const DriveLog run = drive(slam, world, 200, 7, 0, 0.0, -1, -1, &odo);
   ASSERT_TRUE(run.initialized);
   EXPECT_EQ(run.lost_after_init, 0);
