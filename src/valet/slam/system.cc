@@ -282,7 +282,12 @@ FrameResult Slam::track_locked(Frame& f, std::unique_lock<std::mutex>& lock) {
     return r;
   }
   state_ = TrackState::kTracking;
-  if (last_) velocity_ = f.T_cw * last_->T_cw.inverse();
+  // After a relocalization the last tracked frame is from before the loss: no velocity from it.
+  if (last_ && !r.relocalized) {
+    velocity_ = f.T_cw * last_->T_cw.inverse();
+  } else {
+    velocity_.reset();
+  }
   r.state = state_;
   r.tracked = tracked;
   if (!opt_.localize_only && need_keyframe(f)) {
@@ -560,7 +565,7 @@ int Slam::track_local_map(Frame& f) {
 
 bool Slam::need_keyframe(const Frame& f) const {
   const int gap = f.index - last_kf_frame_;
-  if (gap < opt_.min_keyframe_gap || f.index - last_reloc_frame_ < 3) return false;
+  if (gap < opt_.min_keyframe_gap || f.index - last_reloc_frame_ < 1) return false;
   int tracked = 0;
   for (int64_t p : f.points) tracked += p != kNone;
   const int ref = map_.tracked_points(ref_kf_, map_.num_keyframes() > 2 ? 3 : 2);
