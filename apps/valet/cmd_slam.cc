@@ -123,8 +123,22 @@ void run_slam(const SlamArgs& a) {
   std::optional<surround::GroundOdometry> odometry;
   if (!a.no_odometry) {
     avm = make_avm(rig);
-    odometry.emplace(avm->geometry, surround::ground_coverage(avm->lut));
-    opt.T_vehicle_camera = cam.T_vehicle_camera;
+    // A recording without every AVM camera (e.g. the front camera alone) runs without it.
+    std::string missing;
+    for (const auto& s : avm->lut.header().sources) {
+      const auto& names = rec.camera_names();
+      if (std::find(names.begin(), names.end(), s.name) == names.end()) missing = s.name;
+    }
+    if (missing.empty()) {
+      odometry.emplace(avm->geometry, surround::ground_coverage(avm->lut));
+      opt.T_vehicle_camera = cam.T_vehicle_camera;
+    } else {
+      spdlog::warn(
+          "slam: the recording has no '{}' camera: no ground odometry (front camera "
+          "only, scale from the floor)",
+          missing);
+      avm.reset();
+    }
   }
   slam::Slam slam(geometry, opt);
   slam::MapMetadata meta;
