@@ -1,7 +1,6 @@
 // `valet odometry`: the vehicle's planar motion from consecutive AVM images (ground odometry,
 // docs/surround.md), written as a trajectory and evaluated against the recording's truth.
 #include <cstdio>
-#include <ctime>
 #include <filesystem>
 #include <fstream>
 #include <memory>
@@ -16,6 +15,7 @@
 
 #include "avm_source.h"
 #include "commands.h"
+#include "cpu_time.h"
 #include "valet/common/error.h"
 #include "valet/common/progress.h"
 #include "valet/io/recording.h"
@@ -26,7 +26,6 @@ namespace valet::cli {
 namespace {
 
 namespace fs = std::filesystem;
-using geometry::SE2;
 using geometry::SE3;
 
 struct OdometryArgs {
@@ -34,17 +33,6 @@ struct OdometryArgs {
   int max_frames = 0;
   double avm_scale = 1.0;
 };
-
-double thread_cpu_ms() {
-  timespec ts{};
-  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
-  return ts.tv_sec * 1e3 + ts.tv_nsec * 1e-6;
-}
-
-SE3 to_se3(const SE2& p) {
-  return SE3(Eigen::Matrix3d(Eigen::AngleAxisd(p.theta(), Eigen::Vector3d::UnitZ())),
-             Eigen::Vector3d(p.x(), p.y(), 0.0));
-}
 
 void run_odometry(const OdometryArgs& a) {
   if (!(a.avm_scale >= 0.5 && a.avm_scale <= 3.0)) {
@@ -72,7 +60,7 @@ void run_odometry(const OdometryArgs& a) {
     const surround::GroundMotion m = odo.add(image);
     ms.push_back(thread_cpu_ms() - t0);
     if (i > 0 && !m.ok) ++failed;
-    est.push_back({f.timestamp, to_se3(odo.pose())});
+    est.push_back({f.timestamp, geometry::se3_from_se2(odo.pose())});
     csv << fmt::format("{},{:.6f},{},{},{},{:.4f},{:.4f},{:.4f},{:.3f},{:.2f}\n", f.index,
                        f.timestamp, int(m.ok), m.tracked, m.inliers, m.rms_m, m.T_prev_cur.x(),
                        m.T_prev_cur.y(), m.T_prev_cur.theta() * 180 / M_PI, ms.back());

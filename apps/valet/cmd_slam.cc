@@ -2,7 +2,6 @@
 // `valet eval traj`: trajectory errors against ground truth. Formats: docs/slam.md.
 #include <algorithm>
 #include <cstdio>
-#include <ctime>
 #include <filesystem>
 #include <fstream>
 #include <map>
@@ -20,6 +19,7 @@
 
 #include "avm_source.h"
 #include "commands.h"
+#include "cpu_time.h"
 #include "eval_common.h"
 #include "valet/common/error.h"
 #include "valet/common/log.h"
@@ -55,12 +55,6 @@ struct EvalTrajArgs {
   std::string est, gt, align = "sim3", json, errors;
   double rpe_delta = 1.0, max_dt = 0.02;
 };
-
-double thread_cpu_ms() {
-  timespec ts{};
-  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
-  return ts.tv_sec * 1e3 + ts.tv_nsec * 1e-6;
-}
 
 std::string geometry_name(int face) { return "cubemap " + std::to_string(face); }
 
@@ -205,9 +199,7 @@ void run_slam(const SlamArgs& a) {
       const surround::GroundMotion m = odometry->add(avm->render(greys, fs_.index));
       odometry_ms.push_back(thread_cpu_ms() - t_odo);
       if (m.ok || i == 0) {
-        const geometry::SE2& p = odometry->pose();
-        odo_pose = SE3(Eigen::Matrix3d(Eigen::AngleAxisd(p.theta(), Eigen::Vector3d::UnitZ())),
-                       Eigen::Vector3d(p.x(), p.y(), 0.0));
+        odo_pose = geometry::se3_from_se2(odometry->pose());
       } else {
         ++odometry_failed;
       }
@@ -242,9 +234,7 @@ void run_slam(const SlamArgs& a) {
     if (auto T_ref = slam.keyframe_pose(f.r.reference_keyframe)) return f.T_c_ref * *T_ref;
     return std::nullopt;
   };
-  const bool odometry_metric = !slam.map().keyframes().empty() &&
-                               slam.map().keyframes().begin()->second->odometry.has_value();
-  if (!a.localize_only && !meta.metric && odometry_metric) {
+  if (!a.localize_only && !meta.metric && slam.map().metric_from_odometry()) {
     // Metric since initialization: the two-view baseline was the odometry's.
     meta.metric = true;
     meta.scale = 1.0;

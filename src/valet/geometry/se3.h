@@ -3,14 +3,18 @@
 #include <Eigen/Core>
 #include <Eigen/Geometry>
 
+#include "valet/geometry/se2.h"
+
 namespace valet::geometry {
 
 class SE3 {
  public:
   SE3() = default;
   SE3(const Eigen::Quaterniond& q, const Eigen::Vector3d& t) : q_(q.normalized()), t_(t) {}
-  SE3(const Eigen::Matrix3d& R, const Eigen::Vector3d& t) : q_(Eigen::Quaterniond(R).normalized()), t_(t) {}
-  explicit SE3(const Eigen::Matrix4d& m) : SE3(Eigen::Matrix3d(m.topLeftCorner<3, 3>()), m.topRightCorner<3, 1>()) {}
+  SE3(const Eigen::Matrix3d& R, const Eigen::Vector3d& t)
+      : q_(Eigen::Quaterniond(R).normalized()), t_(t) {}
+  explicit SE3(const Eigen::Matrix4d& m)
+      : SE3(Eigen::Matrix3d(m.topLeftCorner<3, 3>()), m.topRightCorner<3, 1>()) {}
 
   const Eigen::Quaterniond& quaternion() const { return q_; }
   Eigen::Matrix3d rotation() const { return q_.toRotationMatrix(); }
@@ -37,6 +41,12 @@ class SE3 {
   Eigen::Quaterniond q_ = Eigen::Quaterniond::Identity();
   Eigen::Vector3d t_ = Eigen::Vector3d::Zero();
 };
+
+// A planar pose on the ground (z = 0, rotation about z).
+inline SE3 se3_from_se2(const SE2& p) {
+  return SE3(Eigen::Quaterniond(Eigen::AngleAxisd(p.theta(), Eigen::Vector3d::UnitZ())),
+             Eigen::Vector3d(p.x(), p.y(), 0));
+}
 
 // so(3) helpers shared by SE3 and Sim3.
 Eigen::Matrix3d hat(const Eigen::Vector3d& v);

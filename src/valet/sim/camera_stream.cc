@@ -8,11 +8,6 @@
 namespace valet::sim {
 namespace {
 
-geometry::SE3 to_se3(const geometry::SE2& p) {
-  return geometry::SE3(Eigen::Quaterniond(Eigen::AngleAxisd(p.theta(), Eigen::Vector3d::UnitZ())),
-                       Eigen::Vector3d(p.x(), p.y(), 0));
-}
-
 geometry::SE2 lerp(const geometry::SE2& a, const geometry::SE2& b, double k) {
   const double dth = geometry::wrap_angle(b.theta() - a.theta());
   return {a.x() + (b.x() - a.x()) * k, a.y() + (b.y() - a.y()) * k, a.theta() + dth * k};
@@ -148,7 +143,7 @@ DriveRecorder::DriveRecorder(const World& world, const camera::Rig& rig,
     try {
       CapturedFrame f;
       while (stream_->next(&f)) {
-        writer->add_frame(f.capture.time, f.images, to_se3(f.capture.poses.back()));
+        writer->add_frame(f.capture.time, f.images, geometry::se3_from_se2(f.capture.poses.back()));
         ++written_;
         if (options_.on_written) options_.on_written(written_);
       }

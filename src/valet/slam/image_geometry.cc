@@ -5,6 +5,8 @@
 
 #include <opencv2/imgproc.hpp>
 
+#include "valet/geometry/box.h"
+
 namespace valet::slam {
 namespace {
 
@@ -74,19 +76,9 @@ bool sees_own_body(const camera::RigCamera& cam, const camera::VehicleGeometry& 
   if (k == 1) hi.x() = std::min(hi.x(), o.x() - m);
   if (k == 2) lo.y() = std::max(lo.y(), o.y() + m);
   if (k == 3) hi.y() = std::min(hi.y(), o.y() - m);
-  // Slab test of the ray o + s d, s > 0, against the box.
+  // The ray o + s d, s > 0, against the box.
   double s0 = 0, s1 = 1e9;
-  for (int i = 0; i < 3; ++i) {
-    if (std::abs(d[i]) < 1e-12) {
-      if (o[i] < lo[i] || o[i] > hi[i]) return false;
-      continue;
-    }
-    double a = (lo[i] - o[i]) / d[i], b = (hi[i] - o[i]) / d[i];
-    if (a > b) std::swap(a, b);
-    s0 = std::max(s0, a);
-    s1 = std::min(s1, b);
-  }
-  return s0 <= s1 && s1 > 0;
+  return geometry::clip_to_box(o, d, lo, hi, &s0, &s1) && s1 > 0;
 }
 
 std::shared_ptr<CubemapGeometry> rig_cubemap_geometry(const camera::Rig& rig,

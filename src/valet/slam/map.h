@@ -91,6 +91,10 @@ class Map {
   const std::map<int64_t, std::unique_ptr<KeyFrame>>& keyframes() const { return keyframes_; }
   const std::unordered_map<int64_t, std::unique_ptr<MapPoint>>& points() const { return points_; }
   std::size_t num_keyframes() const { return keyframes_.size(); }
+  // The first keyframe carries odometry: initialization made the map metric with it.
+  bool metric_from_odometry() const {
+    return !keyframes_.empty() && keyframes_.begin()->second->odometry.has_value();
+  }
   std::size_t num_points() const { return points_.size(); }
   int64_t next_keyframe_id() const { return next_kf_; }
   int64_t next_point_id() const { return next_pt_; }

@@ -123,8 +123,7 @@ BaOptions Slam::ba_options(int iterations) const {
 
 void Slam::estimate_floor_height() {
   if (!opt_.up_in_camera || floor_height_ > 0) return;
-  const auto first = map_.keyframes().begin();
-  if (opt_.T_vehicle_camera && first != map_.keyframes().end() && first->second->odometry) {
+  if (opt_.T_vehicle_camera && map_.metric_from_odometry()) {
     // A metric map (from the odometry): the floor is where the rig says, below the camera.
     floor_height_ = opt_.T_vehicle_camera->translation().z() * odometry_scale_;
     return;
@@ -860,8 +859,8 @@ bool Slam::detect_and_close_loop(int64_t kf_id, int frame_index,
     }
     if (p1.size() < 20) continue;
     // A metric map (from odometry) has no scale to correct: an SE(3) loop.
-    const bool metric = map_.keyframes().begin()->second->odometry.has_value();
-    auto s = sim3_ransac(p1, p2, b1, b2, 4.0 * sigma(2), 300, 20, rng_state_++, metric);
+    auto s = sim3_ransac(p1, p2, b1, b2, 4.0 * sigma(2), 300, 20, rng_state_++,
+                         map_.metric_from_odometry());
     if (!s) continue;
     // More matches by projecting the candidate's neighbourhood with the Sim(3) guess.
     const Sim3 S_kw = s->S_12 * Sim3(cand->T_cw);

@@ -9,6 +9,7 @@
 #include <oneapi/tbb/parallel_for.h>
 
 #include "valet/common/error.h"
+#include "valet/geometry/box.h"
 
 namespace valet::surround {
 
@@ -142,21 +143,8 @@ bool AvmSampler::hidden_by_body(std::size_t k, const Eigen::Vector2d& g) const {
   // Slab test of the segment camera → ground point against the box.
   const Eigen::Vector3d& a = cam_pos_[k];
   const Eigen::Vector3d d = Eigen::Vector3d(g.x(), g.y(), 0.0) - a;
-  const Eigen::Vector3d& lo = body_lo_[k];
-  const Eigen::Vector3d& hi = body_hi_[k];
   double t0 = 0.0, t1 = 1.0;
-  for (int i = 0; i < 3; ++i) {
-    if (std::abs(d[i]) < 1e-12) {
-      if (a[i] < lo[i] || a[i] > hi[i]) return false;
-      continue;
-    }
-    double ta = (lo[i] - a[i]) / d[i], tb = (hi[i] - a[i]) / d[i];
-    if (ta > tb) std::swap(ta, tb);
-    t0 = std::max(t0, ta);
-    t1 = std::min(t1, tb);
-    if (t0 > t1) return false;
-  }
-  return true;
+  return geometry::clip_to_box(a, d, body_lo_[k], body_hi_[k], &t0, &t1);
 }
 
 bool AvmSampler::masked(const Eigen::Vector2d& g) const {

@@ -3,6 +3,8 @@
 #include <algorithm>
 #include <cmath>
 
+#include "valet/geometry/box.h"
+
 namespace valet::surround {
 
 const char* ground_visibility_name(GroundVisibility v) {
@@ -30,18 +32,7 @@ bool segment_hits_box(const Eigen::Vector3d& a, const Eigen::Vector3d& b, const 
   const Eigen::Vector3d lo(-box.half.x(), -box.half.y(), box.z0);
   const Eigen::Vector3d hi(box.half.x(), box.half.y(), box.z1);
   double t0 = 0.0, t1 = 1.0;
-  for (int i = 0; i < 3; ++i) {
-    if (std::abs(d[i]) < 1e-12) {
-      if (la[i] < lo[i] || la[i] > hi[i]) return false;
-      continue;
-    }
-    double ta = (lo[i] - la[i]) / d[i], tb = (hi[i] - la[i]) / d[i];
-    if (ta > tb) std::swap(ta, tb);
-    t0 = std::max(t0, ta);
-    t1 = std::min(t1, tb);
-    if (t0 > t1) return false;
-  }
-  return true;
+  return geometry::clip_to_box(la, d, lo, hi, &t0, &t1);
 }
 
 AvmVisibility::AvmVisibility(const camera::Rig& rig, const AvmOptions& avm, VisibilityOptions opt)
