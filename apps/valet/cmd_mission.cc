@@ -63,6 +63,7 @@ struct MissionArgs {
   double time_limit = 900;    // s of simulated time
   double turn_offset = -1e9;  // m; unset: from the lot's layout
   double parked_wait = 3;
+  bool no_odometry = false;
 };
 
 // The lot's arrow convention: how far past a turn arrow's centre the cross aisle's centre line
@@ -160,13 +161,15 @@ void run_mission(const MissionArgs& a) {
   sim::RouteFollower teach(scenario.route.waypoints, lookahead, cfg.explore_speed);
   mission::SlamLocalizerOptions so;
   so.seed = static_cast<uint32_t>(a.seed);
+  so.ground_odometry = !a.no_odometry;
   auto* loc = new mission::SlamLocalizer(rig, cfg.front_camera, so);
   auto* bays = new mission::AvmBaySource(rig);
   mission::Mission job(rig, &blind, std::unique_ptr<mission::Localizer>(loc),
                        std::make_unique<mission::CameraArrowSource>(rig, cfg.front_camera),
                        std::unique_ptr<mission::BaySource>(bays), cfg);
 
-  // Cameras: the front one on every frame, all four when the mission looks for a bay.
+  // Cameras: all four on every frame for the SLAM's ground odometry (front camera only
+  // without it, all four when the mission looks for a bay).
   sim::RenderOptions ro;
   ro.seed = a.seed;
   camera::Rig front_rig = rig;
@@ -200,7 +203,7 @@ void run_mission(const MissionArgs& a) {
       next_frame += frame_period;
       std::vector<cv::Mat> images;
       std::map<std::string, cv::Mat> by_name;
-      if (job.wants_all_cameras()) {
+      if (so.ground_odometry || job.wants_all_cameras()) {
         all_renderer.render(car.pose(), frame, &images);
         for (size_t c = 0; c < rig.cameras.size(); ++c) by_name[rig.cameras[c].name] = images[c];
       } else {
@@ -497,6 +500,9 @@ void register_mission(CLI::App& app) {
       ->capture_default_str();
   c->add_option("--parked-wait", a->parked_wait, "s parked before the driver calls")
       ->capture_default_str();
+  c->add_flag("--no-odometry", a->no_odometry,
+              "SLAM on the front camera alone (scale from the floor at the loop), no ground "
+              "odometry from the AVM");
   c->callback([a]() { run_mission(*a); });
 }
 

@@ -20,7 +20,7 @@ using geometry::SE3;
 
 SlamLocalizer::SlamLocalizer(const camera::Rig& rig, const std::string& camera,
                              const SlamLocalizerOptions& o)
-    : cam_(rig.camera(camera)), scale_every_(std::max(1, o.scale_every)) {
+    : cam_(rig.camera(camera)), camera_(camera), scale_every_(std::max(1, o.scale_every)) {
   lut_ = surround::build_cubemap_lut(rig, camera, o.face_size);
   auto geometry = slam::rig_cubemap_geometry(rig, camera, o.face_size);
   slam::SlamOptions opt;
@@ -29,6 +29,13 @@ SlamLocalizer::SlamLocalizer(const camera::Rig& rig, const std::string& camera,
   opt.up_in_camera = cam_.T_vehicle_camera.rotation().transpose() * Eigen::Vector3d::UnitZ();
   opt.extractor.num_features = o.features;
   opt.seed = o.seed;
+  if (o.ground_odometry) {
+    surround::AvmOptions ao;
+    ao.geometry = surround::default_avm_geometry(rig);
+    avm_lut_ = surround::build_avm_lut(rig, ao);
+    odometry_.emplace(ao.geometry, surround::ground_coverage(avm_lut_));
+    opt.T_vehicle_camera = cam_.T_vehicle_camera;
+  }
   slam_ = std::make_unique<slam::Slam>(geometry, opt);
 }
 
@@ -48,17 +55,42 @@ SE2 SlamLocalizer::ground(const SE3& T_cw) const {
   return SE2(t.x(), t.y(), std::atan2(R(1, 0), R(0, 0)));
 }
 
-void SlamLocalizer::process(const cv::Mat& front, double time, int index) {
-  ++frames_;
+namespace {
+
+cv::Mat grey_of(const cv::Mat& img) {
+  if (img.channels() == 1) return img;
   cv::Mat grey;
-  if (front.channels() == 3) {
-    cv::cvtColor(front, grey, cv::COLOR_BGR2GRAY);
-  } else {
-    grey = front;
+  cv::cvtColor(img, grey, cv::COLOR_BGR2GRAY);
+  return grey;
+}
+
+const cv::Mat& camera_image(const std::map<std::string, cv::Mat>& cameras, const std::string& name,
+                            int index) {
+  auto it = cameras.find(name);
+  if (it == cameras.end()) {
+    throw InputError(fmt::format("SLAM: frame {} has no '{}' camera image", index, name));
   }
+  return it->second;
+}
+
+}  // namespace
+
+void SlamLocalizer::process(const std::map<std::string, cv::Mat>& cameras, double time, int index) {
+  ++frames_;
+  const cv::Mat grey = grey_of(camera_image(cameras, camera_, index));
   const cv::Mat src[1] = {grey};
   const cv::Mat cube = lut_.apply(std::span<const cv::Mat>(src, 1));
-  const slam::FrameResult r = slam_->track_image(cube, time, index);
+  std::optional<SE3> odometry;
+  if (odometry_) {
+    std::vector<cv::Mat> avm_src;
+    for (const auto& s : avm_lut_.header().sources) {
+      avm_src.push_back(s.name == camera_ ? grey : grey_of(camera_image(cameras, s.name, index)));
+    }
+    const surround::GroundMotion m = odometry_->add(avm_lut_.apply(avm_src));
+    // A failed frame gives no odometry: the SLAM tracks it by sight alone.
+    if (m.ok || odometry_->frames() == 1) odometry = geometry::se3_from_se2(odometry_->pose());
+  }
+  const slam::FrameResult r = slam_->track_image(cube, time, index, odometry);
   last_T_cw_.reset();
   if (r.loop_closed && loop_frame_ < 0) {
     loop_frame_ = index;
@@ -75,10 +107,17 @@ void SlamLocalizer::process(const cv::Mat& front, double time, int index) {
         origin_time_ = kfs.begin()->second->timestamp;
         spdlog::info("mission: SLAM initialized at frame {} (map origin at t = {:.2f} s)", index,
                      *origin_time_);
+        if (slam_->map().metric_from_odometry()) {
+          // The two-view baseline was the odometry's: metric since initialization.
+          metric_ = true;
+          fixed_scale_ = 1.0;
+          spdlog::info("mission: the SLAM map is metric from the ground odometry");
+        }
       }
     }
     // A loop correction during this frame moved the map under its pose: skip the frame.
     if (!r.loop_closed) last_T_cw_ = r.T_cw;
+
   } else if (origin_kf_ >= 0) {
     ++lost_;
   }

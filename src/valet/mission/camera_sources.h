@@ -1,7 +1,8 @@
 #pragma once
 // The mission's inputs made from the cameras alone, as on the car:
-//   SlamLocalizer      the front fisheye → cubemap → SLAM; the rear axle's ground pose, the
-//                      keyframes, loop closure and the floor-based metric scale.
+//   SlamLocalizer      the front fisheye → cubemap → SLAM, with ground odometry from the AVM of
+//                      all four fisheyes (metric from initialization); the rear axle's ground
+//                      pose, the keyframes, loop closure (the floor scale without odometry).
 //   CameraArrowSource  the front fisheye → bird's-eye view of the floor ahead → arrow detector
 //                      with the 10-frame rule; the arrow's position from the view's metric grid.
 //   AvmBaySource       the four fisheyes → AVM through the look-up table → slot detector.
@@ -18,6 +19,7 @@
 #include "valet/perception/slots.h"
 #include "valet/perception/templates.h"
 #include "valet/slam/system.h"
+#include "valet/surround/ground_odometry.h"
 #include "valet/surround/lut.h"
 
 namespace valet::mission {
@@ -27,6 +29,9 @@ struct SlamLocalizerOptions {
   int features = 1500;
   uint32_t seed = 1;
   int scale_every = 50;  // frames between provisional floor-scale estimates before the loop
+  // Ground odometry from the AVM (needs every AVM camera in each frame): a metric map from
+  // initialization. Without it, the front camera alone and the floor fixes the scale.
+  bool ground_odometry = true;
 };
 
 class SlamLocalizer final : public Localizer {
@@ -35,7 +40,7 @@ class SlamLocalizer final : public Localizer {
                 const SlamLocalizerOptions& options = {});
   ~SlamLocalizer() override;
 
-  void process(const cv::Mat& front, double time, int index) override;
+  void process(const std::map<std::string, cv::Mat>& cameras, double time, int index) override;
   std::optional<SE2> pose() const override;
   std::optional<double> origin_time() const override { return origin_time_; }
   bool loop_closed() const override { return loop_frame_ >= 0; }
@@ -56,7 +61,10 @@ class SlamLocalizer final : public Localizer {
   SE2 ground(const geometry::SE3& T_cw) const;
 
   camera::RigCamera cam_;
+  std::string camera_;
   surround::Lut lut_;
+  surround::Lut avm_lut_;  // empty without ground odometry
+  std::optional<surround::GroundOdometry> odometry_;
   std::unique_ptr<slam::Slam> slam_;
   std::optional<geometry::SE3> last_T_cw_;
   int64_t origin_kf_ = -1;

@@ -216,7 +216,7 @@ void Mission::tick(double t, const std::map<std::string, cv::Mat>* cameras, int 
            "' camera");
       return;
     }
-    loc_->process(it->second, t, frame_index);
+    loc_->process(*cameras, t, frame_index);
     if (!m.T_M_G) {
       if (auto t0 = loc_->origin_time()) m.T_M_G = m.odo_at(*t0);
     }

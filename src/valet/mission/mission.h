@@ -60,8 +60,9 @@ struct MapKeyframe {
 class Localizer {
  public:
   virtual ~Localizer() = default;
-  // One front-camera image captured at `time`.
-  virtual void process(const cv::Mat& front, double time, int index) = 0;
+  // One set of camera images captured at `time`, by rig camera name (the front camera is
+  // always there; the SLAM also reads the others for its ground odometry).
+  virtual void process(const std::map<std::string, cv::Mat>& cameras, double time, int index) = 0;
   // The rear axle's ground pose at the last processed frame in the localizer's ground frame;
   // nullopt when that frame was not localized (not initialized yet, lost, a loop correction).
   virtual std::optional<SE2> pose() const = 0;

@@ -63,7 +63,7 @@ class FakeLocalizer final : public Localizer {
         noise_(noise),
         loop_after_(loop_after),
         first_lap_error_(first_lap_error) {}
-  void process(const cv::Mat&, double time, int index) override {
+  void process(const std::map<std::string, cv::Mat>&, double time, int index) override {
     ++frames_;
     have_ = false;
     if (frames_ < init_frame_) return;

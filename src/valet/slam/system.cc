@@ -569,7 +569,13 @@ bool Slam::need_keyframe(const Frame& f) const {
   for (int64_t p : f.points) tracked += p != kNone;
   const int ref = map_.tracked_points(ref_kf_, map_.num_keyframes() > 2 ? 3 : 2);
   const bool weak = tracked < opt_.keyframe_ratio * ref;
-  return tracked > 15 && (gap >= opt_.max_keyframe_gap || weak);
+  bool far = false;
+  if (opt_.T_vehicle_camera && map_.metric_from_odometry() && map_.num_keyframes() > 0) {
+    const Eigen::Vector3d last = map_.keyframes().rbegin()->second->center();
+    far = (f.T_cw.inverse().translation() - last).norm() >=
+          opt_.keyframe_max_spacing * odometry_scale_;
+  }
+  return tracked > 15 && (gap >= opt_.max_keyframe_gap || weak || far);
 }
 
 int64_t Slam::insert_keyframe(const Frame& f) {
@@ -780,13 +786,24 @@ void Slam::cull_keyframes(int64_t kf_id) {
     }
     if (total > 0 && redundant > 0.9 * total) {
       const KeyFrame* parent = map_.keyframe(k->parent);
-      if (parent == nullptr) continue;
+      if (parent == nullptr || leaves_gap(nb)) continue;
       culled_[nb] = {parent->id, k->T_cw * parent->T_cw.inverse()};
       places_.remove(nb);
       if (ref_kf_ == nb) ref_kf_ = kf_id;
       map_.erase_keyframe(nb);
     }
   }
+}
+
+bool Slam::leaves_gap(int64_t id) const {
+  if (!opt_.T_vehicle_camera || !map_.metric_from_odometry()) return false;
+  auto it = map_.keyframes().find(id);
+  if (it == map_.keyframes().begin() || it == map_.keyframes().end()) return false;
+  const auto next = std::next(it);
+  if (next == map_.keyframes().end()) return false;
+  const KeyFrame* before = std::prev(it)->second.get();
+  return (next->second->center() - before->center()).norm() >
+         opt_.keyframe_max_spacing * odometry_scale_;
 }
 
 bool Slam::detect_and_close_loop(int64_t kf_id, int frame_index,
@@ -846,25 +863,11 @@ bool Slam::detect_and_close_loop(int64_t kf_id, int frame_index,
     KeyFrame* cand = map_.keyframe(cand_id);
     std::vector<int64_t> matched;
     if (match_keyframe(*cand, kf->features, &matched) < 20) continue;
-    std::vector<Eigen::Vector3d> p1, p2;
-    Bearings b1, b2;
-    for (std::size_t i = 0; i < matched.size(); ++i) {
-      const MapPoint* lp = map_.point(matched[i]);
-      const MapPoint* cp = map_.point(kf->points[i]);
-      if (lp == nullptr || cp == nullptr) continue;
-      p1.push_back(kf->T_cw * cp->position);
-      p2.push_back(cand->T_cw * lp->position);
-      b1.push_back(kf->features.bearings[i]);
-      b2.push_back(p2.back().normalized());
-    }
-    if (p1.size() < 20) continue;
-    // A metric map (from odometry) has no scale to correct: an SE(3) loop.
-    auto s = sim3_ransac(p1, p2, b1, b2, 4.0 * sigma(2), 300, 20, rng_state_++,
-                         map_.metric_from_odometry());
-    if (!s) continue;
-    // More matches by projecting the candidate's neighbourhood with the Sim(3) guess.
-    const Sim3 S_kw = s->S_12 * Sim3(cand->T_cw);
-    const SE3 T_guess(S_kw.quaternion(), S_kw.translation() / S_kw.scale());
+    const auto guess = loop_guess(*kf, *cand, matched);
+    if (!guess) continue;
+    // More matches by projecting the candidate's neighbourhood with the guess.
+    Sim3 S_kw = *guess;
+    SE3 T_guess(S_kw.quaternion(), S_kw.translation() / S_kw.scale());
     std::vector<int64_t> loop_pts;
     std::set<int64_t> loop_kfs{cand_id};
     for (int64_t n : map_.covisible(cand_id, 10)) loop_kfs.insert(n);
@@ -879,13 +882,14 @@ bool Slam::detect_and_close_loop(int64_t kf_id, int frame_index,
     ProjectionOptions po;
     po.radius = 8.0;
     po.min_view_cos = -1.0;
-    const int n = match_by_projection(map_, loop_pts, T_guess, *geometry_, extractor_.pyramid(),
-                                      kf->features, &loop_match, po);
-    spdlog::debug(
-        "slam: loop candidate {} for keyframe {}: score {:.3f}, sim3 inliers {}, "
-        "projected {}",
-        cand_id, kf_id, score, s->num_inliers, n);
+    const int projected = match_by_projection(map_, loop_pts, T_guess, *geometry_,
+                                              extractor_.pyramid(), kf->features, &loop_match, po);
+    // The guess came from a few matches; all the projected ones refine it.
+    const int n = refine_loop_pose(*kf, &loop_match, &T_guess);
+    spdlog::debug("slam: loop candidate {} for keyframe {}: score {:.3f}, projected {}, kept {}",
+                  cand_id, kf_id, score, projected, n);
     if (n < opt_.loop_min_inliers) continue;
+    S_kw = Sim3(S_kw.scale(), T_guess.quaternion(), T_guess.translation() * S_kw.scale());
 
     // Correct the current neighbourhood with the loop's Sim(3).
     std::set<int64_t> conn{kf_id};
@@ -939,7 +943,7 @@ bool Slam::detect_and_close_loop(int64_t kf_id, int frame_index,
     ev.keyframe = kf_id;
     ev.loop_keyframe = cand_id;
     ev.inliers = n;
-    ev.scale = s->S_12.scale();
+    ev.scale = S_kw.scale();
     loops_.push_back(ev);
     last_loop_kf_ = kf_id;
     spdlog::info("slam: loop closed at frame {}: keyframe {} ↔ {} ({} matches, scale {:.3f})",
@@ -947,6 +951,60 @@ bool Slam::detect_and_close_loop(int64_t kf_id, int frame_index,
     return true;
   }
   return false;
+}
+
+std::optional<Sim3> Slam::loop_guess(const KeyFrame& kf, const KeyFrame& cand,
+                                     const std::vector<int64_t>& matched) {
+  if (map_.metric_from_odometry()) {
+    // A metric map has no scale to correct, and the candidate's points with the keyframe's
+    // bearings fix its pose (P3P): the keyframe need not have triangulated those points itself,
+    // which on a sparse revisit it mostly has not.
+    Bearings b;
+    std::vector<Eigen::Vector3d> X;
+    for (std::size_t i = 0; i < matched.size(); ++i) {
+      if (const MapPoint* lp = map_.point(matched[i])) {
+        b.push_back(kf.features.bearings[i]);
+        X.push_back(lp->position);
+      }
+    }
+    if (b.size() < 20) return std::nullopt;
+    const auto res = absolute_pose(b, X, 4.0 * sigma(2), 300, 20);
+    if (!res) return std::nullopt;
+    return Sim3(res->T_cw);
+  }
+  std::vector<Eigen::Vector3d> p1, p2;
+  Bearings b1, b2;
+  for (std::size_t i = 0; i < matched.size(); ++i) {
+    const MapPoint* lp = map_.point(matched[i]);
+    const MapPoint* cp = map_.point(kf.points[i]);
+    if (lp == nullptr || cp == nullptr) continue;
+    p1.push_back(kf.T_cw * cp->position);
+    p2.push_back(cand.T_cw * lp->position);
+    b1.push_back(kf.features.bearings[i]);
+    b2.push_back(p2.back().normalized());
+  }
+  if (p1.size() < 20) return std::nullopt;
+  const auto s = sim3_ransac(p1, p2, b1, b2, 4.0 * sigma(2), 300, 20, rng_state_++, false);
+  if (!s) return std::nullopt;
+  return s->S_12 * Sim3(cand.T_cw);
+}
+
+int Slam::refine_loop_pose(const KeyFrame& kf, std::vector<int64_t>* loop_match, SE3* T_cw) const {
+  std::vector<PoseObservation> obs;
+  std::vector<std::size_t> idx;
+  for (std::size_t i = 0; i < loop_match->size(); ++i) {
+    const MapPoint* p = map_.point((*loop_match)[i]);
+    if (p == nullptr) continue;
+    obs.push_back({p->position, kf.features.bearings[i], sigma(kf.features.keypoints[i].octave)});
+    idx.push_back(i);
+  }
+  if (obs.size() < 6) return 0;
+  std::vector<bool> inlier;
+  const int n = optimize_pose(obs, T_cw, &inlier);
+  for (std::size_t k = 0; k < idx.size(); ++k) {
+    if (!inlier[k]) (*loop_match)[idx[k]] = kNone;
+  }
+  return n;
 }
 
 bool Slam::relocalize(Frame& f) {

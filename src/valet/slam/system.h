@@ -50,6 +50,10 @@ struct SlamOptions {
   int max_keyframe_gap = 20;
   int max_local_keyframes = 40;
   double keyframe_cull_distance = 0.15;  // of the median scene depth, see cull_keyframes()
+  // With odometry, keyframes are at most this far apart (metres): one is made when the car has
+  // moved this far from the last, and kept when culling it would leave its neighbours by id
+  // farther apart. The car follows keyframes, and each is tied to the one before.
+  double keyframe_max_spacing = 1.0;
   int triangulation_neighbours = 10;
   double min_parallax_deg = 0.8;
   int local_ba_iterations = 5;
@@ -180,7 +184,16 @@ class Slam {
   int create_points(int64_t kf);  // returns the number made
   void fuse_neighbours(int64_t kf);
   void cull_keyframes(int64_t kf);
+  // Culling keyframe id would leave its neighbours by id over keyframe_max_spacing apart.
+  bool leaves_gap(int64_t id) const;
   bool detect_and_close_loop(int64_t kf, int frame_index, std::unique_lock<std::mutex>& lock);
+  // Pose of keyframe kf in the frame of the loop candidate's side (world → kf, scaled when the map
+  // is not metric), from the candidate's points matched to kf's features; nullopt when too few.
+  std::optional<geometry::Sim3> loop_guess(const KeyFrame& kf, const KeyFrame& cand,
+                                           const std::vector<int64_t>& matched);
+  // Refines T_cw on the loop's projected matches; drops the outliers; returns the inliers.
+  int refine_loop_pose(const KeyFrame& kf, std::vector<int64_t>* loop_match,
+                       geometry::SE3* T_cw) const;
   std::vector<int64_t> local_points(const Frame& f, std::vector<int64_t>* local_kfs) const;
   double sigma(int octave) const;
   BaOptions ba_options(int iterations) const;

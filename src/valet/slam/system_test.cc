@@ -182,5 +182,36 @@ TEST(SlamSystem, GroundOdometryCarriesThePoseThroughABlackout) {
   EXPECT_LT(e.ate_percent, 0.5);
 }
 
+// Two laps with odometry: the loop closes when the start comes back into view, and culling
+// leaves no stretch of the path without a keyframe (the car follows them).
+TEST(SlamSystem, GroundOdometryTwoLapsCloseTheLoopAndKeepKeyframesSpaced) {
+  const SyntheticWorld world = make_ring_world(7.0, 13.0, 3000, 2000, 15);
+  SlamOptions opt;
+  opt.T_vehicle_camera = mount();
+  opt.keyframe_max_spacing = 1.0;
+  Slam slam(cubemap(), opt);
+  NoisyOdometry odo;
+  odo.scale = 1.01;
+  odo.yaw_per_m = 0.0025;
+  const int lap = static_cast<int>(std::round(2 * M_PI * kRadius / kStep));
+  const DriveLog run = drive(slam, world, 2 * lap + 10, 9, 0, 0.0, -1, -1, &odo);
+  ASSERT_TRUE(run.initialized);
+  EXPECT_EQ(run.lost_after_init, 0);
+  ASSERT_FALSE(slam.loops().empty());
+  EXPECT_GE(slam.loops().front().frame_index, lap * 3 / 4);
+  EXPECT_LE(slam.loops().front().frame_index, lap + 10);
+  const KeyFrame* prev = nullptr;
+  double widest = 0;
+  for (const auto& [id, kf] : slam.map().keyframes()) {
+    if (prev != nullptr) widest = std::max(widest, (kf->center() - prev->center()).norm());
+    prev = kf.get();
+  }
+  // A keyframe may still follow its neighbour by up to a frame's step past the limit.
+  EXPECT_LE(widest, opt.keyframe_max_spacing + kStep);
+  const TrajectoryErrors e = evaluate_trajectory(run.est, run.gt, Alignment::kSim3);
+  EXPECT_LT(e.ate_percent, 0.5);
+  EXPECT_LT(e.scale_error_percent, 2.0);
+}
+
 }  // namespace
 }  // namespace valet::slam
