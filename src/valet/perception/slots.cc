@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstring>
+#include <utility>
 
 #include <opencv2/imgproc.hpp>
 
@@ -377,6 +378,69 @@ void mask_unseen(const cv::Mat& gray, cv::Mat& roi) {
   }
 }
 
+// Marking points inferred where a separating line crosses the entrance line of its row: two
+// points whose split lines run the same way, up to two bays apart, define that entrance line
+// (the line through them, along both points' entrance directions); a third parallel line that
+// runs across it from the aisle deep into the bays (its aisle end merged with a mark in line
+// with it, or painted on into the aisle) separates two bays, and its point is where it
+// crosses the entrance line, 20-80 % of the way. Each new point still needs a neighbour at a
+// bay's spacing and template confirmation like any other.
+std::vector<MarkingPoint> crossing_points(const std::vector<MarkingPoint>& pts,
+                                          const std::vector<LineSegment>& segs, const Px& px,
+                                          double min_angle_deg) {
+  std::vector<MarkingPoint> out;
+  const double cos_par = std::cos(12.0 * M_PI / 180.0);
+  const double min_sin = std::sin(min_angle_deg * M_PI / 180.0);
+  for (size_t i = 0; i < pts.size(); ++i) {
+    for (size_t j = 0; j < pts.size(); ++j) {
+      const MarkingPoint& a = pts[i];
+      const MarkingPoint& b = pts[j];
+      if (i == j || a.split == b.split || a.split_dir.dot(b.split_dir) < cos_par) continue;
+      const Vector2d e = b.px - a.px;
+      const double D = e.norm();
+      if (D < 1.6 * px.min_w || D > 2.2 * std::max(px.max_w, px.max_par)) continue;
+      const Vector2d eu = e / D;
+      const Vector2d s = (a.split_dir + b.split_dir).normalized();
+      const double sin_t = cross2(eu, s);
+      if (sin_t < min_sin) continue;  // the bay side convention of the hypotheses: once per pair
+      if (std::abs(eu.dot(a.entrance_dir)) < cos_par ||
+          std::abs(eu.dot(b.entrance_dir)) < cos_par) {
+        continue;
+      }
+      const Vector2d nn(-eu.y(), eu.x());  // into the bays
+      for (int k = 0; k < static_cast<int>(segs.size()); ++k) {
+        const LineSegment& sg = segs[k];
+        if (k == a.split || k == b.split || std::abs(sg.dir.dot(s)) < cos_par) continue;
+        if (sg.length < 4.0 * px.tol) continue;
+        const double den = cross2(eu, sg.dir);
+        if (std::abs(den) < 1e-6) continue;
+        const double tc = cross2(sg.p0 - a.px, sg.dir) / den;
+        if (tc < 0.2 * D || tc > 0.8 * D) continue;
+        const Vector2d near = nn.dot(sg.p0 - a.px) < nn.dot(sg.p1 - a.px) ? sg.p0 : sg.p1;
+        const Vector2d far = near == sg.p0 ? sg.p1 : sg.p0;
+        // Across the entrance: from well out in the aisle (not an end just past the entrance
+        // line: worn ends stop short of it, and the line through two such ends runs inside
+        // the row) deep into the bays.
+        if (nn.dot(near - a.px) > -2.0 * px.tol || nn.dot(far - a.px) < 3.0 * px.tol) continue;
+        MarkingPoint m;
+        m.px = a.px + tc * eu;
+        m.split_dir = sg.dir.dot(s) > 0 ? sg.dir : Vector2d(-sg.dir);
+        m.entrance_dir = eu;
+        m.has_entrance_line = false;
+        m.split = k;
+        bool dup = false;
+        for (const std::vector<MarkingPoint>* set : {&pts, &std::as_const(out)}) {
+          for (const auto& q : *set) {
+            dup = dup || ((q.px - m.px).norm() < px.tol && q.split_dir.dot(m.split_dir) > cos_par);
+          }
+        }
+        if (!dup) out.push_back(m);
+      }
+    }
+  }
+  return out;
+}
+
 struct Hypothesis {
   int i, j;  // marking points
   SlotType type;
@@ -513,6 +577,10 @@ SlotDetection SlotDetector::detect(const cv::Mat& image, const AvmFrame& frame) 
   {
     auto extra = split_only_points(segs, pts, px, vehicle_px, opt_.min_split_angle_deg, roi);
     pts.insert(pts.end(), extra.begin(), extra.end());
+  }
+  {
+    auto crossed = crossing_points(pts, segs, px, opt_.min_split_angle_deg);
+    pts.insert(pts.end(), crossed.begin(), crossed.end());
   }
   det.candidates = pts;
 
@@ -889,6 +957,48 @@ SlotDetection SlotDetector::detect(const cv::Mat& image, const AvmFrame& frame) 
     if (!clash) keep.push_back(k);
     det.hypotheses.push_back({slots[k].corners[0], slots[k].corners[1], slots[k].type,
                               slots[k].score, slots[k].template_name, clash ? "overlap" : "kept"});
+  }
+  // The bays of a row are of one width: a bay about twice as wide as a kept neighbour that
+  // shares an entrance point with it, entrance in line, is two bays whose middle separating
+  // line a parked car hides (its template match cannot tell: the hidden pixels do not count;
+  // with short lines under the car the pair may even read as a parallel bay).
+  {
+    std::vector<char> wide(keep.size(), 0);
+    for (size_t u = 0; u < keep.size(); ++u) {
+      const Slot& w = slots[keep[u]];
+      const Vector2d ew = w.corners[1] - w.corners[0];
+      for (size_t q = 0; q < keep.size() && !wide[u]; ++q) {
+        const Slot& n = slots[keep[q]];
+        if (q == u) continue;
+        const Vector2d en = n.corners[1] - n.corners[0];
+        const double ratio = ew.norm() / std::max(1e-9, en.norm());
+        if (ratio < 1.7 || ratio > 2.3) continue;
+        if (std::abs(ew.normalized().dot(en.normalized())) < std::cos(12.0 * M_PI / 180.0)) {
+          continue;
+        }
+        bool shared = false;
+        for (int a = 0; a < 2; ++a) {
+          for (int b = 0; b < 2; ++b) {
+            shared = shared || (w.corners[a] - n.corners[b]).norm() < px.tol;
+          }
+        }
+        wide[u] = shared;
+      }
+    }
+    std::vector<int> rest;
+    for (size_t u = 0; u < keep.size(); ++u) {
+      if (!wide[u]) {
+        rest.push_back(keep[u]);
+        continue;
+      }
+      for (auto& hl : det.hypotheses) {
+        if (hl.outcome == "kept" && (hl.a - slots[keep[u]].corners[0]).norm() < 1e-9 &&
+            (hl.b - slots[keep[u]].corners[1]).norm() < 1e-9) {
+          hl.outcome = "double";
+        }
+      }
+    }
+    keep = std::move(rest);
   }
   // Output: the marking points of the kept slots, deduplicated.
   for (int k : keep) {

@@ -48,7 +48,7 @@ struct HypothesisLog {
   SlotType type = SlotType::kPerpendicular;
   double score = 0;
   std::string template_name;
-  std::string outcome;  // "kept", "score", "overlap"
+  std::string outcome;  // "kept", "score", "overlap", "hidden", "double" (two bays)
 };
 
 struct SlotDetection {

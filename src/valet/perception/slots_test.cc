@@ -196,6 +196,45 @@ TEST_F(SyntheticSlots, LineRunningOnIntoTheAisleSplitsTheEntrance) {
   }
 }
 
+// Separating lines without an entrance line (as the simulator paints them), the middle one
+// merged with a mark in the aisle in line with it: it crosses the row's entrance line (the
+// line through its neighbours' entrance ends), and that crossing is the bays' shared point.
+TEST_F(SyntheticSlots, LineCrossingTheRowsEntranceMakesItsPoint) {
+  Scene s = floor_scene(16);
+  const double sp = 2.6 * kPpm, depth = 2.6 * kPpm;
+  for (int i = 0; i < 3; ++i) {
+    const Vector2d p(420, 60 + i * sp);
+    paint(s.img, p, p + Vector2d(depth, 0));
+    if (i < 2) s.entrances.push_back({p, p + Vector2d(0, sp)});
+  }
+  paint(s.img, {360, 60 + sp}, {406, 60 + sp});  // the aisle mark, 14 px from the line's end
+  const auto d = SlotDetector(opt()).detect(s.img, frame);
+  expect_found(s, d, "crossing");
+}
+
+// Four separating lines of a row, the third hidden under a car parked across it: the two bays
+// beside it read as one bay twice as wide (the car's pixels leave the template comparison),
+// sharing a point with its neighbour of the row's width. Two bays, not one: not reported.
+TEST_F(SyntheticSlots, BayTwiceTheRowsWidthIsNotReported) {
+  Scene s = floor_scene(17);
+  const double sp = 2.6 * kPpm, depth = 2.6 * kPpm;
+  for (int i = 0; i < 4; ++i) {
+    if (i == 2) continue;
+    const Vector2d p(420, 40 + i * sp);
+    paint(s.img, p, p + Vector2d(depth, 0));
+  }
+  s.entrances.push_back({Vector2d(420, 40), Vector2d(420, 40 + sp)});
+  const cv::Rect car(440, static_cast<int>(40 + 2 * sp - 70), 140, 140);
+  cv::rectangle(s.img, car, cv::Scalar(40, 40, 120), cv::FILLED);
+  cv::rectangle(s.img, cv::Rect(car.x + 20, car.y + 20, 100, 40), cv::Scalar(200, 200, 210),
+                cv::FILLED);
+  const auto d = SlotDetector(opt()).detect(s.img, frame);
+  expect_found(s, d, "double_width");
+  bool wide_hypothesis = false;
+  for (const auto& h : d.hypotheses) wide_hypothesis = wide_hypothesis || h.outcome == "double";
+  EXPECT_TRUE(wide_hypothesis) << "the test no longer builds the case it guards";
+}
+
 TEST_F(SyntheticSlots, MetricCornersFollowTheAvmFrame) {
   Scene s = floor_scene(5);
   bay_row(s, {400, 60}, {0, 1}, {1, 0}, 1, 2.5, 5.0, 90, false);
