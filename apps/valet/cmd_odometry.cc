@@ -11,7 +11,6 @@
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 #include <opencv2/core.hpp>
-#include <opencv2/imgproc.hpp>
 
 #include "avm_source.h"
 #include "commands.h"
@@ -40,8 +39,8 @@ void run_odometry(const OdometryArgs& a) {
   }
   io::RecordingReader rec(a.recording);
   cv::setNumThreads(1);
-  const AvmSource avm = make_avm(rec.rig(), a.avm_scale);
-  surround::GroundOdometry odo(avm.geometry, surround::ground_coverage(avm.lut));
+  AvmSource avm = make_avm(rec.rig(), a.avm_scale);
+  surround::AvmOdometry odo(avm.geometry, std::move(avm.lut));
   fs::create_directories(a.out);
   const int n = a.max_frames > 0 ? std::min(a.max_frames, rec.frame_count()) : rec.frame_count();
   std::vector<slam::StampedPose> est;
@@ -51,16 +50,12 @@ void run_odometry(const OdometryArgs& a) {
   int failed = 0;
   Progress progress("odometry", n);
   for (int i = 0; i < n; ++i) {
-    io::FrameSet f = rec.frame(i);
-    for (auto& [name, img] : f.images) {
-      if (img.channels() == 3) cv::cvtColor(img, img, cv::COLOR_BGR2GRAY);
-    }
+    const io::FrameSet f = rec.frame(i);
     const double t0 = thread_cpu_ms();
-    const cv::Mat image = avm.render(f.images, f.index);
-    const surround::GroundMotion m = odo.add(image);
+    if (!odo.add(f.images, f.index)) ++failed;
     ms.push_back(thread_cpu_ms() - t0);
-    if (i > 0 && !m.ok) ++failed;
-    est.push_back({f.timestamp, geometry::se3_from_se2(odo.pose())});
+    const surround::GroundMotion& m = odo.last_motion();
+    est.push_back({f.timestamp, geometry::se3_from_se2(odo.odometry().pose())});
     csv << fmt::format("{},{:.6f},{},{},{},{:.4f},{:.4f},{:.4f},{:.3f},{:.2f}\n", f.index,
                        f.timestamp, int(m.ok), m.tracked, m.inliers, m.rms_m, m.T_prev_cur.x(),
                        m.T_prev_cur.y(), m.T_prev_cur.theta() * 180 / M_PI, ms.back());

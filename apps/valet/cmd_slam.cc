@@ -4,7 +4,6 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
-#include <map>
 #include <memory>
 #include <optional>
 #include <sstream>
@@ -113,25 +112,23 @@ void run_slam(const SlamArgs& a) {
   opt.extractor.num_features = a.features;
   opt.seed = a.seed;
   // Ground odometry from the AVM of all the rig's cameras: metric motion between frames.
-  std::optional<AvmSource> avm;
-  std::optional<surround::GroundOdometry> odometry;
+  std::optional<surround::AvmOdometry> odometry;
   if (!a.no_odometry) {
-    avm = make_avm(rig);
+    AvmSource avm = make_avm(rig);
     // A recording without every AVM camera (e.g. the front camera alone) runs without it.
     std::string missing;
-    for (const auto& s : avm->lut.header().sources) {
+    for (const auto& s : avm.lut.header().sources) {
       const auto& names = rec.camera_names();
       if (std::find(names.begin(), names.end(), s.name) == names.end()) missing = s.name;
     }
     if (missing.empty()) {
-      odometry.emplace(avm->geometry, surround::ground_coverage(avm->lut));
+      odometry.emplace(avm.geometry, std::move(avm.lut));
       opt.T_vehicle_camera = cam.T_vehicle_camera;
     } else {
       spdlog::warn(
           "slam: the recording has no '{}' camera: no ground odometry (front camera "
           "only, scale from the floor)",
           missing);
-      avm.reset();
     }
   }
   slam::Slam slam(geometry, opt);
@@ -188,18 +185,10 @@ void run_slam(const SlamArgs& a) {
     std::optional<SE3> odo_pose;
     if (odometry) {
       const double t_odo = thread_cpu_ms();
-      std::map<std::string, cv::Mat> greys;
-      for (const auto& [name, img] : fs_.images) {
-        if (name == a.camera) {
-          greys[name] = grey;
-        } else {
-          cv::cvtColor(img, greys[name], cv::COLOR_BGR2GRAY);
-        }
-      }
-      const surround::GroundMotion m = odometry->add(avm->render(greys, fs_.index));
+      const auto pose = odometry->add(fs_.images, fs_.index);
       odometry_ms.push_back(thread_cpu_ms() - t_odo);
-      if (m.ok || i == 0) {
-        odo_pose = geometry::se3_from_se2(odometry->pose());
+      if (pose) {
+        odo_pose = geometry::se3_from_se2(*pose);
       } else {
         ++odometry_failed;
       }

@@ -32,8 +32,7 @@ SlamLocalizer::SlamLocalizer(const camera::Rig& rig, const std::string& camera,
   if (o.ground_odometry) {
     surround::AvmOptions ao;
     ao.geometry = surround::default_avm_geometry(rig);
-    avm_lut_ = surround::build_avm_lut(rig, ao);
-    odometry_.emplace(ao.geometry, surround::ground_coverage(avm_lut_));
+    odometry_.emplace(ao.geometry, surround::build_avm_lut(rig, ao));
     opt.T_vehicle_camera = cam_.T_vehicle_camera;
   }
   slam_ = std::make_unique<slam::Slam>(geometry, opt);
@@ -57,13 +56,6 @@ SE2 SlamLocalizer::ground(const SE3& T_cw) const {
 
 namespace {
 
-cv::Mat grey_of(const cv::Mat& img) {
-  if (img.channels() == 1) return img;
-  cv::Mat grey;
-  cv::cvtColor(img, grey, cv::COLOR_BGR2GRAY);
-  return grey;
-}
-
 const cv::Mat& camera_image(const std::map<std::string, cv::Mat>& cameras, const std::string& name,
                             int index) {
   auto it = cameras.find(name);
@@ -77,18 +69,15 @@ const cv::Mat& camera_image(const std::map<std::string, cv::Mat>& cameras, const
 
 void SlamLocalizer::process(const std::map<std::string, cv::Mat>& cameras, double time, int index) {
   ++frames_;
-  const cv::Mat grey = grey_of(camera_image(cameras, camera_, index));
+  const cv::Mat& front = camera_image(cameras, camera_, index);
+  cv::Mat grey = front;
+  if (front.channels() == 3) cv::cvtColor(front, grey, cv::COLOR_BGR2GRAY);
   const cv::Mat src[1] = {grey};
   const cv::Mat cube = lut_.apply(std::span<const cv::Mat>(src, 1));
   std::optional<SE3> odometry;
   if (odometry_) {
-    std::vector<cv::Mat> avm_src;
-    for (const auto& s : avm_lut_.header().sources) {
-      avm_src.push_back(s.name == camera_ ? grey : grey_of(camera_image(cameras, s.name, index)));
-    }
-    const surround::GroundMotion m = odometry_->add(avm_lut_.apply(avm_src));
     // A failed frame gives no odometry: the SLAM tracks it by sight alone.
-    if (m.ok || odometry_->frames() == 1) odometry = geometry::se3_from_se2(odometry_->pose());
+    if (const auto pose = odometry_->add(cameras, index)) odometry = geometry::se3_from_se2(*pose);
   }
   const slam::FrameResult r = slam_->track_image(cube, time, index, odometry);
   last_T_cw_.reset();
@@ -117,7 +106,6 @@ void SlamLocalizer::process(const std::map<std::string, cv::Mat>& cameras, doubl
     }
     // A loop correction during this frame moved the map under its pose: skip the frame.
     if (!r.loop_closed) last_T_cw_ = r.T_cw;
-
   } else if (origin_kf_ >= 0) {
     ++lost_;
   }

@@ -63,8 +63,7 @@ class SlamLocalizer final : public Localizer {
   camera::RigCamera cam_;
   std::string camera_;
   surround::Lut lut_;
-  surround::Lut avm_lut_;  // empty without ground odometry
-  std::optional<surround::GroundOdometry> odometry_;
+  std::optional<surround::AvmOdometry> odometry_;
   std::unique_ptr<slam::Slam> slam_;
   std::optional<geometry::SE3> last_T_cw_;
   int64_t origin_kf_ = -1;

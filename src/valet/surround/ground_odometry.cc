@@ -5,6 +5,8 @@
 #include <cmath>
 #include <random>
 #include <span>
+#include <string>
+#include <utility>
 #include <vector>
 
 #include <opencv2/imgproc.hpp>
@@ -161,6 +163,26 @@ GroundMotion GroundOdometry::add(const cv::Mat& avm, const std::optional<SE2>& p
   last_motion_ = T;
   pose_ = pose_ * T;
   return m;
+}
+
+AvmOdometry::AvmOdometry(const AvmGeometry& geometry, Lut avm_lut, const GroundOdometryOptions& opt)
+    : lut_(std::move(avm_lut)), odometry_(geometry, ground_coverage(lut_), opt) {}
+
+std::optional<SE2> AvmOdometry::add(const std::map<std::string, cv::Mat>& images, int frame_index) {
+  std::vector<cv::Mat> src;
+  for (const auto& s : lut_.header().sources) {
+    auto it = images.find(s.name);
+    if (it == images.end()) {
+      throw InputError("ground odometry: frame " + std::to_string(frame_index) + " has no '" +
+                       s.name + "' camera image");
+    }
+    cv::Mat grey = it->second;
+    if (grey.channels() == 3) cv::cvtColor(it->second, grey, cv::COLOR_BGR2GRAY);
+    src.push_back(grey);
+  }
+  last_ = odometry_.add(lut_.apply(src));
+  if (!last_.ok && odometry_.frames() > 1) return std::nullopt;
+  return odometry_.pose();
 }
 
 }  // namespace valet::surround

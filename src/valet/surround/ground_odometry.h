@@ -7,7 +7,9 @@
 // pillars, glare) smear in the AVM, do not move rigidly and fall out as outliers.
 // docs/surround.md, "Ground odometry".
 #include <cstdint>
+#include <map>
 #include <optional>
+#include <string>
 
 #include <opencv2/core.hpp>
 
@@ -73,6 +75,27 @@ class GroundOdometry {
   geometry::SE2 pose_, last_motion_;
   int frames_ = 0;
   uint32_t rng_;
+};
+
+// The ground odometry over a rig's frames: each frame's camera images (by rig camera name,
+// CV_8UC1 or CV_8UC3) through the AVM table, then GroundOdometry. What `valet slam`, `valet
+// odometry` and the mission's SLAM feed from a frame set.
+class AvmOdometry {
+ public:
+  AvmOdometry(const AvmGeometry& geometry, Lut avm_lut, const GroundOdometryOptions& opt = {});
+
+  // The vehicle's pose in the first frame's vehicle frame after this frame, or nullopt when its
+  // motion could not be measured (the first frame always has one: the origin). Throws
+  // InputError naming the frame when one of the AVM's cameras is missing.
+  std::optional<geometry::SE2> add(const std::map<std::string, cv::Mat>& images, int frame_index);
+  const GroundMotion& last_motion() const { return last_; }
+  const GroundOdometry& odometry() const { return odometry_; }
+  const Lut& lut() const { return lut_; }
+
+ private:
+  Lut lut_;
+  GroundOdometry odometry_;
+  GroundMotion last_;
 };
 
 }  // namespace valet::surround

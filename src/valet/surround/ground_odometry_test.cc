@@ -7,6 +7,7 @@
 
 #include <opencv2/imgproc.hpp>
 
+#include "valet/camera/rig.h"
 #include "valet/common/error.h"
 #include "valet/surround/ground_odometry.h"
 
@@ -143,6 +144,35 @@ TEST(GroundOdometry, BlankFloorIsNoMotionAndBadSizesAreRefused) {
   EXPECT_EQ(odo.pose().translation().norm(), 0.0);
   EXPECT_THROW(odo.add(cv::Mat(10, 10, CV_8UC1)), InputError);
   EXPECT_THROW(GroundOdometry(g, cv::Mat(5, 5, CV_8UC1)), InputError);
+}
+
+}  // namespace
+}  // namespace valet::surround
+
+namespace valet::surround {
+namespace {
+
+// A frame set without one of the AVM's cameras is refused with the frame and camera named,
+// not rendered with a hole.
+TEST(AvmOdometry, RefusesAFrameWithoutAnAvmCamera) {
+  const camera::Rig rig =
+      camera::load_rig(std::string(VALET_SOURCE_DIR) + "/data/rigs/rideon.yaml");
+  AvmOptions o;
+  o.geometry = default_avm_geometry(rig);
+  AvmOdometry odo(o.geometry, build_avm_lut(rig, o));
+  std::map<std::string, cv::Mat> images;
+  for (const auto& c : rig.cameras)
+    images[c.name] = cv::Mat(c.model->height(), c.model->width(), CV_8UC3, cv::Scalar::all(90));
+  ASSERT_TRUE(odo.add(images, 0).has_value());  // the first frame is the origin
+  images.erase(rig.cameras.back().name);
+  try {
+    odo.add(images, 7);
+    FAIL() << "no error";
+  } catch (const InputError& e) {
+    const std::string what = e.what();
+    EXPECT_NE(what.find("frame 7"), std::string::npos) << what;
+    EXPECT_NE(what.find("'" + rig.cameras.back().name + "'"), std::string::npos) << what;
+  }
 }
 
 }  // namespace
