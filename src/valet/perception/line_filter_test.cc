@@ -194,6 +194,28 @@ TEST(LineEnds, AWornLineBridgesFartherThanASolidOne) {
   EXPECT_NEAR(segs[1].p0.x(), 20, 1.5);
 }
 
+TEST(LineEnds, PaintShareCountedUpToTheNewEndOnly) {
+  // Solid paint from x = 80 to 179; before it worn pieces [70, 74), [62, 66), [54, 58): half
+  // paint up to x = 54, then floor. Bridging 40 px with gaps of at most 12 px: the end moves to
+  // 54. (Counted over the floor beyond too, until the gap ends the search at 42, the share
+  // would be 12 of 38 px, under the third asked, and the end would stay at 80.)
+  cv::Mat img(100, 200, CV_8U);
+  cv::randn(img, 90, 4);
+  for (const auto& [x0, x1] : {std::pair{80, 180}, {70, 74}, {62, 66}, {54, 58}}) {
+    cv::rectangle(img, cv::Rect(x0, 46, x1 - x0, 8), cv::Scalar(200), cv::FILLED);
+  }
+  LineSegment s;
+  s.dir = {1, 0};
+  s.width = 8;
+  s.contrast = 100;
+  s.p0 = {80, 49.5};
+  s.p1 = {179, 49.5};
+  s.length = 99;
+  std::vector<LineSegment> segs = {s};
+  refine_segment_ends(segs, img, cv::Mat(), 30, 6, 40, 12);
+  EXPECT_NEAR(segs[0].p0.x(), 54, 1.5);
+}
+
 TEST(LineFilter, LeavesASquareImageAndItsMaskUntouched) {
   // The vertical filter scans a transposed copy; with a square image the copy must not be the
   // caller's own buffer (later steps read the image and mask as they were).

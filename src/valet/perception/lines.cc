@@ -312,8 +312,9 @@ void refine_segment_ends(std::vector<LineSegment>& segs, const cv::Mat& gray, co
       // on along the line (runs of 2 px, not specks) moves the end out, up to max_bridge, as
       // long as at least a third of the way is paint.
       if (max_bridge > 0 && at_end != -1) {
+        // The share of paint is counted up to the new end (not over the floor beyond it).
         double last = t;
-        int run = 0, gap = 0, n_paint = 0, n_all = 0;
+        int run = 0, gap = 0, n_paint = 0, n_all = 0, paint_last = 0, all_last = 0;
         for (double u = t + step; u <= t + bridge; u += step) {
           const int v = paint(end + out * u);
           if (v < 0) break;
@@ -322,13 +323,17 @@ void refine_segment_ends(std::vector<LineSegment>& segs, const cv::Mat& gray, co
             ++n_paint;
             ++run;
             gap = 0;
-            if (run >= 4) last = u;
+            if (run >= 4) {
+              last = u;
+              paint_last = n_paint;
+              all_last = n_all;
+            }
           } else {
             run = 0;
             if (++gap * step > max_gap_px) break;
           }
         }
-        if (last > t && n_paint >= 0.35 * n_all) t = last;
+        if (last > t && paint_last >= 0.35 * all_last) t = last;
       }
       if (t == 0) continue;
       if (e == 0) {

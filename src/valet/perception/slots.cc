@@ -441,6 +441,152 @@ std::vector<MarkingPoint> crossing_points(const std::vector<MarkingPoint>& pts,
   return out;
 }
 
+// Row completion: the separating line next to a confirmed bay, looked for on the image where
+// the row's regularity puts it. `c` is the predicted entrance point (one bay on from a kept
+// bay's point, along its entrance `eu`), `s` the bay's split direction (into the bay), `W` its
+// width along the entrance; `w` the painted width and `c0` the paint contrast asked of a
+// sample. Worn paint under glare breaks a line into patches that the line filter and the
+// chaining see one by one, too short to fit; read along the expected line they add up. A
+// line is found where, for some offset along the entrance (within 0.3 W) and direction
+// (within 6 degrees), most samples across it over the bay's first metre are paint (centre
+// brighter than both sides by c0) and few are over the 0.15-0.6 m of aisle before it (an
+// entrance end, not a line running past). Returns the line from the entrance point to where
+// its paint ends.
+std::optional<LineSegment> find_row_line(const cv::Mat& gray, const cv::Mat& roi, const Vector2d& c,
+                                         const Vector2d& eu, const Vector2d& s, double W, double w,
+                                         double c0, double lot_ppm, double max_len) {
+  const double m = lot_ppm;
+  const double t_a0 = -0.6 * m, t_a1 = -0.15 * m, t_i0 = 0.15 * m, t_i1 = 1.2 * m;
+  const double dt = 2.0;
+  const int nt = static_cast<int>(std::ceil((t_i1 - t_a0) / dt)) + 1;
+  const double U = 0.3 * W;
+  struct Best {
+    double cov = 0, aisle = 1;
+    double u = 0;
+    Vector2d dir;
+    double wu = 0;
+  } best;
+  thread_local cv::Mat strip, smask;
+  // The split direction first: another direction must read clearly more paint (patches read
+  // alike over a few degrees).
+  for (int a : {0, 2, -2, 4, -4, 6, -6}) {
+    const double th = a * M_PI / 180.0;
+    const Vector2d sd(std::cos(th) * s.x() - std::sin(th) * s.y(),
+                      std::sin(th) * s.x() + std::cos(th) * s.y());
+    const double sin_e = std::abs(cross2(eu, sd));
+    if (sin_e < 0.3) continue;
+    // Along the entrance the line is w / sin wide; the strip's columns step along it.
+    const double wu = std::max(2.0, w / sin_e);
+    const int half = static_cast<int>(std::ceil(U + 1.5 * wu)) + 1;
+    const int nu = 2 * half + 1;
+    // Strip pixel (x, y) -> image: c + (x - half) eu + (t_a0 + y dt) sd.
+    const Vector2d o = c - half * eu + t_a0 * sd;
+    cv::Mat M = (cv::Mat_<double>(2, 3) << eu.x(), dt * sd.x(), o.x(), eu.y(), dt * sd.y(), o.y());
+    cv::warpAffine(gray, strip, M, {nu, nt}, cv::INTER_LINEAR | cv::WARP_INVERSE_MAP,
+                   cv::BORDER_CONSTANT, 0);
+    cv::warpAffine(roi, smask, M, {nu, nt}, cv::INTER_NEAREST | cv::WARP_INVERSE_MAP,
+                   cv::BORDER_CONSTANT, 0);
+    const int hw = std::max(1, static_cast<int>(std::lround(0.5 * wu)));
+    const int fw = std::max(2, static_cast<int>(std::lround(wu)));
+    std::vector<int> in_n(nu, 0), in_p(nu, 0), ai_n(nu, 0), ai_p(nu, 0);
+    std::vector<int> pre(nu + 1), mpre(nu + 1);
+    for (int y = 0; y < nt; ++y) {
+      const double t = t_a0 + y * dt;
+      const bool in = t >= t_i0 && t <= t_i1, aisle = t >= t_a0 && t <= t_a1;
+      if (!in && !aisle) continue;
+      const unsigned char* row = strip.ptr<unsigned char>(y);
+      const unsigned char* mr = smask.ptr<unsigned char>(y);
+      pre[0] = mpre[0] = 0;
+      for (int x = 0; x < nu; ++x) {
+        pre[x + 1] = pre[x] + row[x];
+        mpre[x + 1] = mpre[x] + (mr[x] ? 1 : 0);
+      }
+      auto mean = [&](int x0, int x1) { return (pre[x1] - pre[x0]) / double(x1 - x0); };
+      const int x_lo = half - static_cast<int>(std::ceil(U)), x_hi = half + static_cast<int>(U);
+      for (int x = std::max(x_lo, hw + fw); x <= std::min(x_hi, nu - 1 - hw - fw); ++x) {
+        const int l0 = x - hw - fw, r1 = x + hw + fw + 1;
+        if (mpre[r1] - mpre[l0] != r1 - l0) continue;  // outside the image or the ROI
+        const double ctr = mean(x - hw, x + hw + 1);
+        const double side = std::max(mean(l0, x - hw), mean(x + hw + 1, r1));
+        const bool paint = ctr - side > c0;
+        if (in) {
+          ++in_n[x];
+          in_p[x] += paint;
+        } else {
+          ++ai_n[x];
+          ai_p[x] += paint;
+        }
+      }
+    }
+    const int n_in = static_cast<int>(std::floor((t_i1 - t_i0) / dt));
+    const int n_ai = static_cast<int>(std::floor((t_a1 - t_a0) / dt));
+    std::vector<double> covs(nu, -1.0);
+    int bx = -1;
+    for (int x = 0; x < nu; ++x) {
+      // Seen: most of the bay's first metre and of the aisle before it.
+      if (in_n[x] < 0.7 * n_in || ai_n[x] < 0.5 * n_ai) continue;
+      const double cov = in_p[x] / double(in_n[x]);
+      const double aisle = ai_p[x] / double(ai_n[x]);
+      if (aisle >= 0.3 * cov) continue;
+      covs[x] = cov;
+      if (cov > best.cov + (a == 0 ? 0.0 : 0.05)) {
+        best = {cov, aisle, double(x - half), sd, wu};
+        bx = x;
+      }
+    }
+    if (bx >= 0) {
+      // The middle of the run of offsets that read about as much paint (the windows are a
+      // little wider than the line, so the best reading is a plateau).
+      int lo = bx, hi = bx;
+      while (lo > 0 && covs[lo - 1] >= best.cov - 0.05) --lo;
+      while (hi + 1 < nu && covs[hi + 1] >= best.cov - 0.05) ++hi;
+      best.u = 0.5 * (lo + hi) - half;
+    }
+  }
+  if (best.cov < 0.45) return std::nullopt;
+  // The line from its entrance end on to where its paint stops (the bay's back, a base line,
+  // or the part a parked car hides): 0.4 m steps while a quarter of the samples are paint.
+  const Vector2d p0 = c + best.u * eu;
+  const Vector2d n(-best.dir.y(), best.dir.x());
+  const double hwn = 0.5 * w, fwn = std::max(2.0, w);
+  auto paint_at = [&](double t) {
+    const Vector2d q = p0 + t * best.dir;
+    if (!inside(roi, q + n * (hwn + fwn), 0) || !inside(roi, q - n * (hwn + fwn), 0)) return -1;
+    double ctr = 0, l = 0, r = 0;
+    int k = 0;
+    for (double d = -hwn; d <= hwn; d += 1.0, ++k) ctr += sample(gray, q + n * d);
+    ctr /= k;
+    k = 0;
+    for (double d = hwn + 1.0; d <= hwn + fwn; d += 1.0, ++k) {
+      l += sample(gray, q - n * d);
+      r += sample(gray, q + n * d);
+    }
+    return ctr - std::max(l, r) / std::max(1, k) > c0 ? 1 : 0;
+  };
+  double len = t_i1;
+  for (double t0 = t_i1; t0 + 0.4 * m <= max_len; t0 += 0.4 * m) {
+    int seen = 0, painted = 0;
+    for (double t = t0; t < t0 + 0.4 * m; t += dt) {
+      const int p = paint_at(t);
+      if (p < 0) continue;
+      ++seen;
+      painted += p;
+    }
+    if (seen < 5 || painted < 0.25 * seen) break;
+    len = t0 + 0.4 * m;
+  }
+  LineSegment sg;
+  sg.p0 = p0;
+  sg.p1 = p0 + len * best.dir;
+  sg.dir = best.dir;
+  sg.length = len;
+  sg.width = w;
+  sg.contrast = c0 / 0.35;
+  sg.end_contrast[0] = sg.end_contrast[1] = static_cast<float>(sg.contrast);
+  sg.support = static_cast<int>(best.cov * (t_i1 - t_i0) / dt);
+  return sg;
+}
+
 struct Hypothesis {
   int i, j;  // marking points
   SlotType type;
@@ -564,7 +710,7 @@ SlotDetection SlotDetector::detect(const cv::Mat& image, const AvmFrame& frame) 
   // Ends where the paint ends: entrance points without an entrance line are line ends.
   // Worn lines: their ends carry on past gaps of up to 0.4 m of floor, for up to 1 m (2 m
   // when the line itself is worn).
-  refine_segment_ends(det.lines, gray, roi, 0.8 * lot_ppm, 2.0 * fo.step + 1.0, 1.0 * lot_ppm,
+  refine_segment_ends(det.lines, gray, roi, 0.8 * lot_ppm, 2.0 * fo.step + 1.0, 2.0 * lot_ppm,
                       0.4 * lot_ppm);
   const auto& segs = det.lines;
 
@@ -582,94 +728,97 @@ SlotDetection SlotDetector::detect(const cv::Mat& image, const AvmFrame& frame) 
     auto crossed = crossing_points(pts, segs, px, opt_.min_split_angle_deg);
     pts.insert(pts.end(), crossed.begin(), crossed.end());
   }
-  det.candidates = pts;
 
   // Slot hypotheses: neighbouring marking points whose split lines run the same way.
   std::vector<Hypothesis> hyps;
   const double cos_par = std::cos(12.0 * M_PI / 180.0);
   const double min_sin = std::sin(opt_.min_split_angle_deg * M_PI / 180.0);
-  for (int i = 0; i < static_cast<int>(pts.size()); ++i) {
-    for (int j = 0; j < static_cast<int>(pts.size()); ++j) {
-      if (i == j) continue;
-      const MarkingPoint& a = pts[i];
-      const MarkingPoint& b = pts[j];
-      if (a.split_dir.dot(b.split_dir) < cos_par) continue;
-      if (a.split == b.split) continue;
-      const Vector2d e = b.px - a.px;
-      const double D = e.norm();
-      if (D < px.min_w * 0.8) continue;
-      const Vector2d eu = e / D;
-      // Orientation convention: the bay lies on the left of i -> j in image coordinates
-      // (cross > 0), so each pair is considered once.
-      const Vector2d s = (a.split_dir + b.split_dir).normalized();
-      if (cross2(eu, s) <= 0) continue;
-      const double sin_t = cross2(eu, s);
-      if (sin_t < min_sin) continue;
-      // The entrance runs along each point's entrance line (or, for a point from split lines
-      // alone, along the row of line ends it was found in).
-      if (std::abs(eu.dot(a.entrance_dir)) < std::cos(12.0 * M_PI / 180.0)) continue;
-      if (std::abs(eu.dot(b.entrance_dir)) < std::cos(12.0 * M_PI / 180.0)) continue;
-      const double theta = std::atan2(sin_t, eu.dot(s));
-      const double across = D * sin_t;
-      const bool square = std::abs(theta - M_PI / 2) < 12.0 * M_PI / 180.0;
-      SlotType type;
-      // Parallel bays are shallow: a separating line much longer than their depth means a row
-      // of perpendicular bays whose middle junction was missed.
-      const double longest = std::max(segs[a.split].length, segs[b.split].length);
-      if (square && D >= px.min_par && D <= px.max_par && longest < px.depth_par + 0.8 * lot_ppm) {
-        type = SlotType::kParallel;
-      } else if (across >= px.min_w && across <= px.max_w) {
-        type = square ? SlotType::kPerpendicular : SlotType::kAngled;
-      } else {
-        continue;
-      }
-      // Neighbours only: no other marking point on the entrance between the two.
-      bool between = false;
-      for (int k = 0; k < static_cast<int>(pts.size()) && !between; ++k) {
-        if (k == i || k == j) continue;
-        const Vector2d q = pts[k].px - a.px;
-        const double t = q.dot(eu);
-        if (t > 0.2 * D && t < 0.8 * D && std::abs(cross2(eu, q)) < px.tol &&
-            pts[k].split_dir.dot(s) > cos_par) {
-          between = true;
+  // The hypotheses of the points from `first_new` on (all, at first).
+  auto add_hypotheses = [&](int first_new) {
+    for (int i = 0; i < static_cast<int>(pts.size()); ++i) {
+      for (int j = 0; j < static_cast<int>(pts.size()); ++j) {
+        if (i == j || (i < first_new && j < first_new)) continue;
+        const MarkingPoint& a = pts[i];
+        const MarkingPoint& b = pts[j];
+        if (a.split_dir.dot(b.split_dir) < cos_par) continue;
+        if (a.split == b.split) continue;
+        const Vector2d e = b.px - a.px;
+        const double D = e.norm();
+        if (D < px.min_w * 0.8) continue;
+        const Vector2d eu = e / D;
+        // Orientation convention: the bay lies on the left of i -> j in image coordinates
+        // (cross > 0), so each pair is considered once.
+        const Vector2d s = (a.split_dir + b.split_dir).normalized();
+        if (cross2(eu, s) <= 0) continue;
+        const double sin_t = cross2(eu, s);
+        if (sin_t < min_sin) continue;
+        // The entrance runs along each point's entrance line (or, for a point from split lines
+        // alone, along the row of line ends it was found in).
+        if (std::abs(eu.dot(a.entrance_dir)) < std::cos(12.0 * M_PI / 180.0)) continue;
+        if (std::abs(eu.dot(b.entrance_dir)) < std::cos(12.0 * M_PI / 180.0)) continue;
+        const double theta = std::atan2(sin_t, eu.dot(s));
+        const double across = D * sin_t;
+        const bool square = std::abs(theta - M_PI / 2) < 12.0 * M_PI / 180.0;
+        SlotType type;
+        // Parallel bays are shallow: a separating line much longer than their depth means a row
+        // of perpendicular bays whose middle junction was missed.
+        const double longest = std::max(segs[a.split].length, segs[b.split].length);
+        if (square && D >= px.min_par && D <= px.max_par &&
+            longest < px.depth_par + 0.8 * lot_ppm) {
+          type = SlotType::kParallel;
+        } else if (across >= px.min_w && across <= px.max_w) {
+          type = square ? SlotType::kPerpendicular : SlotType::kAngled;
+        } else {
+          continue;
         }
-      }
-      // ... nor a separating line starting there whose end was not made a point (a bay seen
-      // through a parked car, or a far end): two bays, not one.
-      for (int k = 0; k < static_cast<int>(segs.size()) && !between; ++k) {
-        const LineSegment& sg = segs[k];
-        if (k == a.split || k == b.split || std::abs(sg.dir.dot(s)) < cos_par) continue;
-        if (sg.length < 2.0 * px.tol) continue;
-        const Vector2d near = s.dot(sg.p1 - sg.p0) > 0 ? sg.p0 : sg.p1;
-        const Vector2d q = near - a.px;
-        const double t = q.dot(eu);
-        // The line's entrance end lies on the entrance between the two points.
-        const double off =
-            (q - t * eu).dot(s) / std::max(0.2, std::abs(s.dot(Vector2d(-eu.y(), eu.x()))));
-        if (t > 0.2 * D && t < 0.8 * D && std::abs(off) < 2.0 * px.tol) between = true;
-        if (!between) {
-          // ... or one that runs from the aisle across the entrance into the bay (its end in
-          // the aisle merged with some mark there): also two bays.
-          const Vector2d nn(-eu.y(), eu.x());
-          const Vector2d far = near == sg.p0 ? sg.p1 : sg.p0;
-          const double den = cross2(eu, sg.dir);
-          if (std::abs(den) > 1e-6) {
-            const double tc = cross2(sg.p0 - a.px, sg.dir) / den;
-            if (tc > 0.2 * D && tc < 0.8 * D && nn.dot(near - a.px) < 2.0 * px.tol &&
-                nn.dot(far - a.px) > 3.0 * px.tol) {
-              between = true;
+        // Neighbours only: no other marking point on the entrance between the two.
+        bool between = false;
+        for (int k = 0; k < static_cast<int>(pts.size()) && !between; ++k) {
+          if (k == i || k == j) continue;
+          const Vector2d q = pts[k].px - a.px;
+          const double t = q.dot(eu);
+          if (t > 0.2 * D && t < 0.8 * D && std::abs(cross2(eu, q)) < px.tol &&
+              pts[k].split_dir.dot(s) > cos_par) {
+            between = true;
+          }
+        }
+        // ... nor a separating line starting there whose end was not made a point (a bay seen
+        // through a parked car, or a far end): two bays, not one.
+        for (int k = 0; k < static_cast<int>(segs.size()) && !between; ++k) {
+          const LineSegment& sg = segs[k];
+          if (k == a.split || k == b.split || std::abs(sg.dir.dot(s)) < cos_par) continue;
+          if (sg.length < 2.0 * px.tol) continue;
+          const Vector2d near = s.dot(sg.p1 - sg.p0) > 0 ? sg.p0 : sg.p1;
+          const Vector2d q = near - a.px;
+          const double t = q.dot(eu);
+          // The line's entrance end lies on the entrance between the two points.
+          const double off =
+              (q - t * eu).dot(s) / std::max(0.2, std::abs(s.dot(Vector2d(-eu.y(), eu.x()))));
+          if (t > 0.2 * D && t < 0.8 * D && std::abs(off) < 2.0 * px.tol) between = true;
+          if (!between) {
+            // ... or one that runs from the aisle across the entrance into the bay (its end in
+            // the aisle merged with some mark there): also two bays.
+            const Vector2d nn(-eu.y(), eu.x());
+            const Vector2d far = near == sg.p0 ? sg.p1 : sg.p0;
+            const double den = cross2(eu, sg.dir);
+            if (std::abs(den) > 1e-6) {
+              const double tc = cross2(sg.p0 - a.px, sg.dir) / den;
+              if (tc > 0.2 * D && tc < 0.8 * D && nn.dot(near - a.px) < 2.0 * px.tol &&
+                  nn.dot(far - a.px) > 3.0 * px.tol) {
+                between = true;
+              }
             }
           }
         }
+        if (between) continue;
+        hyps.push_back({i, j, type, D, theta});
       }
-      if (between) continue;
-      hyps.push_back({i, j, type, D, theta});
     }
-  }
+  };
 
   std::vector<Slot> slots;
   std::vector<std::array<int, 2>> slot_pts;
-  for (const Hypothesis& h : hyps) {
+  auto score_hypothesis = [&](const Hypothesis& h) {
     const MarkingPoint& a = pts[h.i];
     const MarkingPoint& b = pts[h.j];
     const Vector2d eu = (b.px - a.px) / h.D;
@@ -785,7 +934,7 @@ SlotDetection SlotDetector::detect(const cv::Mat& image, const AvmFrame& frame) 
       // Nothing left to judge by.
       if (hidden > 0.95) {
         det.hypotheses.push_back({a.px, b.px, h.type, 0.0, "", "hidden"});
-        continue;
+        return;
       }
       std::vector<std::string> fam;
       if (h.type == SlotType::kParallel) {
@@ -802,7 +951,7 @@ SlotDetection SlotDetector::detect(const cv::Mat& image, const AvmFrame& frame) 
       const bool weak = !a.has_entrance_line || !b.has_entrance_line;
       if (slot.score < opt_.min_score + (weak ? 0.15 : -0.15)) {
         det.hypotheses.push_back({a.px, b.px, h.type, slot.score, slot.template_name, "score"});
-        continue;
+        return;
       }
     } else {
       slot.score = 1.0;
@@ -900,7 +1049,7 @@ SlotDetection SlotDetector::detect(const cv::Mat& image, const AvmFrame& frame) 
     }
     slots.push_back(slot);
     slot_pts.push_back({h.i, h.j});
-  }
+  };
 
   // Overlapping slots (the same bay from two hypotheses): keep the better-scored; a closed
   // rectangle reads as a bay from either end, and the entrance is the end facing the aisle the
@@ -919,87 +1068,159 @@ SlotDetection SlotDetector::detect(const cv::Mat& image, const AvmFrame& frame) 
   auto entrance_dist = [&](const Slot& sl) {
     return (0.5 * (sl.corners[0] + sl.corners[1]) - vehicle_px).norm();
   };
-  std::vector<int> order(slots.size());
-  for (size_t i = 0; i < order.size(); ++i) order[i] = static_cast<int>(i);
-  std::sort(order.begin(), order.end(), [&](int x, int y) {
-    if (std::abs(slots[x].score - slots[y].score) < 0.15) {
-      return entrance_dist(slots[x]) < entrance_dist(slots[y]);
-    }
-    return slots[x].score > slots[y].score;
-  });
-  std::vector<int> keep;
-  for (int k : order) {
-    bool clash = false;
-    const auto qk = quad(slots[k]);
-    const double ak = cv::contourArea(qk);
-    for (int q : keep) {
-      const auto qq = quad(slots[q]);
-      std::vector<cv::Point2f> inter;
-      const double ai = cv::intersectConvexConvex(qk, qq, inter, true);
-      const double au = ak + cv::contourArea(qq) - ai;
-      if (au > 0 && ai / au > 0.3) clash = true;
-      // A bay cannot contain another's entrance point strictly inside its entrance.
-      const Vector2d c = 0.5 * (slots[k].corners[0] + slots[k].corners[1]);
-      const Vector2d cq = 0.5 * (slots[q].corners[0] + slots[q].corners[1]);
-      if ((c - cq).norm() < 0.4 * (slots[q].corners[1] - slots[q].corners[0]).norm()) clash = true;
-      // A marking point lies on one entrance line: bays sharing one have their entrances in
-      // line (neighbours in a row), not across each other.
-      const Vector2d ek = (slots[k].corners[1] - slots[k].corners[0]).normalized();
-      const Vector2d eq = (slots[q].corners[1] - slots[q].corners[0]).normalized();
-      bool shared = false;
-      for (int u = 0; u < 2; ++u) {
-        for (int w = 0; w < 2; ++w) {
-          shared = shared || (slots[k].corners[u] - slots[q].corners[w]).norm() < px.tol;
-        }
+  // The kept slots (logged as such with `log`).
+  auto select = [&](bool log) {
+    std::vector<int> order(slots.size());
+    for (size_t i = 0; i < order.size(); ++i) order[i] = static_cast<int>(i);
+    std::sort(order.begin(), order.end(), [&](int x, int y) {
+      if (std::abs(slots[x].score - slots[y].score) < 0.15) {
+        return entrance_dist(slots[x]) < entrance_dist(slots[y]);
       }
-      if (shared && std::abs(ek.dot(eq)) < std::cos(12.0 * M_PI / 180.0)) clash = true;
-    }
-    if (!clash) keep.push_back(k);
-    det.hypotheses.push_back({slots[k].corners[0], slots[k].corners[1], slots[k].type,
-                              slots[k].score, slots[k].template_name, clash ? "overlap" : "kept"});
-  }
-  // The bays of a row are of one width: a bay about twice as wide as a kept neighbour that
-  // shares an entrance point with it, entrance in line, is two bays whose middle separating
-  // line a parked car hides (its template match cannot tell: the hidden pixels do not count;
-  // with short lines under the car the pair may even read as a parallel bay).
-  {
-    std::vector<char> wide(keep.size(), 0);
-    for (size_t u = 0; u < keep.size(); ++u) {
-      const Slot& w = slots[keep[u]];
-      const Vector2d ew = w.corners[1] - w.corners[0];
-      for (size_t q = 0; q < keep.size() && !wide[u]; ++q) {
-        const Slot& n = slots[keep[q]];
-        if (q == u) continue;
-        const Vector2d en = n.corners[1] - n.corners[0];
-        const double ratio = ew.norm() / std::max(1e-9, en.norm());
-        if (ratio < 1.7 || ratio > 2.3) continue;
-        if (std::abs(ew.normalized().dot(en.normalized())) < std::cos(12.0 * M_PI / 180.0)) {
-          continue;
-        }
+      return slots[x].score > slots[y].score;
+    });
+    std::vector<int> keep;
+    for (int k : order) {
+      bool clash = false;
+      const auto qk = quad(slots[k]);
+      const double ak = cv::contourArea(qk);
+      for (int q : keep) {
+        const auto qq = quad(slots[q]);
+        std::vector<cv::Point2f> inter;
+        const double ai = cv::intersectConvexConvex(qk, qq, inter, true);
+        const double au = ak + cv::contourArea(qq) - ai;
+        if (au > 0 && ai / au > 0.3) clash = true;
+        // A bay cannot contain another's entrance point strictly inside its entrance.
+        const Vector2d c = 0.5 * (slots[k].corners[0] + slots[k].corners[1]);
+        const Vector2d cq = 0.5 * (slots[q].corners[0] + slots[q].corners[1]);
+        if ((c - cq).norm() < 0.4 * (slots[q].corners[1] - slots[q].corners[0]).norm())
+          clash = true;
+        // A marking point lies on one entrance line: bays sharing one have their entrances in
+        // line (neighbours in a row), not across each other.
+        const Vector2d ek = (slots[k].corners[1] - slots[k].corners[0]).normalized();
+        const Vector2d eq = (slots[q].corners[1] - slots[q].corners[0]).normalized();
         bool shared = false;
-        for (int a = 0; a < 2; ++a) {
-          for (int b = 0; b < 2; ++b) {
-            shared = shared || (w.corners[a] - n.corners[b]).norm() < px.tol;
+        for (int u = 0; u < 2; ++u) {
+          for (int w = 0; w < 2; ++w) {
+            shared = shared || (slots[k].corners[u] - slots[q].corners[w]).norm() < px.tol;
           }
         }
-        wide[u] = shared;
+        if (shared && std::abs(ek.dot(eq)) < std::cos(12.0 * M_PI / 180.0)) clash = true;
+      }
+      if (!clash) keep.push_back(k);
+      if (log) {
+        det.hypotheses.push_back({slots[k].corners[0], slots[k].corners[1], slots[k].type,
+                                  slots[k].score, slots[k].template_name,
+                                  clash ? "overlap" : "kept"});
       }
     }
-    std::vector<int> rest;
-    for (size_t u = 0; u < keep.size(); ++u) {
-      if (!wide[u]) {
-        rest.push_back(keep[u]);
-        continue;
-      }
-      for (auto& hl : det.hypotheses) {
-        if (hl.outcome == "kept" && (hl.a - slots[keep[u]].corners[0]).norm() < 1e-9 &&
-            (hl.b - slots[keep[u]].corners[1]).norm() < 1e-9) {
-          hl.outcome = "double";
+    // The bays of a row are of one width: a bay about twice as wide as a kept neighbour that
+    // shares an entrance point with it, entrance in line, is two bays whose middle separating
+    // line a parked car hides (its template match cannot tell: the hidden pixels do not count;
+    // with short lines under the car the pair may even read as a parallel bay).
+    {
+      std::vector<char> wide(keep.size(), 0);
+      for (size_t u = 0; u < keep.size(); ++u) {
+        const Slot& w = slots[keep[u]];
+        const Vector2d ew = w.corners[1] - w.corners[0];
+        for (size_t q = 0; q < keep.size() && !wide[u]; ++q) {
+          const Slot& n = slots[keep[q]];
+          if (q == u) continue;
+          const Vector2d en = n.corners[1] - n.corners[0];
+          const double ratio = ew.norm() / std::max(1e-9, en.norm());
+          if (ratio < 1.7 || ratio > 2.3) continue;
+          if (std::abs(ew.normalized().dot(en.normalized())) < std::cos(12.0 * M_PI / 180.0)) {
+            continue;
+          }
+          bool shared = false;
+          for (int a = 0; a < 2; ++a) {
+            for (int b = 0; b < 2; ++b) {
+              shared = shared || (w.corners[a] - n.corners[b]).norm() < px.tol;
+            }
+          }
+          wide[u] = shared;
         }
       }
+      std::vector<int> rest;
+      for (size_t u = 0; u < keep.size(); ++u) {
+        if (!wide[u]) {
+          rest.push_back(keep[u]);
+          continue;
+        }
+        for (auto& hl : det.hypotheses) {
+          if (hl.outcome == "kept" && (hl.a - slots[keep[u]].corners[0]).norm() < 1e-9 &&
+              (hl.b - slots[keep[u]].corners[1]).norm() < 1e-9) {
+            hl.outcome = "double";
+          }
+        }
+      }
+      keep = std::move(rest);
     }
-    keep = std::move(rest);
+    return keep;
+  };
+
+  add_hypotheses(0);
+  for (const Hypothesis& h : hyps) score_hypothesis(h);
+  std::vector<int> keep = select(false);
+  // Row completion: the separating line beside a kept bay's outer point, one bay on along the
+  // row, read on the image (find_row_line); a line found gives a new marking point, paired and
+  // confirmed like any other. A few rounds, so a row is followed bay by bay.
+  for (int round = 0; round < (opt_.complete_rows ? 3 : 0); ++round) {
+    const int first_new = static_cast<int>(pts.size());
+    for (int k : keep) {
+      const Slot& sl = slots[k];
+      // Copies: new points are appended to pts below.
+      const MarkingPoint pa = pts[slot_pts[k][0]];
+      const MarkingPoint pb = pts[slot_pts[k][1]];
+      if (pa.split < 0 || pb.split < 0) continue;
+      const Vector2d s = (pa.split_dir + pb.split_dir).normalized();
+      for (int e = 0; e < 2; ++e) {
+        const MarkingPoint& P = e == 0 ? pa : pb;
+        const MarkingPoint& Q = e == 0 ? pb : pa;
+        const Vector2d step = P.px - Q.px;
+        const double W = step.norm();
+        const Vector2d eu = step / W;
+        const Vector2d c = P.px + step;
+        // Not where a kept bay (or a point already found) is.
+        bool known = false;
+        for (int q : keep) {
+          const Vector2d mid = 0.5 * (slots[q].corners[0] + slots[q].corners[1]);
+          known = known || (mid - (P.px + 0.5 * step)).norm() < 0.3 * W;
+        }
+        for (size_t q = first_new; q < pts.size() && !known; ++q) {
+          known = (pts[q].px - c).norm() < 0.3 * W;
+        }
+        if (known) continue;
+        const double c0 =
+            std::max(5.0, 0.35 * std::min(segs[pa.split].contrast, segs[pb.split].contrast));
+        const double max_len = (sl.type == SlotType::kParallel ? px.depth_par : px.depth_perp) /
+                               std::max(0.3, std::abs(cross2(eu, s)));
+        auto line = find_row_line(gray, roi, c, eu, s, W, fo.window, c0, lot_ppm, max_len);
+        if (!line) continue;
+        {
+          // Its entrance end where the paint ends, as for the fitted lines.
+          std::vector<LineSegment> one{*line};
+          refine_segment_ends(one, gray, roi, 0.8 * lot_ppm, 2.0 * fo.step + 1.0, 1.0 * lot_ppm,
+                              0.4 * lot_ppm);
+          line = one[0];
+        }
+        det.lines.push_back(*line);
+        MarkingPoint m;
+        m.px = line->p0;
+        m.split_dir = line->dir;
+        m.entrance_dir = eu;
+        m.has_entrance_line = false;
+        m.split = static_cast<int>(det.lines.size()) - 1;
+        pts.push_back(m);
+      }
+    }
+    if (static_cast<int>(pts.size()) == first_new) break;
+    const size_t h0 = hyps.size();
+    add_hypotheses(first_new);
+    for (size_t h = h0; h < hyps.size(); ++h) score_hypothesis(hyps[h]);
+    keep = select(false);
   }
+  det.candidates = pts;
+  keep = select(true);
   // Output: the marking points of the kept slots, deduplicated.
   for (int k : keep) {
     Slot s = slots[k];

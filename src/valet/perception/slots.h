@@ -79,6 +79,8 @@ struct SlotDetectorOptions {
   int scan_step = 2;                   // line filter on every 2nd row/column (speed)
   double min_score = 0.45;             // template score to accept a slot
   bool use_templates = true;
+  // Row completion: look on the image for the separating line one bay on from a kept bay.
+  bool complete_rows = true;
   // Vehicle footprint in the AVM (px), masked out; empty: none.
   cv::Rect vehicle_mask;
   // The region searched: side strips of this width beside the vehicle mask (0: whole image).

@@ -235,6 +235,33 @@ TEST_F(SyntheticSlots, BayTwiceTheRowsWidthIsNotReported) {
   EXPECT_TRUE(wide_hypothesis) << "the test no longer builds the case it guards";
 }
 
+// A row of three bays without an entrance line (as the simulator paints them) whose third
+// separating line is worn to patches too short for the line filter's points to chain into a
+// line: row completion reads it on the image, one bay on from the bays found, and finds both
+// bays beside it; without it only the first bay is found. Past the row's last line there is
+// only floor, and no bay.
+TEST_F(SyntheticSlots, WornLineFoundAlongItsRow) {
+  Scene s = floor_scene(18);
+  const double sp = 2.6 * kPpm, depth = 2.6 * kPpm;
+  for (int i = 0; i < 4; ++i) {
+    const Vector2d p(420, 40 + i * sp);
+    if (i == 2) {
+      // Patches 8 px long every 16 px: fewer points each than a line needs.
+      for (int x = 0; x + 8 <= depth; x += 16) {
+        cv::rectangle(s.img, cv::Rect(420 + x, static_cast<int>(p.y()) - 4, 8, 9),
+                      cv::Scalar::all(215), cv::FILLED);
+      }
+    } else {
+      paint(s.img, p, p + Vector2d(depth, 0));
+    }
+    if (i < 3) s.entrances.push_back({p, p + Vector2d(0, sp)});
+  }
+  SlotDetectorOptions o = opt();
+  expect_found(s, SlotDetector(o).detect(s.img, frame), "worn_row");
+  o.complete_rows = false;
+  EXPECT_EQ(SlotDetector(o).detect(s.img, frame).slots.size(), 1u);
+}
+
 TEST_F(SyntheticSlots, MetricCornersFollowTheAvmFrame) {
   Scene s = floor_scene(5);
   bay_row(s, {400, 60}, {0, 1}, {1, 0}, 1, 2.5, 5.0, 90, false);
