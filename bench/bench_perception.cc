@@ -37,19 +37,23 @@ std::vector<cv::Mat> avm_images() {
   return out;
 }
 
+// Argument 1: the whole detector; 0: without row completion (its cost, in the same run).
 void BM_DetectSlots(benchmark::State& state) {
   cv::setNumThreads(1);  // one core, as budgeted
   const auto images = avm_images();
-  const valet::perception::SlotDetector det;
+  valet::perception::SlotDetectorOptions opt;
+  opt.complete_rows = state.range(0) != 0;
+  const valet::perception::SlotDetector det(opt);
   AvmFrame f;
   size_t i = 0;
   for (auto _ : state) {
     auto d = det.detect(images[i++ % images.size()], f);
     benchmark::DoNotOptimize(d);
   }
-  state.SetLabel(std::to_string(images.size()) + " AVM images 600x600");
+  state.SetLabel(std::to_string(images.size()) + " AVM images 600x600" +
+                 (opt.complete_rows ? "" : ", no row completion"));
 }
-BENCHMARK(BM_DetectSlots)->Unit(benchmark::kMillisecond)->MeasureProcessCPUTime();
+BENCHMARK(BM_DetectSlots)->Arg(1)->Arg(0)->Unit(benchmark::kMillisecond)->MeasureProcessCPUTime();
 
 void BM_LineFilter(benchmark::State& state) {
   cv::setNumThreads(1);

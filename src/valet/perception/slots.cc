@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdlib>
 #include <cstring>
 #include <utility>
 
@@ -457,9 +458,9 @@ std::optional<LineSegment> find_row_line(const cv::Mat& gray, const cv::Mat& roi
                                          double c0, double lot_ppm, double max_len) {
   const double m = lot_ppm;
   const double t_a0 = -0.6 * m, t_a1 = -0.15 * m, t_i0 = 0.15 * m, t_i1 = 1.2 * m;
-  const double dt = 2.0;
+  const double dt = 3.0;
   const int nt = static_cast<int>(std::ceil((t_i1 - t_a0) / dt)) + 1;
-  const double U = 0.3 * W;
+  const double U = std::min(0.3 * W, 0.8 * m);
   struct Best {
     double cov = 0, aisle = 1;
     double u = 0;
@@ -469,7 +470,9 @@ std::optional<LineSegment> find_row_line(const cv::Mat& gray, const cv::Mat& roi
   thread_local cv::Mat strip, smask;
   // The split direction first: another direction must read clearly more paint (patches read
   // alike over a few degrees).
-  for (int a : {0, 2, -2, 4, -4, 6, -6}) {
+  for (int a : {0, 3, -3, 6, -6}) {
+    if (best.cov >= 0.85) break;            // a clear line along the split direction
+    if (a == -3 && best.cov < 0.15) break;  // no line near the expected one
     const double th = a * M_PI / 180.0;
     const Vector2d sd(std::cos(th) * s.x() - std::sin(th) * s.y(),
                       std::sin(th) * s.x() + std::cos(th) * s.y());
@@ -501,14 +504,17 @@ std::optional<LineSegment> find_row_line(const cv::Mat& gray, const cv::Mat& roi
         pre[x + 1] = pre[x] + row[x];
         mpre[x + 1] = mpre[x] + (mr[x] ? 1 : 0);
       }
-      auto mean = [&](int x0, int x1) { return (pre[x1] - pre[x0]) / double(x1 - x0); };
+      // Centre mean minus the brighter side's mean above c0, in integer sums: centre sum x fw
+      // against side sum x nc.
+      const int nc = 2 * hw + 1;
+      const int need = static_cast<int>(std::ceil(c0 * nc * fw));
       const int x_lo = half - static_cast<int>(std::ceil(U)), x_hi = half + static_cast<int>(U);
       for (int x = std::max(x_lo, hw + fw); x <= std::min(x_hi, nu - 1 - hw - fw); ++x) {
         const int l0 = x - hw - fw, r1 = x + hw + fw + 1;
         if (mpre[r1] - mpre[l0] != r1 - l0) continue;  // outside the image or the ROI
-        const double ctr = mean(x - hw, x + hw + 1);
-        const double side = std::max(mean(l0, x - hw), mean(x + hw + 1, r1));
-        const bool paint = ctr - side > c0;
+        const int ctr = (pre[x + hw + 1] - pre[x - hw]) * fw;
+        const int side = std::max(pre[x - hw] - pre[l0], pre[r1] - pre[x + hw + 1]) * nc;
+        const bool paint = ctr - side > need;
         if (in) {
           ++in_n[x];
           in_p[x] += paint;
@@ -708,9 +714,10 @@ SlotDetection SlotDetector::detect(const cv::Mat& image, const AvmFrame& frame) 
   det.line_points = static_cast<int>(lf.points.size());
   det.lines = fit_line_segments(lf.points, fit);
   // Ends where the paint ends: entrance points without an entrance line are line ends.
-  // Worn lines: their ends carry on past gaps of up to 0.4 m of floor, for up to 1 m (2 m
+  // Worn lines: their ends carry on past gaps of up to 0.4 m of floor, for up to 2 m (4 m
   // when the line itself is worn).
-  refine_segment_ends(det.lines, gray, roi, 0.8 * lot_ppm, 2.0 * fo.step + 1.0, 2.0 * lot_ppm,
+  const double bridge = 2.0 * lot_ppm;
+  refine_segment_ends(det.lines, gray, roi, 0.8 * lot_ppm, 2.0 * fo.step + 1.0, bridge,
                       0.4 * lot_ppm);
   const auto& segs = det.lines;
 
@@ -1164,8 +1171,10 @@ SlotDetection SlotDetector::detect(const cv::Mat& image, const AvmFrame& frame) 
   // Row completion: the separating line beside a kept bay's outer point, one bay on along the
   // row, read on the image (find_row_line); a line found gives a new marking point, paired and
   // confirmed like any other. A few rounds, so a row is followed bay by bay.
+  std::vector<Vector2d> tried;  // predictions already read (each is read once)
   for (int round = 0; round < (opt_.complete_rows ? 3 : 0); ++round) {
     const int first_new = static_cast<int>(pts.size());
+    const size_t kept_before = keep.size();
     for (int k : keep) {
       const Slot& sl = slots[k];
       // Copies: new points are appended to pts below.
@@ -1189,7 +1198,9 @@ SlotDetection SlotDetector::detect(const cv::Mat& image, const AvmFrame& frame) 
         for (size_t q = first_new; q < pts.size() && !known; ++q) {
           known = (pts[q].px - c).norm() < 0.3 * W;
         }
+        for (const Vector2d& t : tried) known = known || (t - c).norm() < 0.3 * W;
         if (known) continue;
+        tried.push_back(c);
         const double c0 =
             std::max(5.0, 0.35 * std::min(segs[pa.split].contrast, segs[pb.split].contrast));
         const double max_len = (sl.type == SlotType::kParallel ? px.depth_par : px.depth_perp) /
@@ -1199,7 +1210,7 @@ SlotDetection SlotDetector::detect(const cv::Mat& image, const AvmFrame& frame) 
         {
           // Its entrance end where the paint ends, as for the fitted lines.
           std::vector<LineSegment> one{*line};
-          refine_segment_ends(one, gray, roi, 0.8 * lot_ppm, 2.0 * fo.step + 1.0, 1.0 * lot_ppm,
+          refine_segment_ends(one, gray, roi, 0.8 * lot_ppm, 2.0 * fo.step + 1.0, bridge,
                               0.4 * lot_ppm);
           line = one[0];
         }
@@ -1218,6 +1229,7 @@ SlotDetection SlotDetector::detect(const cv::Mat& image, const AvmFrame& frame) 
     add_hypotheses(first_new);
     for (size_t h = h0; h < hyps.size(); ++h) score_hypothesis(hyps[h]);
     keep = select(false);
+    if (keep.size() <= kept_before) break;
   }
   det.candidates = pts;
   keep = select(true);
