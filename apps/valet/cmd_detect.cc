@@ -148,8 +148,8 @@ struct SlotArgs {
   bool debug = false;
 };
 
-// Junction candidates, fitted lines and every scored hypothesis, for finding out why a bay was
-// missed.
+// Junction candidates, fitted lines, every scored hypothesis and every row-completion reading,
+// for finding out why a bay was missed.
 nlohmann::json debug_json(const pc::SlotDetection& d) {
   nlohmann::json j;
   j["candidates"] = nlohmann::json::array();
@@ -174,6 +174,13 @@ nlohmann::json debug_json(const pc::SlotDetection& d) {
                                {"score", h.score},
                                {"template", h.template_name},
                                {"outcome", h.outcome}});
+  }
+  j["row_reads"] = nlohmann::json::array();
+  for (const auto& r : d.row_reads) {
+    j["row_reads"].push_back({{"predicted", {r.predicted.x(), r.predicted.y()}},
+                              {"from", {r.from.x(), r.from.y()}},
+                              {"coverage", r.coverage},
+                              {"found", r.found}});
   }
   return j;
 }

@@ -448,17 +448,19 @@ std::vector<MarkingPoint> crossing_points(const std::vector<MarkingPoint>& pts,
 // width along the entrance; `w` the painted width and `c0` the paint contrast asked of a
 // sample. Worn paint under glare breaks a line into patches that the line filter and the
 // chaining see one by one, too short to fit; read along the expected line they add up. A
-// line is found where, for some offset along the entrance (within 0.3 W) and direction
-// (within 6 degrees), most samples across it over the bay's first metre are paint (centre
-// brighter than both sides by c0) and few are over the 0.15-0.6 m of aisle before it (an
+// line is found where, for some offset along the entrance (within 0.3 W, at most 0.8 m) and
+// direction (within 6 degrees), at least 30 % of the samples across it over the bay's first
+// 1.5 m are paint (centre brighter than both sides by c0: worn paint under glare shows 30-60 %,
+// bare floor a few) and under a third as many over the 0.15-0.6 m of aisle before it (an
 // entrance end, not a line running past). Returns the line from the entrance point to where
-// its paint ends.
+// its paint ends; `coverage` gets the best share read.
 std::optional<LineSegment> find_row_line(const cv::Mat& gray, const cv::Mat& roi, const Vector2d& c,
                                          const Vector2d& eu, const Vector2d& s, double W, double w,
-                                         double c0, double lot_ppm, double max_len) {
+                                         double c0, double lot_ppm, double max_len,
+                                         double* coverage) {
   const double m = lot_ppm;
-  const double t_a0 = -0.6 * m, t_a1 = -0.15 * m, t_i0 = 0.15 * m, t_i1 = 1.2 * m;
-  const double dt = 3.0;
+  const double t_a0 = -0.6 * m, t_a1 = -0.15 * m, t_i0 = 0.15 * m, t_i1 = 1.5 * m;
+  const double dt = 2.0;
   const int nt = static_cast<int>(std::ceil((t_i1 - t_a0) / dt)) + 1;
   const double U = std::min(0.3 * W, 0.8 * m);
   struct Best {
@@ -549,7 +551,8 @@ std::optional<LineSegment> find_row_line(const cv::Mat& gray, const cv::Mat& roi
       best.u = 0.5 * (lo + hi) - half;
     }
   }
-  if (best.cov < 0.45) return std::nullopt;
+  *coverage = best.cov;
+  if (best.cov < 0.3) return std::nullopt;
   // The line from its entrance end on to where its paint stops (the bay's back, a base line,
   // or the part a parked car hides): 0.4 m steps while a quarter of the samples are paint.
   const Vector2d p0 = c + best.u * eu;
@@ -1205,7 +1208,9 @@ SlotDetection SlotDetector::detect(const cv::Mat& image, const AvmFrame& frame) 
             std::max(5.0, 0.35 * std::min(segs[pa.split].contrast, segs[pb.split].contrast));
         const double max_len = (sl.type == SlotType::kParallel ? px.depth_par : px.depth_perp) /
                                std::max(0.3, std::abs(cross2(eu, s)));
-        auto line = find_row_line(gray, roi, c, eu, s, W, fo.window, c0, lot_ppm, max_len);
+        double cov = 0;
+        auto line = find_row_line(gray, roi, c, eu, s, W, fo.window, c0, lot_ppm, max_len, &cov);
+        det.row_reads.push_back({c, P.px, cov, line.has_value()});
         if (!line) continue;
         {
           // Its entrance end where the paint ends, as for the fitted lines.

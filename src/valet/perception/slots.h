@@ -51,12 +51,22 @@ struct HypothesisLog {
   std::string outcome;  // "kept", "score", "overlap", "hidden", "double" (two bays)
 };
 
+// One row-completion reading (debugging): where the next separating line was looked for, the
+// share of paint read along the best line there, and whether that made a line.
+struct RowReadLog {
+  Eigen::Vector2d predicted;  // expected entrance point, px
+  Eigen::Vector2d from;       // the kept bay's point it continues from, px
+  double coverage = 0;
+  bool found = false;
+};
+
 struct SlotDetection {
   std::vector<MarkingPoint> marking_points;
   std::vector<Slot> slots;
   std::vector<LineSegment> lines;         // all fitted segments (for drawing and debugging)
   std::vector<MarkingPoint> candidates;   // every junction before slot pairing (debugging)
   std::vector<HypothesisLog> hypotheses;  // every slot hypothesis scored (debugging)
+  std::vector<RowReadLog> row_reads;      // every row-completion reading (debugging)
   int line_points = 0;
 };
 
