@@ -2,7 +2,6 @@
 
 #include <algorithm>
 #include <cmath>
-#include <cstdlib>
 #include <cstring>
 #include <utility>
 
@@ -440,6 +439,28 @@ std::vector<MarkingPoint> crossing_points(const std::vector<MarkingPoint>& pts,
     }
   }
   return out;
+}
+
+// The share of samples (every 2 px from p to q, along a painted line of width w) where the
+// centre beats the brighter side by c0: how much paint a worn stretch of line still shows;
+// 0 when under 70 % of it can be read (outside the image or the ROI).
+double paint_share(const cv::Mat& gray, const cv::Mat& roi, const Vector2d& p, const Vector2d& q,
+                   double w, double c0) {
+  const double len = (q - p).norm();
+  if (len < 1.0) return 0.0;
+  const Vector2d d = (q - p) / len, n(-d.y(), d.x());
+  const double hw = 0.5 * std::max(2.0, w), side = hw + std::max(2.0, hw);
+  int seen = 0, all = 0, paint = 0;
+  for (double t = 0; t <= len; t += 2.0) {
+    ++all;
+    const Vector2d c = p + t * d;
+    if (!inside(roi, c + side * n, 0) || !inside(roi, c - side * n, 0)) continue;
+    ++seen;
+    const double v =
+        std::max({sample(gray, c), sample(gray, c + 0.5 * hw * n), sample(gray, c - 0.5 * hw * n)});
+    if (v - std::max(sample(gray, c + side * n), sample(gray, c - side * n)) > c0) ++paint;
+  }
+  return seen >= 0.7 * all ? paint / double(seen) : 0.0;
 }
 
 // Row completion: the separating line next to a confirmed bay, looked for on the image where
@@ -1204,8 +1225,51 @@ SlotDetection SlotDetector::detect(const cv::Mat& image, const AvmFrame& frame) 
         for (const Vector2d& t : tried) known = known || (t - c).norm() < 0.3 * W;
         if (known) continue;
         tried.push_back(c);
+        // A fitted line already there (one the pairing refused: its paint unlike the row's,
+        // blurred far from the cameras or in a car's shadow): its entrance end is the point.
+        int found = -1;
+        double found_d = 0.3 * W;
+        for (int q = 0; q < static_cast<int>(segs.size()); ++q) {
+          const LineSegment& sg = segs[q];
+          if (q == pa.split || q == pb.split || sg.length < 2.0 * px.tol) continue;
+          if (std::abs(sg.dir.dot(s)) < std::cos(6.0 * M_PI / 180.0)) continue;
+          const Vector2d near = s.dot(sg.p1 - sg.p0) > 0 ? sg.p0 : sg.p1;
+          const double along = std::abs(eu.dot(near - c)), depth = std::abs(s.dot(near - c));
+          if (depth < 2.0 * px.tol && along < found_d) {
+            found = q;
+            found_d = along;
+          }
+        }
         const double c0 =
             std::max(5.0, 0.35 * std::min(segs[pa.split].contrast, segs[pb.split].contrast));
+        if (found >= 0) {
+          const LineSegment& sg = segs[found];
+          MarkingPoint m;
+          m.px = s.dot(sg.p1 - sg.p0) > 0 ? sg.p0 : sg.p1;
+          m.split_dir = sg.dir.dot(s) > 0 ? sg.dir : Vector2d(-sg.dir);
+          // A worn end short of the row: where paint goes on out to the row's entrance line
+          // (through P along the entrance), the point is where the line meets it.
+          const double den = cross2(m.split_dir, eu);
+          if (std::abs(den) > 0.3) {
+            const Vector2d x = m.px + (cross2(P.px - m.px, eu) / den) * m.split_dir;
+            if (m.split_dir.dot(m.px - x) > px.tol &&
+                paint_share(gray, roi, x, m.px, sg.width, c0) >= 0.3) {
+              m.px = x;
+            }
+          }
+          m.entrance_dir = eu;
+          m.has_entrance_line = false;
+          m.split = found;
+          // Already a point with this entrance: its hypothesis with P has been judged.
+          bool dup = false;
+          for (const auto& q : pts) {
+            dup = dup || (q.split == found && (q.px - m.px).norm() < px.tol &&
+                          std::abs(q.entrance_dir.dot(eu)) > std::cos(12.0 * M_PI / 180.0));
+          }
+          det.row_reads.push_back({c, P.px, 1.0, true});
+          if (!dup) pts.push_back(m);
+          continue;
+        }
         const double max_len = (sl.type == SlotType::kParallel ? px.depth_par : px.depth_perp) /
                                std::max(0.3, std::abs(cross2(eu, s)));
         double cov = 0;

@@ -262,6 +262,24 @@ TEST_F(SyntheticSlots, WornLineFoundAlongItsRow) {
   EXPECT_EQ(SlotDetector(o).detect(s.img, frame).slots.size(), 1u);
 }
 
+// The same row with its third line painted faintly (a third of the others' contrast, as a
+// line blurred far from the cameras or in a car's shadow): the pairing of two line ends asks
+// for lines painted alike and refuses it, the row takes it.
+TEST_F(SyntheticSlots, FaintLineOfARowTakenFromTheRow) {
+  Scene s = floor_scene(19);
+  const double sp = 2.6 * kPpm, depth = 2.6 * kPpm;
+  for (int i = 0; i < 4; ++i) {
+    const Vector2d p(420, 40 + i * sp);
+    const int grey = i == 2 ? 160 : 215;
+    cv::line(s.img, P(p), P(p + Vector2d(depth, 0)), cv::Scalar::all(grey), 9, cv::LINE_AA);
+    if (i < 3) s.entrances.push_back({p, p + Vector2d(0, sp)});
+  }
+  SlotDetectorOptions o = opt();
+  expect_found(s, SlotDetector(o).detect(s.img, frame), "faint_row");
+  o.complete_rows = false;
+  EXPECT_EQ(SlotDetector(o).detect(s.img, frame).slots.size(), 1u);
+}
+
 TEST_F(SyntheticSlots, MetricCornersFollowTheAvmFrame) {
   Scene s = floor_scene(5);
   bay_row(s, {400, 60}, {0, 1}, {1, 0}, 1, 2.5, 5.0, 90, false);
