@@ -161,13 +161,17 @@ std::vector<MarkingPoint> split_only_points(const std::vector<LineSegment>& segs
                                             double min_angle_deg, const cv::Mat& roi) {
   std::vector<MarkingPoint> out;
   const double cos_tol = std::cos(6.0 * M_PI / 180.0);
+  const double cos_loose = std::cos(14.0 * M_PI / 180.0);
   const double min_sin = std::sin(min_angle_deg * M_PI / 180.0);
   for (int i = 0; i < static_cast<int>(segs.size()); ++i) {
     for (int j = i + 1; j < static_cast<int>(segs.size()); ++j) {
       const LineSegment& a = segs[i];
       const LineSegment& b = segs[j];
       if (a.length < 2.0 * px.tol || b.length < 2.0 * px.tol) continue;
-      if (std::abs(a.dir.dot(b.dir)) < cos_tol) continue;
+      if (std::abs(a.dir.dot(b.dir)) < cos_loose) continue;
+      // Directions 6-14 degrees apart (short worn pieces) or end contrasts 0.2-0.4 apart make a
+      // relaxed pair: its bay must match a template more clearly.
+      bool relaxed = std::abs(a.dir.dot(b.dir)) < cos_tol;
 
       const double gap = std::abs(a.offset(b.mid()));
       if (gap < 0.8 * px.min_w) continue;
@@ -180,13 +184,14 @@ std::vector<MarkingPoint> split_only_points(const std::vector<LineSegment>& segs
       // is (the image's contrast near those ends; farther on a car's shadow may cover one).
       const float ca = a.end_contrast[da == a.p0 ? 0 : 1], cb = b.end_contrast[db == b.p0 ? 0 : 1];
       if (ca > 0 && cb > 0
-              ? std::min(ca, cb) < 0.4f * std::max(ca, cb) || !painted_alike(a, b, 0.25)
+              ? std::min(ca, cb) < 0.2f * std::max(ca, cb) || !painted_alike(a, b, 0.25)
               : !painted_alike(a, b)) {
         continue;
       }
+      if (ca > 0 && cb > 0 && std::min(ca, cb) < 0.4f * std::max(ca, cb)) relaxed = true;
       const Vector2d sa = ((a.p0 + a.p1) - 2 * da).normalized();
       const Vector2d sb = ((b.p0 + b.p1) - 2 * db).normalized();
-      if (sa.dot(sb) < cos_tol) continue;  // the bay lies on the same side for both
+      if (sa.dot(sb) < cos_loose) continue;  // the bay lies on the same side for both
       // A line end is an entrance only where it was seen to end: just past it the image and
       // the ROI go on (else the line may run on under the vehicle mask or past the border).
       if (!inside(roi, da - sa * px.tol, 2) || !inside(roi, db - sb * px.tol, 2)) continue;
@@ -246,12 +251,16 @@ std::vector<MarkingPoint> split_only_points(const std::vector<LineSegment>& segs
         m.split_dir = k == 0 ? sa : sb;
         m.entrance_dir = e / D;
         m.has_entrance_line = false;
+        m.relaxed = relaxed;
         m.split = k == 0 ? i : j;
         // One point per line end.
         bool dup = false;
-        for (const auto& q : out) {
-          dup = dup || (q.split == m.split && (q.px - m.px).norm() < 1.0 &&
-                        std::abs(q.entrance_dir.dot(m.entrance_dir)) > std::cos(8.0 * M_PI / 180));
+        for (auto& q : out) {
+          if (q.split == m.split && (q.px - m.px).norm() < 1.0 &&
+              std::abs(q.entrance_dir.dot(m.entrance_dir)) > std::cos(8.0 * M_PI / 180)) {
+            dup = true;
+            q.relaxed = q.relaxed && m.relaxed;  // a strict pairing vouches for it
+          }
         }
         if (!dup) out.push_back(m);
       }
@@ -980,7 +989,8 @@ SlotDetection SlotDetector::detect(const cv::Mat& image, const AvmFrame& frame) 
       // junctions on a painted entrance line are strong evidence by themselves: a weaker match
       // will do (separating lines painted as short stubs match full-depth templates poorly).
       const bool weak = !a.has_entrance_line || !b.has_entrance_line;
-      if (slot.score < opt_.min_score + (weak ? 0.15 : -0.15)) {
+      const bool loose = a.relaxed || b.relaxed;
+      if (slot.score < opt_.min_score + (loose ? 0.3 : weak ? 0.15 : -0.15)) {
         det.hypotheses.push_back({a.px, b.px, h.type, slot.score, slot.template_name, "score"});
         return;
       }

@@ -262,7 +262,7 @@ TEST_F(SyntheticSlots, WornLineFoundAlongItsRow) {
   EXPECT_EQ(SlotDetector(o).detect(s.img, frame).slots.size(), 1u);
 }
 
-// The same row with its third line painted faintly (a third of the others' contrast, as a
+// The same row with its third line painted faintly (a sixth of the others' contrast, as a
 // line blurred far from the cameras or in a car's shadow): the pairing of two line ends asks
 // for lines painted alike and refuses it, the row takes it.
 TEST_F(SyntheticSlots, FaintLineOfARowTakenFromTheRow) {
@@ -270,7 +270,7 @@ TEST_F(SyntheticSlots, FaintLineOfARowTakenFromTheRow) {
   const double sp = 2.6 * kPpm, depth = 2.6 * kPpm;
   for (int i = 0; i < 4; ++i) {
     const Vector2d p(420, 40 + i * sp);
-    const int grey = i == 2 ? 160 : 215;
+    const int grey = i == 2 ? 150 : 215;
     cv::line(s.img, P(p), P(p + Vector2d(depth, 0)), cv::Scalar::all(grey), 9, cv::LINE_AA);
     if (i < 3) s.entrances.push_back({p, p + Vector2d(0, sp)});
   }
@@ -278,6 +278,25 @@ TEST_F(SyntheticSlots, FaintLineOfARowTakenFromTheRow) {
   expect_found(s, SlotDetector(o).detect(s.img, frame), "faint_row");
   o.complete_rows = false;
   EXPECT_EQ(SlotDetector(o).detect(s.img, frame).slots.size(), 1u);
+}
+
+// A bay beside the aisle whose second separating line shows a third of the first one's paint
+// contrast near the entrance (worn, or in a car's shadow): the two line ends are paired on
+// looser terms, and the bay kept on a clear template match. At a tenth, no bay.
+TEST_F(SyntheticSlots, LinesPaintedLessAlikePairOnAClearMatch) {
+  auto bay = [](Scene& sc, int grey) {
+    const double depth = 2.6 * kPpm;
+    const Vector2d a(420, 150), b(420, 150 + 2.6 * kPpm);
+    paint(sc.img, a, a + Vector2d(depth, 0));
+    cv::line(sc.img, P(b), P(b + Vector2d(depth, 0)), cv::Scalar::all(grey), 9, cv::LINE_AA);
+    sc.entrances.push_back({a, b});
+  };
+  Scene s = floor_scene(20);
+  bay(s, 160);
+  expect_found(s, SlotDetector(opt()).detect(s.img, frame), "relaxed_pair");
+  Scene t = floor_scene(21);
+  bay(t, 141);
+  EXPECT_TRUE(SlotDetector(opt()).detect(t.img, frame).slots.empty());
 }
 
 TEST_F(SyntheticSlots, MetricCornersFollowTheAvmFrame) {
