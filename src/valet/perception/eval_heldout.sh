@@ -3,7 +3,10 @@
 # while developing the detector), indoor with glare and outdoor, passenger and ride-on rigs,
 # every bay type with and without base lines; 60 AVM frames each (300 in all).
 #
-#   src/valet/perception/eval_heldout.sh [OUT] [--render-only|--detect-only]
+#   [SET=2] src/valet/perception/eval_heldout.sh [OUT] [--render-only|--detect-only]
+#
+# SET=1 (default) is the set of the first three perception sessions; the fourth session
+# developed on it, so SET=2 (five more seeds, the same kinds of lot) is the one still unseen.
 #
 # Renders into OUT (default /tmp/valet-heldout), runs `valet detect slots` on every recording
 # (passenger lots with --avm-scale 1.6: their aisles, sized by the car's turning circle, put the
@@ -17,13 +20,23 @@ OUT=${1:-/tmp/valet-heldout}
 MODE=${2:-all}
 ROOT=$(cd "$(dirname "$0")/../../.." && pwd)
 # seed kind rig frames stride avm-scale
-LOTS=(
-  "101 indoor passenger 240 4 1.6"
-  "102 indoor passenger 240 4 1.6"
-  "201 outdoor passenger 240 4 1.6"
-  "205 outdoor rideon 480 8 1"
-  "301 indoor rideon 480 8 1"
-)
+if [ "${SET:-1}" = 2 ]; then
+  LOTS=(
+    "103 indoor passenger 240 4 1.6"
+    "104 indoor passenger 240 4 1.6"
+    "221 outdoor passenger 240 4 1.6"
+    "209 outdoor rideon 480 8 1"
+    "302 indoor rideon 480 8 1"
+  )
+else
+  LOTS=(
+    "101 indoor passenger 240 4 1.6"
+    "102 indoor passenger 240 4 1.6"
+    "201 outdoor passenger 240 4 1.6"
+    "205 outdoor rideon 480 8 1"
+    "301 indoor rideon 480 8 1"
+  )
+fi
 mkdir -p "$OUT"
 for lot in "${LOTS[@]}"; do
   read -r seed kind rig frames stride scale <<<"$lot"
