@@ -565,11 +565,14 @@ void run_eval_slots(const EvalSlotArgs& a) {
 
 struct EvalArrowArgs {
   std::string pred, recording;
-  double lookahead = 6.0;
+  double lookahead = 0;  // m ahead of the body frame; 0: the far edge of the top view
 };
 
 // A confirmed command is right when it matches the direction of the ground-truth arrow nearest
-// ahead of the vehicle (within `lookahead` m) at the command's frame.
+// ahead of the vehicle at the command's frame, inside the floor `valet detect arrows --view
+// top` shows: up to its far edge ahead (2.65 vehicle lengths past the front bumper) and 1.25
+// vehicle lengths to either side. (A fixed 6 m, as before, is short of a passenger car's view:
+// an arrow confirmed 7 m ahead counted as a wrong command.)
 void run_eval_arrows(const EvalArrowArgs& a) {
   io::RecordingReader rec(a.recording);
   if (!rec.world() || !rec.has_ground_truth()) {
@@ -585,6 +588,11 @@ void run_eval_arrows(const EvalArrowArgs& a) {
   }
   std::map<int, int> by_index;
   for (int i = 0; i < rec.frame_count(); ++i) by_index[rec.entry(i).index] = i;
+  const auto& veh = rec.rig().vehicle;
+  const double L = veh.length > 0 ? veh.length : 4.8;
+  const double ahead =
+      a.lookahead > 0 ? a.lookahead : veh.wheelbase + veh.front_overhang + 2.65 * L;
+  const double side = 1.25 * L;
   int right = 0, total = 0, turn_right = 0, turns = 0;
   try {
     for (const auto& c : j.at("commands")) {
@@ -598,7 +606,7 @@ void run_eval_arrows(const EvalArrowArgs& a) {
       std::string expect;
       for (const auto& ar : rec.world()->arrows) {
         const Eigen::Vector3d v = T_vw * Eigen::Vector3d(ar.position.x(), ar.position.y(), 0);
-        if (v.x() < 0 || v.x() > a.lookahead || std::abs(v.y()) > 3.0) continue;
+        if (v.x() < 0 || v.x() > ahead || std::abs(v.y()) > side) continue;
         if (v.x() < best) {
           best = v.x();
           expect = ar.direction;
@@ -734,6 +742,8 @@ void register_eval_slots(CLI::App& app) {
   CLI::App* arrows = eval->add_subcommand("arrows", "confirmed arrow commands vs ground truth");
   arrows->add_option("--pred", ar->pred, "output of `valet detect arrows --json`")->required();
   arrows->add_option("--recording", ar->recording, "the simulated recording")->required();
+  arrows->add_option("--lookahead", ar->lookahead,
+                     "m ahead of the vehicle an arrow may be (default: the top view's far edge)");
   arrows->callback([ar]() { run_eval_arrows(*ar); });
 }
 

@@ -6,7 +6,9 @@
 #   [SET=2] src/valet/perception/eval_heldout.sh [OUT] [--render-only|--detect-only]
 #
 # SET=1 (default) is the set of the first three perception sessions; the fourth session
-# developed on it, so SET=2 (five more seeds, the same kinds of lot) is the one still unseen.
+# developed on it, so SET=2 (seven more lots, the same kinds, not looked at while developing;
+# the last two, 108 and 314, are the first seeds from 105 and 303 up whose generated paint
+# wear is over 0.4, as worn as set 1's lots 102 and 301) is the one still unseen.
 #
 # Renders into OUT (default /tmp/valet-heldout), runs `valet detect slots` on every recording
 # (passenger lots with --avm-scale 1.6: their aisles, sized by the car's turning circle, put the
@@ -27,6 +29,8 @@ if [ "${SET:-1}" = 2 ]; then
     "221 outdoor passenger 240 4 1.6"
     "209 outdoor rideon 480 8 1"
     "302 indoor rideon 480 8 1"
+    "108 indoor passenger 240 4 1.6"
+    "314 indoor rideon 480 8 1"
   )
 else
   LOTS=(
