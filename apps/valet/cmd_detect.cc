@@ -74,7 +74,9 @@ pc::TemplateDatabase load_templates(const std::string& dir) {
 }
 
 // Ground-truth slot labels of one frame of a simulated recording: the world's bays projected
-// into this frame's AVM, kept when both entrance points are inside the image ("all bays").
+// into this frame's AVM, kept when both entrance points are inside the image, 0.15 m in from
+// its border ("all bays"); a bay whose entrance reaches into that margin is an ignored label
+// (a detection of it counts neither as right nor as false, as it is not asked for).
 // With `vis` (and the world's upright boxes) each entrance point is also classified by the
 // visibility rule of surround/visibility.h, and bays or points the AVM does not show are
 // marked ignored in `visible` (the PS2.0 convention: only what the image shows is labelled).
@@ -97,14 +99,15 @@ FrameGt frame_gt(const io::RecordingReader& rec, int i, const pc::AvmFrame& f,
     const Eigen::Vector3d v = T_vw * Eigen::Vector3d(w.x(), w.y(), 0.0);
     return f.to_pixel(v.head<2>());
   };
-  auto in_img = [&](const Eigen::Vector2d& p) {
-    return p.x() >= margin && p.y() >= margin && p.x() < f.width - margin &&
-           p.y() < f.height - margin;
+  auto in_img = [&](const Eigen::Vector2d& p, double m) {
+    return p.x() >= m && p.y() >= m && p.x() < f.width - m && p.y() < f.height - m;
   };
-  std::vector<bool> point_visible;
+  std::vector<bool> point_visible, in_margin, point_in_margin;
   for (const auto& b : world.bays) {
     const Eigen::Vector2d e0 = to_px(b.corners[0]), e1 = to_px(b.corners[1]);
-    if (!in_img(e0) || !in_img(e1)) continue;
+    if (!in_img(e0, 0.0) || !in_img(e1, 0.0)) continue;
+    const bool edge = !in_img(e0, margin) || !in_img(e1, margin);
+    in_margin.push_back(edge);
     l.entrances.push_back({e0, e1});
     l.occupied.push_back(b.occupied);
     std::array<surround::GroundVisibility, 2> pv{surround::GroundVisibility::kVisible,
@@ -120,19 +123,27 @@ FrameGt frame_gt(const io::RecordingReader& rec, int i, const pc::AvmFrame& f,
       for (size_t q = 0; q < l.points.size() && dup < 0; ++q) {
         if ((l.points[q] - p).norm() < 2.0) dup = static_cast<int>(q);
       }
+      // A point of ignored bays only is ignored too.
       if (dup < 0) {
         l.points.push_back(p);
-        point_visible.push_back(seen);
-      } else if (seen) {
-        point_visible[dup] = true;
+        point_visible.push_back(seen && !edge);
+        point_in_margin.push_back(edge);
+      } else {
+        if (seen && !edge) point_visible[dup] = true;
+        if (!edge) point_in_margin[dup] = false;
       }
     }
   }
+  l.ignored = in_margin;
+  l.point_ignored = point_in_margin;
   out.visible = l;
-  for (const auto& pv : out.point_vis) {
-    out.visible.ignored.push_back(pv[0] != surround::GroundVisibility::kVisible ||
+  out.visible.ignored.clear();
+  for (size_t k = 0; k < out.point_vis.size(); ++k) {
+    const auto& pv = out.point_vis[k];
+    out.visible.ignored.push_back(in_margin[k] || pv[0] != surround::GroundVisibility::kVisible ||
                                   pv[1] != surround::GroundVisibility::kVisible);
   }
+  out.visible.point_ignored.clear();
   for (bool v : point_visible) out.visible.point_ignored.push_back(!v);
   return out;
 }
