@@ -561,7 +561,7 @@ std::optional<LineSegment> find_row_line(const cv::Mat& gray, const cv::Mat& roi
     std::vector<double> covs(nu, -1.0);
     int bx = -1;
     for (int x = 0; x < nu; ++x) {
-      // Seen: most of the bay's first metre and of the aisle before it.
+      // Seen: most of the bay's first 1.5 m and of the aisle before it.
       if (in_n[x] < 0.7 * n_in || ai_n[x] < 0.5 * n_ai) continue;
       const double cov = in_p[x] / double(in_n[x]);
       const double aisle = ai_p[x] / double(ai_n[x]);

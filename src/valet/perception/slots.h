@@ -66,7 +66,7 @@ struct RowReadLog {
 struct SlotDetection {
   std::vector<MarkingPoint> marking_points;
   std::vector<Slot> slots;
-  std::vector<LineSegment> lines;         // all fitted segments (for drawing and debugging)
+  std::vector<LineSegment> lines;         // fitted segments, then the lines row completion read
   std::vector<MarkingPoint> candidates;   // every junction before slot pairing (debugging)
   std::vector<HypothesisLog> hypotheses;  // every slot hypothesis scored (debugging)
   std::vector<RowReadLog> row_reads;      // every row-completion reading (debugging)
