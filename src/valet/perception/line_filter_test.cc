@@ -140,21 +140,33 @@ TEST(LineEnds, TrimmedToThePaintAndExtendedToIt) {
   EXPECT_NEAR(segs[1].length, 99, 2.5);
 }
 
-TEST(LineEnds, WornPaintBridgedAcrossShortGapsOnly) {
-  // Solid paint from x = 80 to 179; before it worn pieces [62, 72) and [40, 55) with 7-8 px of
-  // floor between, and a last piece [10, 20) 20 px farther on.
+// A noisy floor with paint pieces [x0, x1) 8 px tall on row y..y+7, and the fitted segment
+// along row y + 3.5 from x0 to x1 (the fit of the solid piece).
+cv::Mat paint_pieces(std::initializer_list<std::pair<int, int>> pieces, int y) {
   cv::Mat img(100, 200, CV_8U);
   cv::randn(img, 90, 4);
-  for (const auto& [x0, x1] : {std::pair{80, 180}, {62, 72}, {40, 55}, {10, 20}}) {
-    cv::rectangle(img, cv::Rect(x0, 46, x1 - x0, 8), cv::Scalar(200), cv::FILLED);
+  for (const auto& [x0, x1] : pieces) {
+    cv::rectangle(img, cv::Rect(x0, y, x1 - x0, 8), cv::Scalar(200), cv::FILLED);
   }
+  return img;
+}
+
+LineSegment horizontal_segment(double x0, double x1, double y) {
   LineSegment s;
   s.dir = {1, 0};
   s.width = 8;
   s.contrast = 100;
-  s.p0 = {80, 49.5};
-  s.p1 = {179, 49.5};
-  s.length = 99;
+  s.p0 = {x0, y};
+  s.p1 = {x1, y};
+  s.length = x1 - x0;
+  return s;
+}
+
+TEST(LineEnds, WornPaintBridgedAcrossShortGapsOnly) {
+  // Solid paint from x = 80 to 179; before it worn pieces [62, 72) and [40, 55) with 7-8 px of
+  // floor between, and a last piece [10, 20) 20 px farther on.
+  const cv::Mat img = paint_pieces({{80, 180}, {62, 72}, {40, 55}, {10, 20}}, 46);
+  const LineSegment s = horizontal_segment(80, 179, 49.5);
   std::vector<LineSegment> plain = {s}, bridged = {s};
   refine_segment_ends(plain, img, cv::Mat(), 30, 6);
   EXPECT_NEAR(plain[0].p0.x(), 80, 1.5);  // without bridging the end stays at the solid paint
@@ -199,19 +211,8 @@ TEST(LineEnds, PaintShareCountedUpToTheNewEndOnly) {
   // paint up to x = 54, then floor. Bridging 40 px with gaps of at most 12 px: the end moves to
   // 54. (Counted over the floor beyond too, until the gap ends the search at 42, the share
   // would be 12 of 38 px, under the third asked, and the end would stay at 80.)
-  cv::Mat img(100, 200, CV_8U);
-  cv::randn(img, 90, 4);
-  for (const auto& [x0, x1] : {std::pair{80, 180}, {70, 74}, {62, 66}, {54, 58}}) {
-    cv::rectangle(img, cv::Rect(x0, 46, x1 - x0, 8), cv::Scalar(200), cv::FILLED);
-  }
-  LineSegment s;
-  s.dir = {1, 0};
-  s.width = 8;
-  s.contrast = 100;
-  s.p0 = {80, 49.5};
-  s.p1 = {179, 49.5};
-  s.length = 99;
-  std::vector<LineSegment> segs = {s};
+  const cv::Mat img = paint_pieces({{80, 180}, {70, 74}, {62, 66}, {54, 58}}, 46);
+  std::vector<LineSegment> segs = {horizontal_segment(80, 179, 49.5)};
   refine_segment_ends(segs, img, cv::Mat(), 30, 6, 40, 12);
   EXPECT_NEAR(segs[0].p0.x(), 54, 1.5);
 }

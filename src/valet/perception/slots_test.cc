@@ -6,6 +6,7 @@
 
 #include <cmath>
 #include <filesystem>
+#include <functional>
 #include <random>
 
 #include <opencv2/imgcodecs.hpp>
@@ -235,49 +236,58 @@ TEST_F(SyntheticSlots, BayTwiceTheRowsWidthIsNotReported) {
   EXPECT_TRUE(wide_hypothesis) << "the test no longer builds the case it guards";
 }
 
-// A row of three bays without an entrance line (as the simulator paints them) whose third
-// separating line is worn to patches too short for the line filter's points to chain into a
-// line: row completion reads it on the image, one bay on from the bays found, and finds both
-// bays beside it; without it only the first bay is found. Past the row's last line there is
-// only floor, and no bay.
-TEST_F(SyntheticSlots, WornLineFoundAlongItsRow) {
-  Scene s = floor_scene(18);
-  const double sp = 2.6 * kPpm, depth = 2.6 * kPpm;
-  for (int i = 0; i < 4; ++i) {
-    const Vector2d p(420, 40 + i * sp);
-    if (i == 2) {
-      // Patches 8 px long every 16 px: fewer points each than a line needs.
-      for (int x = 0; x + 8 <= depth; x += 16) {
-        cv::rectangle(s.img, cv::Rect(420 + x, static_cast<int>(p.y()) - 4, 8, 9),
-                      cv::Scalar::all(215), cv::FILLED);
+// Four separating lines of a row of three bays without an entrance line (as the simulator
+// paints them), the third drawn by `third`; row completion must find all three bays, and
+// without it only the first is found.
+class RowCompletion : public SyntheticSlots {
+ protected:
+  void check(uint32_t seed, const std::function<void(cv::Mat&, const Vector2d&, double)>& third,
+             const std::string& what) {
+    Scene s = floor_scene(seed);
+    const double sp = 2.6 * kPpm, depth = 2.6 * kPpm;
+    for (int i = 0; i < 4; ++i) {
+      const Vector2d p(420, 40 + i * sp);
+      if (i == 2) {
+        third(s.img, p, depth);
+      } else {
+        paint(s.img, p, p + Vector2d(depth, 0));
       }
-    } else {
-      paint(s.img, p, p + Vector2d(depth, 0));
+      if (i < 3) s.entrances.push_back({p, p + Vector2d(0, sp)});
     }
-    if (i < 3) s.entrances.push_back({p, p + Vector2d(0, sp)});
+    SlotDetectorOptions o = opt();
+    expect_found(s, SlotDetector(o).detect(s.img, frame), what);
+    o.complete_rows = false;
+    EXPECT_EQ(SlotDetector(o).detect(s.img, frame).slots.size(), 1u) << what;
   }
-  SlotDetectorOptions o = opt();
-  expect_found(s, SlotDetector(o).detect(s.img, frame), "worn_row");
-  o.complete_rows = false;
-  EXPECT_EQ(SlotDetector(o).detect(s.img, frame).slots.size(), 1u);
+};
+
+// The third line worn to patches too short for the line filter's points to chain into a
+// line: row completion reads it on the image, one bay on from the bays found. Past the row's
+// last line there is only floor, and no bay.
+TEST_F(RowCompletion, WornLineFoundAlongItsRow) {
+  check(
+      18,
+      [](cv::Mat& img, const Vector2d& p, double depth) {
+        // Patches 8 px long every 16 px: fewer points each than a line needs.
+        for (int x = 0; x + 8 <= depth; x += 16) {
+          cv::rectangle(img,
+                        cv::Rect(static_cast<int>(p.x()) + x, static_cast<int>(p.y()) - 4, 8, 9),
+                        cv::Scalar::all(215), cv::FILLED);
+        }
+      },
+      "worn_row");
 }
 
-// The same row with its third line painted faintly (a sixth of the others' contrast, as a
-// line blurred far from the cameras or in a car's shadow): the pairing of two line ends asks
-// for lines painted alike and refuses it, the row takes it.
-TEST_F(SyntheticSlots, FaintLineOfARowTakenFromTheRow) {
-  Scene s = floor_scene(19);
-  const double sp = 2.6 * kPpm, depth = 2.6 * kPpm;
-  for (int i = 0; i < 4; ++i) {
-    const Vector2d p(420, 40 + i * sp);
-    const int grey = i == 2 ? 150 : 215;
-    cv::line(s.img, P(p), P(p + Vector2d(depth, 0)), cv::Scalar::all(grey), 9, cv::LINE_AA);
-    if (i < 3) s.entrances.push_back({p, p + Vector2d(0, sp)});
-  }
-  SlotDetectorOptions o = opt();
-  expect_found(s, SlotDetector(o).detect(s.img, frame), "faint_row");
-  o.complete_rows = false;
-  EXPECT_EQ(SlotDetector(o).detect(s.img, frame).slots.size(), 1u);
+// The third line painted faintly (a sixth of the others' contrast, as a line blurred far from
+// the cameras or in a car's shadow): the pairing of two line ends asks for lines painted alike
+// and refuses it, the row takes it.
+TEST_F(RowCompletion, FaintLineOfARowTakenFromTheRow) {
+  check(
+      19,
+      [](cv::Mat& img, const Vector2d& p, double depth) {
+        cv::line(img, P(p), P(p + Vector2d(depth, 0)), cv::Scalar::all(150), 9, cv::LINE_AA);
+      },
+      "faint_row");
 }
 
 // A bay beside the aisle whose second separating line shows a third of the first one's paint
