@@ -401,6 +401,15 @@ void print_counts(const std::string& title, const pc::SlotEvalCounts& t) {
              t.point_gt);
   fmt::print("{}slots:          precision {:.4f} ({}/{})  recall {:.4f} ({}/{})\n", title,
              t.slot_precision(), t.slot_tp, t.slot_pred, t.slot_recall(), t.slot_tp, t.slot_gt);
+  if (t.point_tp > 0) {
+    const Eigen::Vector2d b = t.point_offset_sum / t.point_tp;
+    // Also in pixels at PS2.0's 60 px/m, the unit of published localization errors.
+    fmt::print(
+        "{}right points' error: mean {:.1f} cm ({:.2f} px at 60 px/m), rms {:.1f} cm, mean "
+        "offset ({:+.1f}, {:+.1f}) cm (AVM x right, y down)\n",
+        title, 100 * t.point_error_mean(), 60 * t.point_error_mean(), 100 * t.point_error_rms(),
+        100 * b.x(), 100 * b.y());
+  }
 }
 
 void run_eval_slots(const EvalSlotArgs& a) {
@@ -440,7 +449,14 @@ void run_eval_slots(const EvalSlotArgs& a) {
                            }
                            return v;
                          }()},
-                        {"false", entrances(pred, c.false_slots)}};
+                        {"false", entrances(pred, c.false_slots)},
+                        {"matched_points", [&] {
+                           nlohmann::json v = nlohmann::json::array();
+                           for (const auto& m : c.matched_points) {
+                             v.push_back({{m[0].x(), m[0].y()}, {m[1].x(), m[1].y()}});
+                           }
+                           return v;
+                         }()}};
     if (fg) {
       const auto cv = pc::evaluate_slots(pred, fg->visible, a.tol);
       total_vis.add(cv);
@@ -556,6 +572,8 @@ void run_eval_slots(const EvalSlotArgs& a) {
                         {"point_recall", total.point_recall()},
                         {"slot_precision", total.slot_precision()},
                         {"slot_recall", total.slot_recall()},
+                        {"point_error_mean_m", total.point_error_mean()},
+                        {"point_error_rms_m", total.point_error_rms()},
                         {"occupied_reported_empty", total.occupied_reported_empty},
                         {"empty_reported_occupied", total.empty_reported_occupied},
                         {"per_image", per}};

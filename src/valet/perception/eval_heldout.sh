@@ -3,12 +3,14 @@
 # while developing the detector), indoor with glare and outdoor, passenger and ride-on rigs,
 # every bay type with and without base lines; 60 AVM frames each (300 in all).
 #
-#   [SET=2] src/valet/perception/eval_heldout.sh [OUT] [--render-only|--detect-only]
+#   [SET=2|3] src/valet/perception/eval_heldout.sh [OUT] [--render-only|--detect-only]
 #
 # SET=1 (default) is the set of the first three perception sessions; the fourth session
 # developed on it, so SET=2 (seven more lots, the same kinds, not looked at while developing;
 # the last two, 108 and 314, are the first seeds from 105 and 303 up whose generated paint
-# wear is over 0.4, as worn as set 1's lots 102 and 301) is the one still unseen.
+# wear is over 0.4, as worn as set 1's lots 102 and 301) was held out then. The next session
+# developed on both, so SET=3 is the same recipe on the next unused seeds (110 and 323: the
+# first from 109 and 315 up with wear over 0.4), held out from that session.
 #
 # Renders into OUT (default /tmp/valet-heldout), runs `valet detect slots` on every recording
 # (passenger lots with --avm-scale 1.6: their aisles, sized by the car's turning circle, put the
@@ -22,7 +24,17 @@ OUT=${1:-/tmp/valet-heldout}
 MODE=${2:-all}
 ROOT=$(cd "$(dirname "$0")/../../.." && pwd)
 # seed kind rig frames stride avm-scale
-if [ "${SET:-1}" = 2 ]; then
+if [ "${SET:-1}" = 3 ]; then
+  LOTS=(
+    "105 indoor passenger 240 4 1.6"
+    "106 indoor passenger 240 4 1.6"
+    "222 outdoor passenger 240 4 1.6"
+    "210 outdoor rideon 480 8 1"
+    "303 indoor rideon 480 8 1"
+    "110 indoor passenger 240 4 1.6"
+    "323 indoor rideon 480 8 1"
+  )
+elif [ "${SET:-1}" = 2 ]; then
   LOTS=(
     "103 indoor passenger 240 4 1.6"
     "104 indoor passenger 240 4 1.6"

@@ -122,6 +122,9 @@ void SlotEvalCounts::add(const SlotEvalCounts& o) {
   point_ignored += o.point_ignored;
   occupied_reported_empty += o.occupied_reported_empty;
   empty_reported_occupied += o.empty_reported_occupied;
+  point_err_sum += o.point_err_sum;
+  point_err_sq += o.point_err_sq;
+  point_offset_sum += o.point_offset_sum;
 }
 
 SlotEvalCounts evaluate_slots(const SlotLabels& pred, const SlotLabels& gt,
@@ -135,12 +138,18 @@ SlotEvalCounts evaluate_slots(const SlotLabels& pred, const SlotLabels& gt,
   c.point_pred = static_cast<int>(pred.points.size());
   for (int k = 0; k < static_cast<int>(gt.points.size()); ++k) c.point_gt += point_ign(k) ? 0 : 1;
   const auto mp = match_points(pred.points, gt.points, tol);
-  for (int m : mp) {
+  for (size_t i = 0; i < mp.size(); ++i) {
+    const int m = mp[i];
     if (m >= 0 && point_ign(m)) {
       --c.point_pred;
       ++c.point_ignored;
     } else if (m >= 0) {
       ++c.point_tp;
+      const Eigen::Vector2d d = (pred.points[i] - gt.points[m]) / gt.px_per_m;
+      c.point_err_sum += d.norm();
+      c.point_err_sq += d.squaredNorm();
+      c.point_offset_sum += d;
+      c.matched_points.push_back({pred.points[i], gt.points[m]});
     }
   }
   c.slot_pred = static_cast<int>(pred.entrances.size());

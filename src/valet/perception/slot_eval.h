@@ -3,6 +3,8 @@
 // right within 10 px of a labelled one at 60 px/m (scaled with the resolution), a slot when both
 // its entrance points are (in either order). Matching is one-to-one, closest pairs first.
 #include <Eigen/Core>
+#include <array>
+#include <cmath>
 #include <filesystem>
 #include <string>
 #include <vector>
@@ -43,9 +45,16 @@ struct SlotEvalCounts {
   // Occupancy is judged on every matched bay, ignored ones included.
   int occupied_reported_empty = 0;  // GT occupied bays matched by a prediction marked empty
   int empty_reported_occupied = 0;  // GT empty bays matched by a prediction marked occupied
+  // Localization of the right marking points, metres (pixels over the label's px_per_m):
+  // sum of distances, of squared distances, and of offsets (prediction - label, AVM axes).
+  double point_err_sum = 0, point_err_sq = 0;
+  Eigen::Vector2d point_offset_sum = Eigen::Vector2d::Zero();
+  double point_error_mean() const { return point_tp ? point_err_sum / point_tp : 0.0; }
+  double point_error_rms() const { return point_tp ? std::sqrt(point_err_sq / point_tp) : 0.0; }
   // Per image only (add() does not merge them): which labels went unmatched, for diagnosis.
   std::vector<int> missed_slots;  // indices into gt.entrances (ignored ones not listed)
   std::vector<int> false_slots;   // indices into pred.entrances
+  std::vector<std::array<Eigen::Vector2d, 2>> matched_points;  // {prediction, label}, px
   void add(const SlotEvalCounts& o);
   double point_precision() const { return point_pred ? double(point_tp) / point_pred : 1.0; }
   double point_recall() const { return point_gt ? double(point_tp) / point_gt : 1.0; }

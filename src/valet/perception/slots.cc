@@ -1,8 +1,10 @@
 #include "valet/perception/slots.h"
 
+#include <Eigen/Eigenvalues>
 #include <algorithm>
 #include <cmath>
 #include <cstring>
+#include <limits>
 #include <utility>
 
 #include <opencv2/imgproc.hpp>
@@ -624,6 +626,152 @@ std::optional<LineSegment> find_row_line(const cv::Mat& gray, const cv::Mat& roi
   sg.end_contrast[0] = sg.end_contrast[1] = static_cast<float>(sg.contrast);
   sg.support = static_cast<int>(best.cov * (t_i1 - t_i0) / dt);
   return sg;
+}
+
+// The entrance points of a row of bays lie on one line. A point off the line its row agrees
+// on (more than `inlier` px along its separating line, at most `max_move`) sits at a worn end
+// or one merged with a mark in the aisle: it is moved along its separating line onto the row's
+// entrance line, with the corners of its bays. Rows are the kept slots joined through shared
+// points (closer than `tol`), entrances in line. The line is the one through two of the row's
+// points that most of the others lie on: three or more of them, and more than half (two of
+// three). In a row of perpendicular or parallel bays the line must also be square to the
+// separating lines, within 2 degrees: points can agree on a tilted line when their ends are
+// short by amounts that grow along the row. Angled rows need four points. Points on a painted
+// entrance line are never moved (a junction places them well). Returns the points moved.
+int align_rows(std::vector<Slot>& slots, const std::vector<int>& keep,
+               const std::vector<std::array<int, 2>>& slot_pts, std::vector<MarkingPoint>& pts,
+               double tol, double inlier, double max_move, double ppm) {
+  const int n = static_cast<int>(keep.size());
+  // Clusters of marking points (a point found twice is one point).
+  std::vector<int> cid(pts.size(), -1);
+  std::vector<Vector2d> cpx, cdir;
+  std::vector<char> cfixed;
+  std::vector<std::array<int, 2>> sc(n);
+  for (int u = 0; u < n; ++u) {
+    for (int e = 0; e < 2; ++e) {
+      const int i = slot_pts[keep[u]][e];
+      if (cid[i] < 0) {
+        for (size_t c = 0; c < cpx.size() && cid[i] < 0; ++c) {
+          if ((cpx[c] - pts[i].px).norm() < tol) cid[i] = static_cast<int>(c);
+        }
+      }
+      if (cid[i] < 0) {
+        cid[i] = static_cast<int>(cpx.size());
+        cpx.push_back(pts[i].px);
+        cdir.push_back(pts[i].split_dir);
+        cfixed.push_back(0);
+      }
+      if (pts[i].has_entrance_line) cfixed[cid[i]] = 1;
+      sc[u][e] = cid[i];
+    }
+  }
+  std::vector<int> root(n);
+  for (int u = 0; u < n; ++u) root[u] = u;
+  auto find = [&](int u) {
+    while (root[u] != u) u = root[u] = root[root[u]];
+    return u;
+  };
+  const double cos12 = std::cos(12.0 * M_PI / 180.0);
+  for (int u = 0; u < n; ++u) {
+    const Slot& a = slots[keep[u]];
+    const Vector2d ea = (a.corners[1] - a.corners[0]).normalized();
+    for (int w = u + 1; w < n; ++w) {
+      const Slot& b = slots[keep[w]];
+      const Vector2d eb = (b.corners[1] - b.corners[0]).normalized();
+      const bool shared = sc[u][0] == sc[w][0] || sc[u][0] == sc[w][1] || sc[u][1] == sc[w][0] ||
+                          sc[u][1] == sc[w][1];
+      if (shared && std::abs(ea.dot(eb)) >= cos12) root[find(u)] = find(w);
+    }
+  }
+  int moved = 0;
+  for (int r = 0; r < n; ++r) {
+    if (find(r) != r) continue;
+    std::vector<int> members, cl;
+    bool square = true;
+    for (int u = 0; u < n; ++u) {
+      if (find(u) != r) continue;
+      members.push_back(u);
+      square = square && slots[keep[u]].type != SlotType::kAngled;
+      for (int c : sc[u]) {
+        if (std::find(cl.begin(), cl.end(), c) == cl.end()) cl.push_back(c);
+      }
+    }
+    const int m = static_cast<int>(cl.size());
+    if (m < 3 || (m == 3 && !square)) continue;
+    Vector2d sbar = Vector2d::Zero();
+    for (int c : cl) sbar += cdir[c].dot(cdir[cl[0]]) >= 0 ? cdir[c] : Vector2d(-cdir[c]);
+    sbar.normalize();
+    // How far point c lies from the line (o, d), along its separating line (+: into the bay).
+    auto offset = [&](int c, const Vector2d& o, const Vector2d& d) {
+      const double den = cross2(d, cdir[c]);
+      if (std::abs(den) < 0.3) return std::numeric_limits<double>::infinity();
+      return -cross2(d, cpx[c] - o) / den;
+    };
+    int best_in = 0;
+    double best_sum = 0;
+    Vector2d bo, bd;
+    for (int x = 0; x < m; ++x) {
+      for (int y = x + 1; y < m; ++y) {
+        const Vector2d o = cpx[cl[x]], d = (cpx[cl[y]] - o).normalized();
+        if (square && std::abs(d.dot(sbar)) > std::sin(2.0 * M_PI / 180.0)) continue;
+        int in = 0;
+        double sum = 0;
+        for (int c : cl) {
+          const double t = std::abs(offset(c, o, d));
+          if (t <= inlier) {
+            ++in;
+            sum += t;
+          }
+        }
+        if (in > best_in || (in == best_in && sum < best_sum)) {
+          best_in = in;
+          best_sum = sum;
+          bo = o;
+          bd = d;
+        }
+      }
+    }
+    if (best_in == m || best_in < (m == 3 ? 2 : 3) || 2 * best_in <= m) continue;
+    // The line fitted to the points on it.
+    {
+      Vector2d mean = Vector2d::Zero();
+      std::vector<Vector2d> on;
+      for (int c : cl) {
+        if (std::abs(offset(c, bo, bd)) <= inlier) on.push_back(cpx[c]);
+      }
+      for (const auto& q : on) mean += q;
+      mean /= static_cast<double>(on.size());
+      Eigen::Matrix2d C = Eigen::Matrix2d::Zero();
+      for (const auto& q : on) C += (q - mean) * (q - mean).transpose();
+      Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d> es(C);
+      bo = mean;
+      bd = es.eigenvectors().col(1);
+    }
+    for (int c : cl) {
+      const double t = offset(c, bo, bd);
+      if (cfixed[c] || std::abs(t) <= inlier || std::abs(t) > max_move) continue;
+      const Vector2d old = cpx[c];
+      cpx[c] = old + t * cdir[c];
+      for (size_t i = 0; i < pts.size(); ++i) {
+        if (cid[i] == c) pts[i].px = cpx[c];
+      }
+      for (int u : members) {
+        Slot& sl = slots[keep[u]];
+        for (int e = 0; e < 2; ++e) {
+          if ((sl.corners[e] - old).norm() >= tol) continue;
+          const Vector2d delta = cpx[c] - sl.corners[e];
+          sl.corners[e] = cpx[c];
+          // A base line keeps the back where it was seen.
+          if (!sl.base_line) sl.corners[e == 0 ? 3 : 2] += delta;
+        }
+        const Vector2d en = sl.corners[1] - sl.corners[0];
+        sl.width_m = en.norm() / ppm;
+        sl.depth_m = std::abs(cross2(en.normalized(), sl.corners[3] - sl.corners[0])) / ppm;
+      }
+      ++moved;
+    }
+  }
+  return moved;
 }
 
 struct Hypothesis {
@@ -1312,6 +1460,10 @@ SlotDetection SlotDetector::detect(const cv::Mat& image, const AvmFrame& frame) 
   }
   det.candidates = pts;
   keep = select(true);
+  if (opt_.align_rows) {
+    align_rows(slots, keep, slot_pts, pts, px.tol, std::max(2.0, 0.06 * lot_ppm), 1.0 * lot_ppm,
+               ppm);
+  }
   // Output: the marking points of the kept slots, deduplicated.
   for (int k : keep) {
     Slot s = slots[k];

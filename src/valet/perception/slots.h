@@ -94,6 +94,8 @@ struct SlotDetectorOptions {
   bool use_templates = true;
   // Row completion: look on the image for the separating line one bay on from a kept bay.
   bool complete_rows = true;
+  // Row alignment: an entrance point off the line the rest of its row lies on is moved onto it.
+  bool align_rows = true;
   // Vehicle footprint in the AVM (px), masked out; empty: none.
   cv::Rect vehicle_mask;
   // The region searched: side strips of this width beside the vehicle mask (0: whole image).

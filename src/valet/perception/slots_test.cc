@@ -290,6 +290,27 @@ TEST_F(RowCompletion, FaintLineOfARowTakenFromTheRow) {
       "faint_row");
 }
 
+// A row of three bays whose third separating line reaches 0.25 m out into the aisle (its end
+// run together with a mark there): the two bays beside it would have an entrance point 15 px
+// off. The other three points of the row lie on one line square to the separating lines; row
+// alignment moves that end back onto it.
+TEST_F(SyntheticSlots, EndOffTheRowMovedOntoItsEntranceLine) {
+  Scene s = floor_scene(22);
+  const double sp = 2.6 * kPpm, depth = 2.6 * kPpm, out = 0.25 * kPpm;
+  for (int i = 0; i < 4; ++i) {
+    const Vector2d p(420, 40 + i * sp);
+    paint(s.img, p - Vector2d(i == 2 ? out : 0.0, 0), p + Vector2d(depth, 0));
+    if (i < 3) s.entrances.push_back({p, p + Vector2d(0, sp)});
+  }
+  SlotDetectorOptions o = opt();
+  expect_found(s, SlotDetector(o).detect(s.img, frame), "end_off_row");
+  o.align_rows = false;
+  const auto d = SlotDetector(o).detect(s.img, frame);
+  int off = 0;
+  for (const auto& m : d.marking_points) off += m.px.x() < 420 - 0.8 * out ? 1 : 0;
+  EXPECT_EQ(off, 1) << "the test no longer builds the case it guards";
+}
+
 // A bay beside the aisle whose second separating line shows a third of the first one's paint
 // contrast near the entrance (worn, or in a car's shadow): the two line ends are paired on
 // looser terms, and the bay kept on a clear template match. At a tenth, no bay.
@@ -361,6 +382,12 @@ TEST(SlotEval, Ps2RuleCountsBothEntrancePointsInEitherOrder) {
   const auto c = evaluate_slots(pred, gt);
   EXPECT_EQ(c.point_tp, 1);  // 12 px is outside the 10 px rule
   EXPECT_EQ(c.slot_tp, 0);
+  // The right point's localization: (5, 4) px at 60 px/m.
+  EXPECT_NEAR(c.point_error_mean(), std::hypot(5.0, 4.0) / 60.0, 1e-12);
+  EXPECT_NEAR(c.point_offset_sum.x(), 5.0 / 60.0, 1e-12);
+  EXPECT_NEAR(c.point_offset_sum.y(), 4.0 / 60.0, 1e-12);
+  ASSERT_EQ(c.matched_points.size(), 1u);
+  EXPECT_EQ(c.matched_points[0][1], gt.points[0]);
   pred.entrances[0][0] = {100, 255};
   pred.entrances[1][0] = {100, 255};
   const auto c2 = evaluate_slots(pred, gt);
