@@ -1,6 +1,5 @@
 #include "valet/perception/slots.h"
 
-#include <Eigen/Eigenvalues>
 #include <algorithm>
 #include <cmath>
 #include <cstring>
@@ -8,6 +7,8 @@
 #include <utility>
 
 #include <opencv2/imgproc.hpp>
+
+#include "valet/geometry/fit.h"
 
 namespace valet::perception {
 namespace {
@@ -709,7 +710,7 @@ int align_rows(std::vector<Slot>& slots, const std::vector<int>& keep,
     };
     int best_in = 0;
     double best_sum = 0;
-    Vector2d bo, bd;
+    Vector2d bo = Vector2d::Zero(), bd = Vector2d::UnitX();
     for (int x = 0; x < m; ++x) {
       for (int y = x + 1; y < m; ++y) {
         const Vector2d o = cpx[cl[x]], d = (cpx[cl[y]] - o).normalized();
@@ -734,18 +735,14 @@ int align_rows(std::vector<Slot>& slots, const std::vector<int>& keep,
     if (best_in == m || best_in < (m == 3 ? 2 : 3) || 2 * best_in <= m) continue;
     // The line fitted to the points on it.
     {
-      Vector2d mean = Vector2d::Zero();
       std::vector<Vector2d> on;
       for (int c : cl) {
         if (std::abs(offset(c, bo, bd)) <= inlier) on.push_back(cpx[c]);
       }
-      for (const auto& q : on) mean += q;
-      mean /= static_cast<double>(on.size());
-      Eigen::Matrix2d C = Eigen::Matrix2d::Zero();
-      for (const auto& q : on) C += (q - mean) * (q - mean).transpose();
-      Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d> es(C);
-      bo = mean;
-      bd = es.eigenvectors().col(1);
+      if (const auto line = geometry::fit_line(on)) {
+        bo = line->point;
+        bd = line->direction;
+      }
     }
     for (int c : cl) {
       const double t = offset(c, bo, bd);
