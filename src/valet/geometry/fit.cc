@@ -2,6 +2,7 @@
 
 #include <Eigen/Eigenvalues>
 #include <cmath>
+#include <stdexcept>
 
 namespace valet::geometry {
 
@@ -34,6 +35,29 @@ std::optional<Line2> fit_line(const std::vector<Eigen::Vector2d>& pts) {
   Line2 line{mean, es.eigenvectors().col(1).normalized(), 0.0};
   line.rms = std::sqrt(std::max(0.0, es.eigenvalues()(0)) / static_cast<double>(pts.size()));
   return line;
+}
+
+SE2 fit_rigid_2d(const std::vector<Eigen::Vector2d>& from, const std::vector<Eigen::Vector2d>& to) {
+  if (from.size() != to.size() || from.size() < 2) {
+    throw std::invalid_argument("fit_rigid_2d: needs two or more point pairs");
+  }
+  Eigen::Vector2d ca = Eigen::Vector2d::Zero(), cb = Eigen::Vector2d::Zero();
+  for (std::size_t i = 0; i < from.size(); ++i) {
+    ca += from[i];
+    cb += to[i];
+  }
+  ca /= double(from.size());
+  cb /= double(from.size());
+  double sdot = 0, scross = 0;
+  for (std::size_t i = 0; i < from.size(); ++i) {
+    const Eigen::Vector2d a = from[i] - ca, b = to[i] - cb;
+    sdot += a.dot(b);
+    scross += a.x() * b.y() - a.y() * b.x();
+  }
+  const double theta = std::atan2(scross, sdot);
+  const SE2 R(0, 0, theta);
+  const Eigen::Vector2d t = cb - R.rotation() * ca;
+  return {t.x(), t.y(), theta};
 }
 
 }  // namespace valet::geometry

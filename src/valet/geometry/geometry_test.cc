@@ -125,6 +125,17 @@ TEST(Fit, CircleThroughThreePoints) {
   EXPECT_FALSE(circle_through({0, 0}, {1, 1}, {2, 2}).has_value());
 }
 
+TEST(Fit, Rigid2dRecoversAnExactMotion) {
+  const SE2 T(0.3, -0.2, 0.4);
+  std::vector<Eigen::Vector2d> a = {{0, 0}, {1, 0}, {0, 2}, {-1, 1}}, b;
+  for (const auto& p : a) b.push_back(T * p);
+  const SE2 f = fit_rigid_2d(a, b);
+  EXPECT_NEAR(f.x(), 0.3, 1e-12);
+  EXPECT_NEAR(f.y(), -0.2, 1e-12);
+  EXPECT_NEAR(f.theta(), 0.4, 1e-12);
+  EXPECT_THROW(fit_rigid_2d({a[0]}, {b[0]}), std::invalid_argument);
+}
+
 TEST(Fit, LineTotalLeastSquares) {
   std::vector<Eigen::Vector2d> pts;
   for (int i = 0; i < 20; ++i) pts.emplace_back(i, 0.5 * i + 1.0 + (i % 2 ? 0.01 : -0.01));

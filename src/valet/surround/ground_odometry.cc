@@ -13,6 +13,7 @@
 #include <opencv2/video/tracking.hpp>
 
 #include "valet/common/error.h"
+#include "valet/geometry/fit.h"
 
 namespace valet::surround {
 
@@ -32,29 +33,6 @@ cv::Mat ground_coverage(const Lut& avm_lut, int margin_px) {
         cv::getStructuringElement(cv::MORPH_RECT, cv::Size(2 * margin_px + 1, 2 * margin_px + 1)));
   }
   return mask;
-}
-
-SE2 fit_rigid_2d(const std::vector<Eigen::Vector2d>& from, const std::vector<Eigen::Vector2d>& to) {
-  if (from.size() != to.size() || from.size() < 2) {
-    throw std::invalid_argument("fit_rigid_2d: needs two or more point pairs");
-  }
-  Eigen::Vector2d ca = Eigen::Vector2d::Zero(), cb = Eigen::Vector2d::Zero();
-  for (std::size_t i = 0; i < from.size(); ++i) {
-    ca += from[i];
-    cb += to[i];
-  }
-  ca /= double(from.size());
-  cb /= double(from.size());
-  double sdot = 0, scross = 0;
-  for (std::size_t i = 0; i < from.size(); ++i) {
-    const Eigen::Vector2d a = from[i] - ca, b = to[i] - cb;
-    sdot += a.dot(b);
-    scross += a.x() * b.y() - a.y() * b.x();
-  }
-  const double theta = std::atan2(scross, sdot);
-  const SE2 R(0, 0, theta);
-  const Eigen::Vector2d t = cb - R.rotation() * ca;
-  return {t.x(), t.y(), theta};
 }
 
 GroundOdometry::GroundOdometry(const AvmGeometry& geometry, cv::Mat coverage,
@@ -136,7 +114,7 @@ GroundMotion GroundOdometry::add(const cv::Mat& avm, const std::optional<SE2>& p
   for (int it = 0; it < opt_.ransac_iterations; ++it) {
     const int a = pick(rng), b = pick(rng);
     if ((g_cur[a] - g_cur[b]).squaredNorm() < 0.04) continue;  // under 0.2 m apart: ill-posed
-    inliers_of(fit_rigid_2d({g_cur[a], g_cur[b]}, {g_prev[a], g_prev[b]}), &idx);
+    inliers_of(geometry::fit_rigid_2d({g_cur[a], g_cur[b]}, {g_prev[a], g_prev[b]}), &idx);
     if (idx.size() > best.size()) best.swap(idx);
   }
   rng_ = rng();
@@ -148,7 +126,7 @@ GroundMotion GroundOdometry::add(const cv::Mat& avm, const std::optional<SE2>& p
       a.push_back(g_cur[i]);
       b.push_back(g_prev[i]);
     }
-    T = fit_rigid_2d(a, b);
+    T = geometry::fit_rigid_2d(a, b);
     inliers_of(T, &idx);
     if (int(idx.size()) < opt_.min_inliers) return m;
     best.swap(idx);

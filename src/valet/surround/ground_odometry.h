@@ -48,11 +48,6 @@ struct GroundMotion {
 // by `margin_px` so flow windows stay inside.
 cv::Mat ground_coverage(const Lut& avm_lut, int margin_px = 6);
 
-// The rigid 2-D motion (rotation, then translation) taking `from` onto `to` in the least-squares
-// sense (both at least two points); the Kabsch solution in the plane.
-geometry::SE2 fit_rigid_2d(const std::vector<Eigen::Vector2d>& from,
-                           const std::vector<Eigen::Vector2d>& to);
-
 class GroundOdometry {
  public:
   // `coverage`: CV_8U of the AVM size, non-zero where corners may be taken (ground_coverage()).

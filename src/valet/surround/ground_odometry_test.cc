@@ -69,17 +69,6 @@ cv::Mat full_coverage(const AvmGeometry& g) {
   return m;
 }
 
-TEST(FitRigid2d, RecoversAnExactMotion) {
-  const SE2 T(0.3, -0.2, 0.4);
-  std::vector<Eigen::Vector2d> a = {{0, 0}, {1, 0}, {0, 2}, {-1, 1}}, b;
-  for (const auto& p : a) b.push_back(T * p);
-  const SE2 f = fit_rigid_2d(a, b);
-  EXPECT_NEAR(f.x(), 0.3, 1e-12);
-  EXPECT_NEAR(f.y(), -0.2, 1e-12);
-  EXPECT_NEAR(f.theta(), 0.4, 1e-12);
-  EXPECT_THROW(fit_rigid_2d({a[0]}, {b[0]}), std::invalid_argument);
-}
-
 TEST(GroundOdometry, FollowsAPathOverTexturedFloor) {
   const Floor floor = make_floor(20, 60, 7);
   const AvmGeometry g = small_avm();
