@@ -254,6 +254,17 @@ TEST(Cli, EvalSlotsVisibleBaysNeedTheRecordingsScenario) {
   const std::string other = std::string(VALET_SOURCE_DIR) + "/scenarios/rideon-indoor.yaml";
   ASSERT_EQ(run("--quiet sim render --scenario " + scen + " --out " + rec + " --frames 2").code, 0);
   ASSERT_EQ(run("--quiet detect slots --recording " + rec + " --out " + pred).code, 0);
+  {
+    // Tracked: every frame says where the tracker has the vehicle; not for a single image.
+    const std::string tracked = (tmp / "tracked").string();
+    ASSERT_EQ(run("--quiet detect slots --track --recording " + rec + " --out " + tracked).code, 0);
+    const auto f1 = nlohmann::json::parse(slurp(tracked + "/000001.json"));
+    ASSERT_TRUE(f1.contains("tracker"));
+    EXPECT_EQ(f1["tracker"]["pose"].size(), 3u);
+    const RunResult one = run("detect slots --track --image " + rec + "/images/front/000000.png");
+    EXPECT_EQ(one.code, 2);
+    EXPECT_NE(one.err.find("--track"), std::string::npos) << one.err;
+  }
   const std::string json = (tmp / "eval.json").string();
   const RunResult r =
       run("eval slots --pred " + pred + " --gt " + rec + " --scenario " + scen + " --json " + json);

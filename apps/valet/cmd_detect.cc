@@ -23,6 +23,7 @@
 #include "valet/perception/arrows.h"
 #include "valet/perception/scale_line.h"
 #include "valet/perception/slot_eval.h"
+#include "valet/perception/slot_tracker.h"
 #include "valet/perception/slots.h"
 #include "valet/sim/scenario.h"
 #include "valet/sim/world.h"
@@ -157,6 +158,7 @@ struct SlotArgs {
   double avm_scale = 1.0;
   bool draw_all = false;
   bool debug = false;
+  bool track = false;
 };
 
 // Junction candidates, fitted lines, every scored hypothesis and every row-completion reading,
@@ -207,6 +209,7 @@ void run_detect_slots(const SlotArgs& a) {
   const pc::SlotDetector det(opt, &db);
   if (!a.image.empty()) {
     if (a.ppm <= 0) throw InputError("--px-per-m: must be positive");
+    if (a.track) throw InputError("--track: only with --recording (it follows slots over frames)");
     const cv::Mat img = read_image(a.image);
     pc::AvmFrame f;
     f.width = img.cols;
@@ -238,13 +241,24 @@ void run_detect_slots(const SlotArgs& a) {
       pc::scaled_slot_options(rec.rig().vehicle.length, rec.rig().vehicle.width, opt), &db);
   fs::create_directories(a.out);
   Progress prog("detect slots", rec.frame_count());
-  int total = 0;
+  int total = 0, carried = 0;
+  pc::SlotTrackerOptions to;
+  to.lot_scale = rec_det.options().lot_scale;
+  pc::SlotTracker tracker(to);
   for (int i = 0; i < rec.frame_count(); ++i) {
     const io::FrameSet fr = rec.frame(i);
     const cv::Mat img = avm.render(fr.images, fr.index);
-    const auto d = rec_det.detect(img, avm.frame);
+    pc::SlotDetection d = rec_det.detect(img, avm.frame);
+    if (a.track) {
+      d = tracker.update(d, avm.frame, img);
+      for (const auto& s : d.slots) carried += s.tracked ? 1 : 0;
+    }
     nlohmann::json j = pc::slots_to_json(d, avm.frame);
     j["frame"] = fr.index;
+    if (a.track) {
+      const auto& P = tracker.pose();
+      j["tracker"] = {{"pose", {P.x(), P.y(), P.theta()}}, {"motion_known", tracker.motion_known()}};
+    }
     if (a.debug) j["debug"] = debug_json(d);
     j["timestamp"] = fr.timestamp;
     j["avm"] = {{"width", avm.frame.width},
@@ -271,7 +285,12 @@ void run_detect_slots(const SlotArgs& a) {
     prog.tick();
   }
   prog.done();
-  spdlog::info("{} frames, {} slots, written to {}", rec.frame_count(), total, a.out);
+  if (a.track) {
+    spdlog::info("{} frames, {} slots ({} carried by the tracker), written to {}",
+                 rec.frame_count(), total, carried, a.out);
+  } else {
+    spdlog::info("{} frames, {} slots, written to {}", rec.frame_count(), total, a.out);
+  }
 }
 
 struct ArrowArgs {
@@ -676,6 +695,9 @@ void register_detect(CLI::App& app) {
                   "with --recording: also write <frame>.png (drawn) and <frame>_avm.png");
   slots->add_flag("--debug", sa->debug,
                   "also write the junction candidates and every scored hypothesis (\"debug\")");
+  slots->add_flag("--track", sa->track,
+                  "with --recording: follow the slots over the frames and carry the ones a frame "
+                  "misses (\"tracked\": true)");
   slots->add_option("--templates", sa->templates, "template database folder (default: built-in)");
   slots
       ->add_option("--avm-scale", sa->avm_scale,

@@ -3,7 +3,10 @@
 # while developing the detector), indoor with glare and outdoor, passenger and ride-on rigs,
 # every bay type with and without base lines; 60 AVM frames each (300 in all).
 #
-#   [SET=2|3] src/valet/perception/eval_heldout.sh [OUT] [--render-only|--detect-only]
+#   [SET=2|3] [TRACK=1] src/valet/perception/eval_heldout.sh [OUT] [--render-only|--detect-only]
+#
+# TRACK=1 runs the detector with --track (slots followed over each recording's frames, the ones
+# a frame misses carried into it); without it every frame is judged on its own detections.
 #
 # SET=1 (default) is the set of the first three perception sessions; the fourth session
 # developed on it, so SET=2 (seven more lots, the same kinds, not looked at while developing;
@@ -66,7 +69,8 @@ for lot in "${LOTS[@]}"; do
   fi
   [ "$MODE" = --render-only ] && continue
   rm -rf "$OUT/$name-pred" "$OUT/all-pred/$name"
-  "$VALET" --quiet detect slots --recording "$OUT/$name" --out "$OUT/$name-pred" --avm-scale "$scale"
+  "$VALET" --quiet detect slots --recording "$OUT/$name" --out "$OUT/$name-pred" --avm-scale "$scale" \
+    ${TRACK:+--track}
   echo "== $name"
   "$VALET" eval slots --pred "$OUT/$name-pred" --gt "$OUT/$name" --scenario "$OUT/$name.yaml" \
     --json "$OUT/$name-eval.json"

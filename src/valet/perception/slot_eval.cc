@@ -67,6 +67,7 @@ nlohmann::json slots_to_json(const SlotDetection& det, const AvmFrame& frame) {
     o["depth_m"] = s.depth_m;
     o["angle_deg"] = s.angle_deg;
     o["template"] = s.template_name;
+    if (s.tracked) o["tracked"] = true;
     j["slots"].push_back(o);
   }
   return j;

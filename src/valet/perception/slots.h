@@ -43,6 +43,8 @@ struct Slot {
   double score = 0;        // template-matching score, [0, 1]
   std::string template_name;
   double width_m = 0, depth_m = 0, angle_deg = 90;  // angle between entrance and split lines
+  // Not detected in this frame but carried from earlier ones (SlotTracker).
+  bool tracked = false;
 };
 
 // One slot hypothesis and what became of it (debugging: why a bay was not reported).

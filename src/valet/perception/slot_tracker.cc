@@ -1,0 +1,238 @@
+#include "valet/perception/slot_tracker.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+#include "valet/geometry/fit.h"
+
+namespace valet::perception {
+namespace {
+
+using Eigen::Vector2d;
+using geometry::SE2;
+
+// The larger of the two entrance-point distances between a and b, with b's points in either
+// order; `swapped` tells which.
+double entrance_distance(const std::array<Vector2d, 2>& a, const std::array<Vector2d, 2>& b,
+                         bool* swapped) {
+  const double same = std::max((a[0] - b[0]).norm(), (a[1] - b[1]).norm());
+  const double cross = std::max((a[0] - b[1]).norm(), (a[1] - b[0]).norm());
+  *swapped = cross < same;
+  return std::min(same, cross);
+}
+
+// Seen by a camera: not the black the AVM leaves where none looks (3x3 around p).
+bool seen(const cv::Mat& image, const Vector2d& p) {
+  if (image.empty()) return true;
+  const int x = static_cast<int>(std::lround(p.x())), y = static_cast<int>(std::lround(p.y()));
+  for (int dy = -1; dy <= 1; ++dy) {
+    for (int dx = -1; dx <= 1; ++dx) {
+      const int u = std::clamp(x + dx, 0, image.cols - 1),
+                v = std::clamp(y + dy, 0, image.rows - 1);
+      if (image.channels() == 3) {
+        const cv::Vec3b c = image.at<cv::Vec3b>(v, u);
+        if (c[0] == 0 && c[1] == 0 && c[2] == 0) return false;
+      } else if (image.at<unsigned char>(v, u) == 0) {
+        return false;
+      }
+    }
+  }
+  return true;
+}
+
+}  // namespace
+
+SlotDetection SlotTracker::update(const SlotDetection& det, const AvmFrame& frame,
+                                  const cv::Mat& image, const std::optional<SE2>& motion) {
+  ++frames_;
+  const double k = opt_.lot_scale;
+  const int n = static_cast<int>(det.slots.size());
+  // Tracks still carried (the others are dropped).
+  std::erase_if(tracks_,
+                [&](const SlotTrack& t) { return frames_ - t.last_seen > opt_.max_missed + 1; });
+
+  // The motion: given, or fitted to the entrance points of the bays found again, starting from
+  // the last motion.
+  const SE2 predicted = pose_ * (motion ? *motion : last_motion_);
+  SE2 pose = predicted;
+  // With nothing tracked any pose will do: it only fixes where the tracks are kept.
+  known_ = motion.has_value() || tracks_.empty();
+  std::vector<int> match(n, -1);  // track index per detection
+  std::vector<char> swap(n, 0);
+  // One-to-one, closest first: detection d is the bay of track match[d] (entrance points in
+  // the other order when swap[d]) if both points lie within `radius` with the pose P.
+  auto associate = [&](const SE2& P, double radius) {
+    struct Pair {
+      double dist;
+      int d, t;
+      bool sw;
+    };
+    std::vector<Pair> pairs;
+    for (int d = 0; d < n; ++d) {
+      const Slot& s = det.slots[d];
+      const std::array<Vector2d, 2> e{P * s.corners_m[0], P * s.corners_m[1]};
+      for (size_t t = 0; t < tracks_.size(); ++t) {
+        bool sw = false;
+        const double dist =
+            entrance_distance(e, {tracks_[t].corners[0], tracks_[t].corners[1]}, &sw);
+        if (dist < radius) pairs.push_back({dist, d, static_cast<int>(t), sw});
+      }
+    }
+    std::sort(pairs.begin(), pairs.end(),
+              [](const Pair& a, const Pair& b) { return a.dist < b.dist; });
+    std::fill(match.begin(), match.end(), -1);
+    std::vector<char> used(tracks_.size(), 0);
+    for (const Pair& q : pairs) {
+      if (match[q.d] >= 0 || used[q.t]) continue;
+      match[q.d] = q.t;
+      swap[q.d] = q.sw;
+      used[q.t] = 1;
+    }
+  };
+  if (!known_) {
+    associate(predicted, opt_.search_m * k);
+    std::vector<Vector2d> cur, prev;
+    for (int d = 0; d < n; ++d) {
+      if (match[d] < 0) continue;
+      const SlotTrack& t = tracks_[match[d]];
+      for (int e = 0; e < 2; ++e) {
+        cur.push_back(det.slots[d].corners_m[e]);
+        prev.push_back(t.corners[swap[d] ? 1 - e : e]);
+      }
+    }
+    // Twice: the fit, then again without the bays it leaves far off.
+    for (int round = 0; round < 2 && cur.size() >= 2; ++round) {
+      const SE2 T = geometry::fit_rigid_2d(cur, prev);
+      double sum2 = 0;
+      std::vector<Vector2d> c2, p2;
+      for (size_t i = 0; i + 1 < cur.size(); i += 2) {
+        const double r =
+            std::max((T * cur[i] - prev[i]).norm(), (T * cur[i + 1] - prev[i + 1]).norm());
+        sum2 += (T * cur[i] - prev[i]).squaredNorm() + (T * cur[i + 1] - prev[i + 1]).squaredNorm();
+        if (r < opt_.match_m * k) {
+          c2.insert(c2.end(), {cur[i], cur[i + 1]});
+          p2.insert(p2.end(), {prev[i], prev[i + 1]});
+        }
+      }
+      const double rms = std::sqrt(sum2 / static_cast<double>(cur.size()));
+      if (round == 1 || c2.size() == cur.size()) {
+        if (rms <= opt_.max_rms_m * k &&
+            (T.translation() - predicted.translation()).norm() <= opt_.search_m * k) {
+          pose = T;
+          known_ = true;
+        }
+        break;
+      }
+      cur.swap(c2);
+      prev.swap(p2);
+    }
+  }
+  last_motion_ = pose_.inverse() * pose;
+  pose_ = pose;
+  SlotDetection out = det;
+  // An extrapolated pose would put new bays in the wrong place: the tracks wait for a measured
+  // motion (and age meanwhile).
+  if (!known_) return out;
+
+  // Tracks updated with the detections found again; the others start tracks. A bay is where
+  // the mean of its detections puts it (on the ground, in the first frame's vehicle frame), and
+  // a bay found again is reported there: single readings of a worn line end scatter by a few
+  // centimetres more than their mean does.
+  associate(pose_, opt_.match_m * k);
+  const SE2 inv = pose_.inverse();
+  std::vector<char> hit(tracks_.size(), 0);
+  std::vector<Vector2d> point_sum(out.marking_points.size(), Vector2d::Zero());
+  std::vector<int> point_count(out.marking_points.size(), 0);
+  for (int d = 0; d < n; ++d) {
+    SlotTrack* t;
+    if (match[d] >= 0) {
+      t = &tracks_[match[d]];
+      hit[match[d]] = 1;
+    } else {
+      tracks_.push_back({});
+      t = &tracks_.back();
+      t->id = next_id_++;
+    }
+    // A bay read with its entrance the other way round starts afresh.
+    if (match[d] < 0 || swap[d]) {
+      t->sum.fill(Vector2d::Zero());
+      t->count = 0;
+    }
+    ++t->count;
+    for (int c = 0; c < 4; ++c) {
+      t->sum[c] += pose_ * det.slots[d].corners_m[c];
+      t->corners[c] = t->sum[c] / t->count;
+    }
+    t->last = det.slots[d];
+    ++t->hits;
+    t->last_seen = frames_;
+    Slot& o = out.slots[d];
+    for (int c = 0; c < 4; ++c) {
+      o.corners_m[c] = inv * t->corners[c];
+      o.corners[c] = frame.to_pixel(o.corners_m[c]);
+    }
+    for (int e = 0; e < 2; ++e) {
+      if (o.points[e] < 0) continue;
+      point_sum[o.points[e]] += o.corners[e];
+      ++point_count[o.points[e]];
+    }
+  }
+  // A marking point shared by two bays: between where each puts it.
+  for (size_t q = 0; q < point_sum.size(); ++q) {
+    if (point_count[q] > 0) out.marking_points[q].px = point_sum[q] / point_count[q];
+  }
+  hit.resize(tracks_.size(), 1);
+
+  // Bays found before and missed here, where this frame shows them.
+  const double margin = opt_.margin_m * k * frame.px_per_m;
+  auto inside = [&](const Vector2d& p) {
+    return p.x() >= margin && p.y() >= margin && p.x() < frame.width - margin &&
+           p.y() < frame.height - margin && seen(image, p);
+  };
+  for (size_t t = 0; t < tracks_.size(); ++t) {
+    const SlotTrack& tr = tracks_[t];
+    if (hit[t] || tr.hits < opt_.min_hits || frames_ - tr.last_seen > opt_.max_missed) continue;
+    Slot s = tr.last;
+    for (int c = 0; c < 4; ++c) {
+      s.corners_m[c] = inv * tr.corners[c];
+      s.corners[c] = frame.to_pixel(s.corners_m[c]);
+    }
+    if (!inside(s.corners[0]) || !inside(s.corners[1])) continue;
+    // Not where the frame has a bay already (the same one, found a little off).
+    bool taken = false;
+    const Vector2d mid = 0.5 * (s.corners[0] + s.corners[1]);
+    const double w = (s.corners[1] - s.corners[0]).norm();
+    for (const Slot& o : out.slots) {
+      taken = taken || (0.5 * (o.corners[0] + o.corners[1]) - mid).norm() < 0.4 * w;
+    }
+    if (taken) continue;
+    s.tracked = true;
+    for (int e = 0; e < 2; ++e) {
+      // A point the frame has already (a neighbour's) is that point.
+      int idx = -1;
+      double best = opt_.match_m * k * frame.px_per_m;
+      for (size_t q = 0; q < out.marking_points.size(); ++q) {
+        const double dist = (out.marking_points[q].px - s.corners[e]).norm();
+        if (dist < best) {
+          best = dist;
+          idx = static_cast<int>(q);
+        }
+      }
+      if (idx < 0) {
+        MarkingPoint m;
+        m.px = s.corners[e];
+        m.split_dir = (s.corners[3 - e] - s.corners[e]).normalized();
+        m.entrance_dir = (s.corners[1] - s.corners[0]).normalized();
+        m.has_entrance_line = false;
+        idx = static_cast<int>(out.marking_points.size());
+        out.marking_points.push_back(m);
+      }
+      s.points[e] = idx;
+    }
+    out.slots.push_back(s);
+  }
+  return out;
+}
+
+}  // namespace valet::perception

@@ -1,0 +1,147 @@
+// The slot tracker on detections made up here: bays fixed on the ground, seen from a vehicle
+// that drives and turns; the motion is measured from the bays found again, a bay a frame misses
+// is put back where it is, a bay seen once is not, and nothing is carried when the motion
+// cannot be measured.
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+#include "valet/perception/slot_tracker.h"
+
+namespace valet::perception {
+namespace {
+
+using Eigen::Vector2d;
+using geometry::SE2;
+
+// Three perpendicular bays in a row on the vehicle's right, on the ground (first frame's
+// vehicle frame): entrances along x at y = -3, 2.5 m wide, 5 m deep.
+std::array<Vector2d, 4> bay_ground(int i) {
+  const double x0 = 1.0 + 2.5 * i;
+  return {Vector2d(x0 + 2.5, -3.0), Vector2d(x0, -3.0), Vector2d(x0, -8.0),
+          Vector2d(x0 + 2.5, -8.0)};
+}
+
+// What the detector would report for bay i from the vehicle pose P, entrance points moved by
+// `noise` metres along the row times (i - 1): the readings' mean shift over the row is nil.
+Slot seen_from(const SE2& P, const AvmFrame& f, int i, double noise = 0.0) {
+  Slot s;
+  const auto g = bay_ground(i);
+  for (int c = 0; c < 4; ++c) {
+    s.corners_m[c] = P.inverse() * (g[c] + Vector2d(c < 2 ? noise * (i - 1) : 0.0, 0.0));
+    s.corners[c] = f.to_pixel(s.corners_m[c]);
+  }
+  return s;
+}
+
+// The detections of a frame, with their marking points (shared by neighbours).
+SlotDetection frame_of(const SE2& P, const AvmFrame& f, std::initializer_list<int> bays,
+                       double noise = 0.0) {
+  SlotDetection d;
+  for (int i : bays) {
+    Slot s = seen_from(P, f, i, noise);
+    for (int e = 0; e < 2; ++e) {
+      for (size_t q = 0; q < d.marking_points.size() && s.points[e] < 0; ++q) {
+        if ((d.marking_points[q].px - s.corners[e]).norm() < 1e-6) s.points[e] = int(q);
+      }
+      if (s.points[e] < 0) {
+        MarkingPoint m;
+        m.px = s.corners[e];
+        m.split_dir = m.entrance_dir = Vector2d::UnitX();
+        s.points[e] = int(d.marking_points.size());
+        d.marking_points.push_back(m);
+      }
+    }
+    d.slots.push_back(s);
+  }
+  return d;
+}
+
+class Tracker : public ::testing::Test {
+ protected:
+  Tracker() {
+    f.width = f.height = 1200;  // 20 m: the whole row stays in view
+    f.px_per_m = 60;
+  }
+  // The vehicle drives 0.4 m per frame while turning 1 degree.
+  static SE2 pose(int k) {
+    SE2 P;
+    for (int i = 0; i < k; ++i) P = P * SE2(0.4, 0.0, M_PI / 180.0);
+    return P;
+  }
+  AvmFrame f;
+};
+
+TEST_F(Tracker, MissedBayIsCarriedWhereItIs) {
+  SlotTracker tr;
+  for (int k = 0; k < 3; ++k) {
+    const auto out = tr.update(frame_of(pose(k), f, {0, 1, 2}), f, cv::Mat());
+    EXPECT_EQ(out.slots.size(), 3u);
+    EXPECT_TRUE(tr.motion_known());
+  }
+  // Frame 3 misses bay 1; bays 0 and 2 give the motion.
+  const auto out = tr.update(frame_of(pose(3), f, {0, 2}), f, cv::Mat());
+  ASSERT_EQ(out.slots.size(), 3u);
+  EXPECT_TRUE(tr.motion_known());
+  EXPECT_NEAR((tr.pose().translation() - pose(3).translation()).norm(), 0.0, 1e-6);
+  const Slot& c = out.slots[2];
+  EXPECT_TRUE(c.tracked);
+  EXPECT_FALSE(out.slots[0].tracked);
+  const Slot truth = seen_from(pose(3), f, 1);
+  for (int e = 0; e < 4; ++e) EXPECT_NEAR((c.corners_m[e] - truth.corners_m[e]).norm(), 0.0, 1e-6);
+  // Its marking points are the frame's own where bays share one.
+  ASSERT_GE(c.points[0], 0);
+  ASSERT_GE(c.points[1], 0);
+  EXPECT_EQ(out.marking_points.size(), 4u);
+}
+
+TEST_F(Tracker, BaySeenOnceIsNotCarried) {
+  SlotTracker tr;
+  tr.update(frame_of(pose(0), f, {0, 2}), f, cv::Mat());
+  tr.update(frame_of(pose(1), f, {0, 1, 2}), f, cv::Mat());
+  const auto out = tr.update(frame_of(pose(2), f, {0, 2}), f, cv::Mat());
+  EXPECT_EQ(out.slots.size(), 2u);
+}
+
+TEST_F(Tracker, NothingCarriedWithoutAMeasuredMotion) {
+  SlotTracker tr;
+  for (int k = 0; k < 3; ++k) tr.update(frame_of(pose(k), f, {0, 1, 2}), f, cv::Mat());
+  // A frame without any bay: the motion is only extrapolated, so no bay is put back.
+  const auto out = tr.update(SlotDetection{}, f, cv::Mat());
+  EXPECT_FALSE(tr.motion_known());
+  EXPECT_TRUE(out.slots.empty());
+  // Given from outside (ground odometry), it is known again.
+  const auto given = tr.update(SlotDetection{}, f, cv::Mat(), pose(3).inverse() * pose(4));
+  EXPECT_TRUE(tr.motion_known());
+  EXPECT_EQ(given.slots.size(), 3u);
+}
+
+TEST_F(Tracker, BayFoundAgainIsReportedAtTheMeanOfItsReadings) {
+  SlotTracker tr;
+  // Readings up to 6 cm off along the row, alternately either way (a common shift of all would
+  // read as motion).
+  for (int k = 0; k < 4; ++k) {
+    const double noise = k % 2 ? 0.06 : -0.06;
+    const auto out = tr.update(frame_of(pose(k), f, {0, 1, 2}, noise), f, cv::Mat());
+    if (k % 2 == 1) {
+      // After an even number of readings the mean is the truth.
+      for (int i = 0; i < 3; ++i) {
+        const Slot truth = seen_from(pose(k), f, i);
+        EXPECT_NEAR((out.slots[i].corners_m[0] - truth.corners_m[0]).norm(), 0.0, 1e-6);
+      }
+    }
+  }
+}
+
+TEST_F(Tracker, CarriedBayMustBeInTheImage) {
+  SlotTracker tr;
+  for (int k = 0; k < 3; ++k) tr.update(frame_of(pose(k), f, {0, 1, 2}), f, cv::Mat());
+  // An AVM that is black (unseen) on the right half: bay 1's entrance lies there.
+  cv::Mat img(f.height, f.width, CV_8UC3, cv::Scalar::all(120));
+  img(cv::Rect(f.width / 2, 0, f.width / 2, f.height)).setTo(cv::Scalar::all(0));
+  const auto out = tr.update(frame_of(pose(3), f, {0, 2}), f, img);
+  EXPECT_EQ(out.slots.size(), 2u);
+}
+
+}  // namespace
+}  // namespace valet::perception
