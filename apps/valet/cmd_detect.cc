@@ -27,6 +27,7 @@
 #include "valet/perception/slots.h"
 #include "valet/sim/scenario.h"
 #include "valet/sim/world.h"
+#include "valet/surround/ground_odometry.h"
 #include "valet/surround/views.h"
 #include "valet/surround/visibility.h"
 
@@ -245,12 +246,20 @@ void run_detect_slots(const SlotArgs& a) {
   pc::SlotTrackerOptions to;
   to.lot_scale = rec_det.options().lot_scale;
   pc::SlotTracker tracker(to);
+  // The AVM's ground odometry: the tracker's motion where no bay is found again.
+  std::unique_ptr<surround::GroundOdometry> odometry;
+  if (a.track) {
+    odometry = std::make_unique<surround::GroundOdometry>(avm.geometry,
+                                                          surround::ground_coverage(avm.lut));
+  }
   for (int i = 0; i < rec.frame_count(); ++i) {
     const io::FrameSet fr = rec.frame(i);
     const cv::Mat img = avm.render(fr.images, fr.index);
     pc::SlotDetection d = rec_det.detect(img, avm.frame);
     if (a.track) {
-      d = tracker.update(d, avm.frame, img);
+      const surround::GroundMotion m = odometry->add(img);
+      d = tracker.update(d, avm.frame, img,
+                         m.ok ? std::optional<geometry::SE2>(m.T_prev_cur) : std::nullopt);
       for (const auto& s : d.slots) carried += s.tracked ? 1 : 0;
     }
     nlohmann::json j = pc::slots_to_json(d, avm.frame);

@@ -44,7 +44,7 @@ bool seen(const cv::Mat& image, const Vector2d& p) {
 }  // namespace
 
 SlotDetection SlotTracker::update(const SlotDetection& det, const AvmFrame& frame,
-                                  const cv::Mat& image, const std::optional<SE2>& motion) {
+                                  const cv::Mat& image, const std::optional<SE2>& odometry) {
   ++frames_;
   const double k = opt_.lot_scale;
   const int n = static_cast<int>(det.slots.size());
@@ -52,12 +52,12 @@ SlotDetection SlotTracker::update(const SlotDetection& det, const AvmFrame& fram
   std::erase_if(tracks_,
                 [&](const SlotTrack& t) { return frames_ - t.last_seen > opt_.max_missed + 1; });
 
-  // The motion: given, or fitted to the entrance points of the bays found again, starting from
-  // the last motion.
-  const SE2 predicted = pose_ * (motion ? *motion : last_motion_);
+  // The motion: fitted to the entrance points of the bays found again, starting from the last
+  // motion; else the odometry's, if it does not jump from the last motion.
+  const SE2 predicted = pose_ * last_motion_;
   SE2 pose = predicted;
   // With nothing tracked any pose will do: it only fixes where the tracks are kept.
-  known_ = motion.has_value() || tracks_.empty();
+  known_ = tracks_.empty();
   std::vector<int> match(n, -1);  // track index per detection
   std::vector<char> swap(n, 0);
   // One-to-one, closest first: detection d is the bay of track match[d] (entrance points in
@@ -127,6 +127,11 @@ SlotDetection SlotTracker::update(const SlotDetection& det, const AvmFrame& fram
       cur.swap(c2);
       prev.swap(p2);
     }
+  }
+  if (!known_ && odometry &&
+      (odometry->translation() - last_motion_.translation()).norm() <= opt_.max_jump_m * k) {
+    pose = pose_ * *odometry;
+    known_ = true;
   }
   last_motion_ = pose_.inverse() * pose;
   pose_ = pose;

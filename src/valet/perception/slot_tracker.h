@@ -3,9 +3,9 @@
 // while the vehicle moves, so once the detector has found it in a few frames it can be carried
 // into the next frames that miss it (a worn line read in one frame but not the next, a point
 // lost in glare): the vehicle's motion since the last frame is measured from the bays found in
-// both (their entrance points, fitted as one rigid 2-D motion) or given from outside (ground
-// odometry), and the tracked bays are put back into the frame. docs/perception.md, "Tracking
-// slots over a recording".
+// both (their entrance points, fitted as one rigid 2-D motion), or else taken from odometry
+// (the AVM's ground odometry), and the tracked bays are put back into the frame.
+// docs/perception.md, "Tracking slots over a recording".
 #include <Eigen/Core>
 #include <array>
 #include <optional>
@@ -27,6 +27,7 @@ struct SlotTrackerOptions {
   double search_m = 1.0;    // how far from where the last motion puts it a bay is looked for
   double max_rms_m = 0.12;  // entrance points off the fitted motion (rms): not a motion
   double margin_m = 0.15;   // a carried bay's entrance lies this far inside the image
+  double max_jump_m = 0.3;  // odometry this far from the last motion is not used
   int min_hits = 2;         // detections before a bay is carried into frames that miss it
   int max_missed = 5;       // consecutive frames a bay is carried without being detected
 };
@@ -47,12 +48,13 @@ class SlotTracker {
   explicit SlotTracker(SlotTrackerOptions opt = {}) : opt_(opt) {}
 
   // One frame's detections on the AVM `frame` (`image`: that AVM, to tell seen pixels from the
-  // black of the vehicle and the blind spots; may be empty). `motion`: the vehicle's motion
-  // since the previous frame (the current vehicle frame in the previous one) when known; else
-  // it is measured from the bays. Returns the detections plus the tracked bays this frame
-  // missed (Slot::tracked), with their marking points.
+  // black of the vehicle and the blind spots; may be empty). The vehicle's motion since the
+  // previous frame is measured from the bays found again; where they cannot give it,
+  // `odometry` (the current vehicle frame in the previous one, e.g. ground odometry) is used
+  // unless it jumps from the last motion. Returns the detections plus the tracked bays this
+  // frame missed (Slot::tracked), with their marking points.
   SlotDetection update(const SlotDetection& det, const AvmFrame& frame, const cv::Mat& image,
-                       const std::optional<geometry::SE2>& motion = std::nullopt);
+                       const std::optional<geometry::SE2>& odometry = std::nullopt);
 
   // The vehicle's pose in the first frame's vehicle frame.
   const geometry::SE2& pose() const { return pose_; }

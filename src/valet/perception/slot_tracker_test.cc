@@ -110,7 +110,11 @@ TEST_F(Tracker, NothingCarriedWithoutAMeasuredMotion) {
   const auto out = tr.update(SlotDetection{}, f, cv::Mat());
   EXPECT_FALSE(tr.motion_known());
   EXPECT_TRUE(out.slots.empty());
-  // Given from outside (ground odometry), it is known again.
+  // From odometry (the AVM's ground odometry), it is known again; odometry that jumps from the
+  // last motion is not taken.
+  SlotTracker jumpy = tr;
+  EXPECT_TRUE(jumpy.update(SlotDetection{}, f, cv::Mat(), SE2(2.0, 0.0, 0.0)).slots.empty());
+  EXPECT_FALSE(jumpy.motion_known());
   const auto given = tr.update(SlotDetection{}, f, cv::Mat(), pose(3).inverse() * pose(4));
   EXPECT_TRUE(tr.motion_known());
   EXPECT_EQ(given.slots.size(), 3u);
