@@ -67,7 +67,11 @@ nlohmann::json slots_to_json(const SlotDetection& det, const AvmFrame& frame) {
     o["depth_m"] = s.depth_m;
     o["angle_deg"] = s.angle_deg;
     o["template"] = s.template_name;
-    if (s.tracked) o["tracked"] = true;
+    if (s.track_id >= 0) {
+      o["track"] = s.track_id;
+      o["detections"] = s.track_hits;
+      o["tracked"] = s.tracked;
+    }
     j["slots"].push_back(o);
   }
   return j;

@@ -173,6 +173,8 @@ SlotDetection SlotTracker::update(const SlotDetection& det, const AvmFrame& fram
     ++t->hits;
     t->last_seen = frames_;
     Slot& o = out.slots[d];
+    o.track_id = t->id;
+    o.track_hits = t->hits;
     for (int c = 0; c < 4; ++c) {
       o.corners_m[c] = inv * t->corners[c];
       o.corners[c] = frame.to_pixel(o.corners_m[c]);
@@ -213,6 +215,8 @@ SlotDetection SlotTracker::update(const SlotDetection& det, const AvmFrame& fram
     }
     if (taken) continue;
     s.tracked = true;
+    s.track_id = tr.id;
+    s.track_hits = tr.hits;
     for (int e = 0; e < 2; ++e) {
       // A point the frame has already (a neighbour's) is that point.
       int idx = -1;

@@ -45,6 +45,9 @@ struct Slot {
   double width_m = 0, depth_m = 0, angle_deg = 90;  // angle between entrance and split lines
   // Not detected in this frame but carried from earlier ones (SlotTracker).
   bool tracked = false;
+  // With SlotTracker: the bay's id over the frames (-1: not tracked) and its detections so far.
+  int track_id = -1;
+  int track_hits = 0;
 };
 
 // One slot hypothesis and what became of it (debugging: why a bay was not reported).
