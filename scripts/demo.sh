@@ -24,7 +24,7 @@ step "3/6 surround view: bird's-eye AVM of every frame through the look-up table
 $VALET avm --recording "$OUT/recording" --out "$OUT/avm" --lut "$OUT/avm.lut"
 
 step "4/6 perception: parking slots on the AVM frames"
-$VALET detect slots --recording "$OUT/recording" --out "$OUT/slots" --draw-all
+$VALET detect slots --recording "$OUT/recording" --out "$OUT/slots" --draw-all --track
 $VALET eval slots --pred "$OUT/slots" --gt "$OUT/recording" --json "$OUT/slots-eval.json"
 
 step "5/6 SLAM: the front fisheye through the cubemap, scored against ground truth"

@@ -1496,7 +1496,10 @@ cv::Mat draw_slots(const cv::Mat& image, const SlotDetection& det) {
   auto P = [](const Vector2d& v) { return cv::Point2d(v.x(), v.y()); };
   for (const auto& s : det.lines) cv::line(out, P(s.p0), P(s.p1), {255, 128, 0}, 1, cv::LINE_AA);
   for (const auto& s : det.slots) {
-    const cv::Scalar col = s.occupied ? cv::Scalar(0, 0, 255) : cv::Scalar(0, 220, 0);
+    // Carried by the tracker (not detected in this frame): a lighter shade.
+    const cv::Scalar col = s.occupied
+                               ? (s.tracked ? cv::Scalar(160, 160, 255) : cv::Scalar(0, 0, 255))
+                               : (s.tracked ? cv::Scalar(160, 255, 160) : cv::Scalar(0, 220, 0));
     for (int i = 0; i < 4; ++i) {
       cv::line(out, P(s.corners[i]), P(s.corners[(i + 1) % 4]), col, i == 0 ? 3 : 1, cv::LINE_AA);
     }
