@@ -947,7 +947,9 @@ SlotDetection SlotDetector::detect(const cv::Mat& image, const AvmFrame& frame) 
         SlotType type;
         // Parallel bays are shallow: a separating line much longer than their depth means a row
         // of perpendicular bays whose middle junction was missed.
-        const double longest = std::max(segs[a.split].length, segs[b.split].length);
+        // (A point where an entrance line meets the vehicle mask has no split line seen.)
+        const double longest = std::max(a.split >= 0 ? segs[a.split].length : 0.0,
+                                        b.split >= 0 ? segs[b.split].length : 0.0);
         if (square && D >= px.min_par && D <= px.max_par &&
             longest < px.depth_par + 0.8 * lot_ppm) {
           type = SlotType::kParallel;
@@ -1380,6 +1382,45 @@ SlotDetection SlotDetector::detect(const cv::Mat& image, const AvmFrame& frame) 
         for (const Vector2d& t : tried) known = known || (t - c).norm() < 0.3 * W;
         if (known) continue;
         tried.push_back(c);
+        // The next junction hidden: the prediction lies under the vehicle mask or where no
+        // camera sees (PS2.0's black box), and a painted entrance line in line with P's ends
+        // near it, at that region's edge. The point is that end: the separating line is
+        // hidden, the junction's place is not.
+        if (P.has_entrance_line && !inside(roi, c, 0)) {
+          const double cos6 = std::cos(6.0 * M_PI / 180.0);
+          const Vector2d nrm(-eu.y(), eu.x());
+          int best_q = -1;
+          Vector2d best_end;
+          double best_d = 0.3 * W;
+          for (int q = 0; q < static_cast<int>(segs.size()); ++q) {
+            const LineSegment& sg = segs[q];
+            if (std::abs(sg.dir.dot(eu)) < cos6 || sg.length < 2.0 * px.tol) continue;
+            if (std::abs(nrm.dot(sg.p0 - P.px)) > px.tol ||
+                std::abs(nrm.dot(sg.p1 - P.px)) > px.tol)
+              continue;
+            for (const Vector2d& end : {sg.p0, sg.p1}) {
+              const double d = (end - c).norm();
+              const Vector2d toward = (c - end) / std::max(1e-9, d);
+              if (d < best_d && !inside(roi, end + toward * (0.5 * px.tol), 0)) {
+                best_d = d;
+                best_q = q;
+                best_end = end;
+              }
+            }
+          }
+          if (best_q >= 0) {
+            MarkingPoint m;
+            m.px = best_end;
+            m.split_dir = P.split_dir;
+            m.entrance_dir = eu;
+            m.has_entrance_line = false;
+            m.split = -1;
+            m.entrance = best_q;
+            det.row_reads.push_back({c, P.px, 1.0, true});
+            pts.push_back(m);
+          }
+          continue;
+        }
         // A fitted line already there (one the pairing refused: its paint unlike the row's,
         // blurred far from the cameras or in a car's shadow): its entrance end is the point.
         int found = -1;

@@ -311,6 +311,33 @@ TEST_F(SyntheticSlots, EndOffTheRowMovedOntoItsEntranceLine) {
   EXPECT_EQ(off, 1) << "the test no longer builds the case it guards";
 }
 
+// A row of bays on a painted entrance line that runs under the vehicle mask (PS2.0's black
+// box): the separating line at the mask's edge is hidden, the entrance line comes out from
+// under the mask there. Row completion from the bay on the far side puts the hidden junction
+// where the entrance line leaves the mask, and the bay beyond it is found; without row
+// completion it is not.
+TEST_F(SyntheticSlots, JunctionHiddenByTheVehicleMaskIsWhereTheEntranceLineLeavesIt) {
+  Scene s = floor_scene(23);
+  const double y = 300, depth = 5.0 * kPpm;
+  paint(s.img, {40, y}, {560, y});
+  for (double x : {100.0, 252.0, 400.0, 550.0}) paint(s.img, {x, y}, {x, y + depth});
+  cv::rectangle(s.img, s.vehicle, cv::Scalar::all(0), cv::FILLED);
+  auto found = [&](const SlotDetection& d) {
+    for (const auto& sl : d.slots) {
+      const Vector2d a = sl.corners[0], b = sl.corners[1];
+      const Vector2d p(100, y), q(252, y);
+      if (((a - p).norm() < 10 && (b - q).norm() < 10) ||
+          ((a - q).norm() < 10 && (b - p).norm() < 10))
+        return true;
+    }
+    return false;
+  };
+  SlotDetectorOptions o = opt();
+  EXPECT_TRUE(found(SlotDetector(o).detect(s.img, frame)));
+  o.complete_rows = false;
+  EXPECT_FALSE(found(SlotDetector(o).detect(s.img, frame)));
+}
+
 // A bay beside the aisle whose second separating line shows a third of the first one's paint
 // contrast near the entrance (worn, or in a car's shadow): the two line ends are paired on
 // looser terms, and the bay kept on a clear template match. At a tenth, no bay.
