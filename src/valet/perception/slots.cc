@@ -1167,6 +1167,9 @@ SlotDetection SlotDetector::detect(const cv::Mat& image, const AvmFrame& frame) 
       std::vector<cv::Point> all = inner;
       all.insert(all.end(), floor.begin(), floor.end());
       const cv::Rect box = cv::boundingRect(all) & cv::Rect(0, 0, gray.cols, gray.rows);
+      // The whole inner part, also where it runs past the image border: the share seen is of
+      // all of it (a bay mostly outside the image is not seen, so not empty).
+      const double inner_area = std::abs(cv::contourArea(inner));
       bool occ = true;
       if (box.area() > 0) {
         for (auto& p : inner) p -= box.tl();
@@ -1182,7 +1185,7 @@ SlotDetection SlotDetector::detect(const cv::Mat& image, const AvmFrame& frame) 
         cv::convertScaleAbs(gx, ax);
         cv::convertScaleAbs(gy, ay);
         cv::addWeighted(ax, 0.5, ay, 0.5, 0, gr);
-        const double area = std::max(1, cv::countNonZero(m_in));
+        const double area = std::max({1.0, inner_area, double(cv::countNonZero(m_in))});
         const cv::Mat vin = m_in & rb;
         const cv::Mat vfl = m_fl & rb;
         const int nin = cv::countNonZero(vin);
@@ -1192,7 +1195,7 @@ SlotDetection SlotDetector::detect(const cv::Mat& image, const AvmFrame& frame) 
         const int nfl = cv::countNonZero(vfl);
         const double dens_fl =
             nfl > 0 ? cv::countNonZero((gr > strong) & vfl) / static_cast<double>(nfl) : 0.0;
-        occ = seen < 0.6 ||
+        occ = seen < 0.75 ||
               dens_in > std::max(opt_.occupied_edge_density, opt_.occupied_edge_ratio * dens_fl);
         if (nfl > 20 && !occ && image.channels() == 3) {
           // Pixels whose colour is far from the floor's (any channel): a car body, its shadow or

@@ -370,6 +370,20 @@ TEST_F(SyntheticSlots, MetricCornersFollowTheAvmFrame) {
   EXPECT_LT(d.slots[0].corners_m[0].y(), 0.0);
 }
 
+// A bay whose inner part runs a third past the image border is not seen well enough to be
+// called empty (the share seen is of the whole inner part, not of its part in the image);
+// the same bay 1 m further in is empty.
+TEST_F(SyntheticSlots, BayRunningPastTheImageBorderIsNotReportedEmpty) {
+  for (const double x0 : {480.0, 420.0}) {
+    Scene s = floor_scene(24);
+    bay_row(s, {x0, 200}, {0, 1}, {1, 0}, 1, 2.5, 5.0, 90, false);
+    const auto d = SlotDetector(opt()).detect(s.img, frame);
+    expect_found(s, d, "past_border");
+    ASSERT_EQ(d.slots.size(), 1u);
+    EXPECT_EQ(d.slots[0].occupied, x0 > 450) << x0;
+  }
+}
+
 TEST_F(SyntheticSlots, OccupiedBayIsNeverReportedEmpty) {
   Scene s = floor_scene(6);
   bay_row(s, {200, 40}, {0, 1}, {-1, 0}, 3, 2.6, 2.9, 90, true);
