@@ -24,9 +24,9 @@ test: build
 	@cd $(BUILD_DIR) && ctest --output-on-failure -j $(JOBS) --timeout 900
 
 # Unit tests again under AddressSanitizer + UndefinedBehaviorSanitizer. ASAN_TESTS lists the test
-# programs CI runs this way (the foundation modules); `make test-asan ASAN_TESTS=all` runs every
+# programs CI runs this way (the foundation modules and perception); `make test-asan ASAN_TESTS=all` runs every
 # test that is not labelled slow.
-ASAN_TESTS ?= common_test geometry_test camera_test rig_test io_test vehicle_link_test
+ASAN_TESTS ?= common_test geometry_test camera_test rig_test io_test vehicle_link_test perception_test
 test-asan: deps
 	@cmake -S . -B build-asan -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo -DVALET_SANITIZE=ON -DVALET_BENCH=OFF -DVALET_WERROR=$(WERROR) >/dev/null
 ifeq ($(ASAN_TESTS),all)
