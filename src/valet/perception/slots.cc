@@ -708,31 +708,53 @@ int align_rows(std::vector<Slot>& slots, const std::vector<int>& keep,
       if (std::abs(den) < 0.3) return std::numeric_limits<double>::infinity();
       return -cross2(d, cpx[c] - o) / den;
     };
-    int best_in = 0;
-    double best_sum = 0;
-    Vector2d bo = Vector2d::Zero(), bd = Vector2d::UnitX();
+    struct Candidate {
+      Vector2d o, d;
+      int in = 0;
+      double sum = 0;
+      int beyond = 0;  // points out in the aisle past it (offset > inlier)
+    };
+    std::vector<Candidate> cands;
     for (int x = 0; x < m; ++x) {
       for (int y = x + 1; y < m; ++y) {
-        const Vector2d o = cpx[cl[x]], d = (cpx[cl[y]] - o).normalized();
-        if (square && std::abs(d.dot(sbar)) > std::sin(2.0 * M_PI / 180.0)) continue;
-        int in = 0;
-        double sum = 0;
+        Candidate cd;
+        cd.o = cpx[cl[x]];
+        cd.d = (cpx[cl[y]] - cd.o).normalized();
+        if (square && std::abs(cd.d.dot(sbar)) > std::sin(2.0 * M_PI / 180.0)) continue;
         for (int c : cl) {
-          const double t = std::abs(offset(c, o, d));
-          if (t <= inlier) {
-            ++in;
-            sum += t;
+          const double t = offset(c, cd.o, cd.d);
+          if (std::abs(t) <= inlier) {
+            ++cd.in;
+            cd.sum += std::abs(t);
+          } else if (t > inlier) {
+            ++cd.beyond;
           }
         }
-        if (in > best_in || (in == best_in && sum < best_sum)) {
-          best_in = in;
-          best_sum = sum;
-          bo = o;
-          bd = d;
-        }
+        cands.push_back(cd);
       }
     }
-    if (best_in == m || best_in < (m == 3 ? 2 : 3) || 2 * best_in <= m) continue;
+    auto better = [](const Candidate* a, const Candidate& b) {
+      return !a || b.in > a->in || (b.in == a->in && b.sum < a->sum);
+    };
+    const Candidate* best = nullptr;
+    for (const Candidate& cd : cands) {
+      if (better(best, cd)) best = &cd;
+    }
+    // Without a majority (two of four, say) a row of perpendicular or parallel bays still
+    // has its line where the outermost ends agree: paint wears from the entrance inward, so
+    // ends stop short of the row and seldom run past it. Then points are only moved out.
+    bool outward_only = false;
+    if (best && (best->in < (m == 3 ? 2 : 3) || 2 * best->in <= m)) {
+      best = nullptr;
+      if (square) {
+        for (const Candidate& cd : cands) {
+          if (cd.in >= 2 && cd.beyond == 0 && better(best, cd)) best = &cd;
+        }
+        outward_only = true;
+      }
+    }
+    if (!best || best->in == m) continue;
+    Vector2d bo = best->o, bd = best->d;
     // The line fitted to the points on it.
     {
       std::vector<Vector2d> on;
@@ -747,6 +769,7 @@ int align_rows(std::vector<Slot>& slots, const std::vector<int>& keep,
     for (int c : cl) {
       const double t = offset(c, bo, bd);
       if (cfixed[c] || std::abs(t) <= inlier || std::abs(t) > max_move) continue;
+      if (outward_only && t > 0) continue;
       const Vector2d old = cpx[c];
       cpx[c] = old + t * cdir[c];
       for (size_t i = 0; i < pts.size(); ++i) {

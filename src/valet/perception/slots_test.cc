@@ -311,6 +311,30 @@ TEST_F(SyntheticSlots, EndOffTheRowMovedOntoItsEntranceLine) {
   EXPECT_EQ(off, 1) << "the test no longer builds the case it guards";
 }
 
+// A row of three bays whose two middle separating lines both start 0.35 m short of the
+// entrance (worn ends): two points of four off, no majority. The row's line is then where the
+// outermost ends agree, square to the separating lines, and the short ends are moved out to
+// it; every bay is found. Without row alignment none of the three is right.
+TEST_F(SyntheticSlots, TwoShortEndsOfFourMovedOutToTheRow) {
+  Scene s = floor_scene(25);
+  const double sp = 2.6 * kPpm, depth = 2.6 * kPpm, in = 0.35 * kPpm;
+  for (int i = 0; i < 4; ++i) {
+    const Vector2d p(420, 40 + i * sp);
+    const bool worn = i == 1 || i == 2;
+    paint(s.img, p + Vector2d(worn ? in : 0.0, 0), p + Vector2d(depth, 0));
+    if (i < 3) s.entrances.push_back({p, p + Vector2d(0, sp)});
+  }
+  SlotDetectorOptions o = opt();
+  expect_found(s, SlotDetector(o).detect(s.img, frame), "two_short_ends");
+  o.align_rows = false;
+  SlotLabels gt, pred;
+  for (const auto& e : s.entrances) gt.entrances.push_back(e), gt.occupied.push_back(false);
+  for (const auto& sl : SlotDetector(o).detect(s.img, frame).slots) {
+    pred.entrances.push_back({sl.corners[0], sl.corners[1]});
+  }
+  EXPECT_EQ(evaluate_slots(pred, gt).slot_tp, 0) << "the test no longer builds the case it guards";
+}
+
 // A row of bays on a painted entrance line that runs under the vehicle mask (PS2.0's black
 // box): the separating line at the mask's edge is hidden, the entrance line comes out from
 // under the mask there. Row completion from the bay on the far side puts the hidden junction
