@@ -3,7 +3,7 @@
 # while developing the detector), indoor with glare and outdoor, passenger and ride-on rigs,
 # every bay type with and without base lines; 60 AVM frames each (300 in all).
 #
-#   [SET=2|3] [TRACK=1] src/valet/perception/eval_heldout.sh [OUT] [--render-only|--detect-only]
+#   [SET=2|3|4] [TRACK=1] src/valet/perception/eval_heldout.sh [OUT] [--render-only|--detect-only]
 #
 # TRACK=1 runs the detector with --track (slots followed over each recording's frames, the ones
 # a frame misses carried into it); without it every frame is judged on its own detections.
@@ -13,7 +13,10 @@
 # the last two, 108 and 314, are the first seeds from 105 and 303 up whose generated paint
 # wear is over 0.4, as worn as set 1's lots 102 and 301) was held out then. The next session
 # developed on both, so SET=3 is the same recipe on the next unused seeds (110 and 323: the
-# first from 109 and 315 up with wear over 0.4), held out from that session.
+# first from 109 and 315 up with wear over 0.4), held out from that session until its first
+# run, which showed lot 110's worn rows; the session then developed on it too, so SET=4 (107,
+# 109, 223, 211, 304, and 115 and 337: the first from 111 and 324 up with wear over 0.4) is
+# the one still unseen.
 #
 # Renders into OUT (default /tmp/valet-heldout), runs `valet detect slots` on every recording
 # (passenger lots with --avm-scale 1.6: their aisles, sized by the car's turning circle, put the
@@ -27,7 +30,17 @@ OUT=${1:-/tmp/valet-heldout}
 MODE=${2:-all}
 ROOT=$(cd "$(dirname "$0")/../../.." && pwd)
 # seed kind rig frames stride avm-scale
-if [ "${SET:-1}" = 3 ]; then
+if [ "${SET:-1}" = 4 ]; then
+  LOTS=(
+    "107 indoor passenger 240 4 1.6"
+    "109 indoor passenger 240 4 1.6"
+    "223 outdoor passenger 240 4 1.6"
+    "211 outdoor rideon 480 8 1"
+    "304 indoor rideon 480 8 1"
+    "115 indoor passenger 240 4 1.6"
+    "337 indoor rideon 480 8 1"
+  )
+elif [ "${SET:-1}" = 3 ]; then
   LOTS=(
     "105 indoor passenger 240 4 1.6"
     "106 indoor passenger 240 4 1.6"
