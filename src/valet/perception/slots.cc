@@ -637,8 +637,10 @@ std::optional<LineSegment> find_row_line(const cv::Mat& gray, const cv::Mat& roi
 // points that most of the others lie on: three or more of them, and more than half (two of
 // three). In a row of perpendicular or parallel bays the line must also be square to the
 // separating lines, within 2 degrees: points can agree on a tilted line when their ends are
-// short by amounts that grow along the row. Angled rows need four points. Points on a painted
-// entrance line are never moved (a junction places them well). Returns the points moved.
+// short by amounts that grow along the row. Angled rows need four points. A point on a painted
+// entrance line (a junction) moves only when a majority of its row says so: a junction is
+// placed well unless its "entrance line" was something else (a lamp's glare dash just past a
+// line end). Returns the points moved.
 int align_rows(std::vector<Slot>& slots, const std::vector<int>& keep,
                const std::vector<std::array<int, 2>>& slot_pts, std::vector<MarkingPoint>& pts,
                double tol, double inlier, double max_move, double ppm) {
@@ -768,7 +770,7 @@ int align_rows(std::vector<Slot>& slots, const std::vector<int>& keep,
     }
     for (int c : cl) {
       const double t = offset(c, bo, bd);
-      if (cfixed[c] || std::abs(t) <= inlier || std::abs(t) > max_move) continue;
+      if ((cfixed[c] && outward_only) || std::abs(t) <= inlier || std::abs(t) > max_move) continue;
       if (outward_only && t > 0) continue;
       const Vector2d old = cpx[c];
       cpx[c] = old + t * cdir[c];

@@ -335,6 +335,29 @@ TEST_F(SyntheticSlots, TwoShortEndsOfFourMovedOutToTheRow) {
   EXPECT_EQ(evaluate_slots(pred, gt).slot_tp, 0) << "the test no longer builds the case it guards";
 }
 
+// A row of three bays without an entrance line whose third separating line ends next to a
+// short bright dash across it 0.2 m out in the aisle (a lamp's glare on a glossy floor): the
+// dash reads as that line's entrance line, and the junction lands on it. The rest of the row
+// agrees on another line; row alignment moves the junction back onto it.
+TEST_F(SyntheticSlots, JunctionOnAGlareDashFollowsItsRow) {
+  Scene s = floor_scene(26);
+  const double sp = 2.6 * kPpm, depth = 2.6 * kPpm, out = 0.2 * kPpm;
+  for (int i = 0; i < 4; ++i) {
+    const Vector2d p(420, 40 + i * sp);
+    paint(s.img, p, p + Vector2d(depth, 0));
+    if (i == 2) paint(s.img, p + Vector2d(-out, -0.5 * kPpm), p + Vector2d(-out, 0.5 * kPpm));
+    if (i < 3) s.entrances.push_back({p, p + Vector2d(0, sp)});
+  }
+  SlotDetectorOptions o = opt();
+  expect_found(s, SlotDetector(o).detect(s.img, frame), "glare_dash");
+  o.align_rows = false;
+  int on_dash = 0;
+  for (const auto& m : SlotDetector(o).detect(s.img, frame).marking_points) {
+    on_dash += m.has_entrance_line && m.px.x() < 420 - 0.7 * out ? 1 : 0;
+  }
+  EXPECT_EQ(on_dash, 1) << "the test no longer builds the case it guards";
+}
+
 // A row of bays on a painted entrance line that runs under the vehicle mask (PS2.0's black
 // box): the separating line at the mask's edge is hidden, the entrance line comes out from
 // under the mask there. Row completion from the bay on the far side puts the hidden junction
