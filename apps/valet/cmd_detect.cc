@@ -266,7 +266,8 @@ void run_detect_slots(const SlotArgs& a) {
     j["frame"] = fr.index;
     if (a.track) {
       const auto& P = tracker.pose();
-      j["tracker"] = {{"pose", {P.x(), P.y(), P.theta()}}, {"motion_known", tracker.motion_known()}};
+      j["tracker"] = {{"pose", {P.x(), P.y(), P.theta()}},
+                      {"motion_known", tracker.motion_known()}};
     }
     if (a.debug) j["debug"] = debug_json(d);
     j["timestamp"] = fr.timestamp;
@@ -302,6 +303,19 @@ void run_detect_slots(const SlotArgs& a) {
   }
 }
 
+// The bird's-eye view `detect arrows --view top` reads: the floor ahead from the front camera
+// alone, sized to the vehicle (2.5 lengths square, starting 0.15 lengths past the front
+// bumper), where arrows keep their true shape, which the head-edge rule relies on.
+// `eval arrows` looks for the ground-truth arrow over the same floor.
+surround::AvmGeometry arrow_top_view(const camera::VehicleGeometry& v) {
+  const double L = v.length > 0 ? v.length : 4.8;
+  surround::AvmGeometry g;
+  g.extent_width = g.extent_height = 2.5 * L;
+  g.ppm = 480.0 / (2.5 * L);
+  g.center = {v.wheelbase + v.front_overhang + 0.15 * L + 1.25 * L, 0.0};
+  return g;
+}
+
 struct ArrowArgs {
   std::string recording, camera = "front", json, draw, view = "top";
   int frames = 10, suspend = 30;
@@ -317,16 +331,10 @@ nlohmann::json run_arrows(const ArrowArgs& a) {
   surround::Lut lut;
   const bool top = a.view == "top";
   if (top) {
-    // A bird's-eye view of the floor ahead from the front camera alone, sized to the vehicle:
-    // arrows keep their true shape there, which the head-edge rule relies on.
-    const auto& v = rec.rig().vehicle;
     surround::AvmOptions o;
     o.cameras = {a.camera};
     o.mask_vehicle = false;
-    const double L = v.length > 0 ? v.length : 4.8;
-    o.geometry.extent_width = o.geometry.extent_height = 2.5 * L;
-    o.geometry.ppm = 480.0 / (2.5 * L);
-    o.geometry.center = {v.wheelbase + v.front_overhang + 0.15 * L + 1.25 * L, 0.0};
+    o.geometry = arrow_top_view(rec.rig().vehicle);
     lut = surround::build_avm_lut(rec.rig(), o);
   } else {
     const auto view = surround::PerspectiveView::from_fov(640, 480, a.hfov);
@@ -645,11 +653,9 @@ void run_eval_arrows(const EvalArrowArgs& a) {
   }
   std::map<int, int> by_index;
   for (int i = 0; i < rec.frame_count(); ++i) by_index[rec.entry(i).index] = i;
-  const auto& veh = rec.rig().vehicle;
-  const double L = veh.length > 0 ? veh.length : 4.8;
-  const double ahead =
-      a.lookahead > 0 ? a.lookahead : veh.wheelbase + veh.front_overhang + 2.65 * L;
-  const double side = 1.25 * L;
+  const surround::AvmGeometry view = arrow_top_view(rec.rig().vehicle);
+  const double ahead = a.lookahead > 0 ? a.lookahead : view.center.x() + 0.5 * view.extent_height;
+  const double side = 0.5 * view.extent_width;
   int right = 0, total = 0, turn_right = 0, turns = 0;
   try {
     for (const auto& c : j.at("commands")) {
