@@ -217,6 +217,69 @@ TEST(LineEnds, PaintShareCountedUpToTheNewEndOnly) {
   EXPECT_NEAR(segs[0].p0.x(), 54, 1.5);
 }
 
+// A segment from a to b with the given width and contrast.
+LineSegment segment(const Eigen::Vector2d& a, const Eigen::Vector2d& b, double width = 8) {
+  LineSegment s;
+  s.p0 = a;
+  s.p1 = b;
+  s.length = (b - a).norm();
+  s.dir = (b - a) / s.length;
+  s.width = width;
+  s.contrast = 100;
+  return s;
+}
+
+TEST(LineFamilies, WornPieceFittedOffTurnedToItsLotsLinesAndBridgedToTheEnd) {
+  // A long line (row 16-23) and, below it, a worn one (rows 66-73): solid from x = 100 to 139,
+  // then pieces [80, 90) and [60, 70) before it. The solid part was fitted 5 degrees off, as a
+  // short fit over noisy points of worn paint can be; along that direction the bridging search
+  // leaves the paint before the pieces. Turned, it runs down the paint's middle.
+  cv::Mat img(100, 200, CV_8U);
+  cv::randn(img, 90, 4);
+  for (const auto& [x0, x1] : {std::pair{100, 140}, {80, 90}, {60, 70}}) {
+    cv::rectangle(img, cv::Rect(x0, 66, x1 - x0, 8), cv::Scalar(200), cv::FILLED);
+  }
+  cv::rectangle(img, cv::Rect(10, 16, 180, 8), cv::Scalar(200), cv::FILLED);
+  cv::GaussianBlur(img, img, {0, 0}, 2.0);  // paint in an AVM is brightest down its middle
+  const double t = std::tan(5.0 * M_PI / 180.0) * 20;
+  const std::vector<LineSegment> fitted = {segment({10, 19.5}, {189, 19.5}),
+                                           segment({100, 69.5 + t}, {139, 69.5 - t})};
+  std::vector<LineSegment> as_fitted = fitted, turned = fitted;
+  refine_segment_ends(as_fitted, img, cv::Mat(), 30, 6, 70, 12);
+  EXPECT_GT(as_fitted[1].p0.x(), 75) << "the test no longer builds the case it guards";
+  EXPECT_EQ(align_to_line_families(turned, img, cv::Mat(), 60, 6), 1);
+  ASSERT_EQ(turned.size(), 2u);
+  EXPECT_NEAR(turned[1].dir.y(), 0, 1e-9);
+  EXPECT_NEAR(turned[1].mid().y(), 69.5, 1e-9);  // about its centre
+  refine_segment_ends(turned, img, cv::Mat(), 30, 6, 70, 12);
+  EXPECT_NEAR(turned[1].p0.x(), 60, 1.5);
+  // Farther off than max_deg, or long itself: left as fitted.
+  std::vector<LineSegment> strict = fitted;
+  EXPECT_EQ(align_to_line_families(strict, img, cv::Mat(), 60, 4), 0);
+  EXPECT_EQ(align_to_line_families(strict, img, cv::Mat(), 30, 6), 0);
+}
+
+TEST(LineFamilies, MarkAtItsOwnAngleKeepsItAndASecondFitOfALineGoes) {
+  // A bar painted 5 degrees off the lot's long line is read brighter along its own direction
+  // than along the family's: it keeps its direction. A second, shorter fit of the long line
+  // (1 px off it, 3 degrees turned, overlapping it) is dropped; the long one spans both.
+  cv::Mat img(100, 200, CV_8U);
+  cv::randn(img, 90, 4);
+  cv::rectangle(img, cv::Rect(10, 16, 150, 8), cv::Scalar(200), cv::FILLED);
+  const double t = std::tan(5.0 * M_PI / 180.0) * 30;
+  cv::line(img, cv::Point2d(70, 70 + t), cv::Point2d(130, 70 - t), cv::Scalar(200), 8);
+  cv::GaussianBlur(img, img, {0, 0}, 2.0);
+  const double u = std::tan(3.0 * M_PI / 180.0) * 40;
+  std::vector<LineSegment> segs = {segment({10, 19.5}, {159, 19.5}),
+                                   segment({70, 70 + t}, {130, 70 - t}),
+                                   segment({110, 20.5 + u}, {190, 20.5 - u})};
+  align_to_line_families(segs, img, cv::Mat(), 100, 6);
+  ASSERT_EQ(segs.size(), 2u);
+  EXPECT_NEAR(segs[0].p0.x(), 10, 1e-9);
+  EXPECT_NEAR(segs[0].p1.x(), 190, 0.5);  // (the second fit may have been turned first)
+  EXPECT_NEAR(segs[1].dir.y(), -std::sin(5.0 * M_PI / 180.0), 1e-3);
+}
+
 TEST(LineFilter, LeavesASquareImageAndItsMaskUntouched) {
   // The vertical filter scans a transposed copy; with a square image the copy must not be the
   // caller's own buffer (later steps read the image and mask as they were).

@@ -238,7 +238,108 @@ float bilinear(const cv::Mat& g, const cv::Mat& roi, double x, double y) {
          fy * ((1 - fx) * r1[x0] + fx * r1[x0 + 1]);
 }
 
+// Paint contrast at c on a line of normal n and half width hw: the centre over the brighter
+// side; -1e9 where it cannot be read. With `widest` the best of three across the width (the
+// fit may be a pixel off centre); without, the centre itself (to tell which of two directions
+// runs down the middle of the paint).
+float contrast_across(const cv::Mat& gray, const cv::Mat& roi, const Eigen::Vector2d& c,
+                      const Eigen::Vector2d& n, double hw, bool widest = true) {
+  const double side = hw + std::max(2.0, hw);  // the floor beside the line
+  float v = -1.f;
+  for (double o : {-0.5 * hw, 0.0, 0.5 * hw}) {
+    if (!widest && o != 0.0) continue;
+    v = std::max(v, bilinear(gray, roi, c.x() + o * n.x(), c.y() + o * n.y()));
+  }
+  const float l = bilinear(gray, roi, c.x() + side * n.x(), c.y() + side * n.y());
+  const float r = bilinear(gray, roi, c.x() - side * n.x(), c.y() - side * n.y());
+  if (v < 0 || l < 0 || r < 0) return -1e9f;
+  return v - std::max(l, r);
+}
+
+// Mean paint contrast at the centre of p0 -> p1 (samples that cannot be read left out).
+double mean_contrast(const cv::Mat& gray, const cv::Mat& roi, const Eigen::Vector2d& p0,
+                     const Eigen::Vector2d& p1, double hw) {
+  const Eigen::Vector2d d = (p1 - p0).normalized(), n(-d.y(), d.x());
+  const double len = (p1 - p0).norm();
+  double sum = 0;
+  int k = 0;
+  for (double t = 0; t <= len; t += 1.0) {
+    const float v = contrast_across(gray, roi, p0 + d * t, n, hw, false);
+    if (v < -1e8f) continue;
+    sum += v;
+    ++k;
+  }
+  return k > 0 ? sum / k : -1e9;
+}
+
 }  // namespace
+
+int align_to_line_families(std::vector<LineSegment>& segs, const cv::Mat& gray, const cv::Mat& roi,
+                           double long_px, double max_deg) {
+  const double cos_max = std::cos(max_deg * M_PI / 180.0);
+  std::vector<Eigen::Vector2d> family;
+  for (const LineSegment& s : segs) {
+    if (s.length >= long_px) family.push_back(s.dir);
+  }
+  int turned = 0;
+  for (size_t i = 0; i < segs.size(); ++i) {
+    LineSegment& s = segs[i];
+    if (s.length >= long_px) continue;
+    const Eigen::Vector2d* best = nullptr;
+    double best_c = cos_max;
+    for (const auto& d : family) {
+      const double c = std::abs(d.dot(s.dir));
+      if (c >= best_c) {
+        best_c = c;
+        best = &d;
+      }
+    }
+    if (!best || best_c > 1.0 - 1e-12) continue;
+    const Eigen::Vector2d d = best->dot(s.dir) >= 0 ? *best : Eigen::Vector2d(-*best);
+    const Eigen::Vector2d m = s.mid();
+    const Eigen::Vector2d q0 = m - 0.5 * s.length * d, q1 = m + 0.5 * s.length * d;
+    // Turned only where the paint agrees: an arrow's edge or a mark at its own angle keeps it.
+    const double hw = 0.5 * std::max(2.0, s.width);
+    if (!gray.empty() &&
+        mean_contrast(gray, roi, q0, q1, hw) < mean_contrast(gray, roi, s.p0, s.p1, hw)) {
+      continue;
+    }
+    s.p0 = q0;
+    s.p1 = q1;
+    s.dir = d;
+    ++turned;
+  }
+  // Second fits of one line: a segment overlapping a longer one, both its ends within half a
+  // line width of it.
+  std::vector<char> gone(segs.size(), 0);
+  for (size_t i = 0; i < segs.size(); ++i) {
+    const LineSegment& s = segs[i];
+    for (size_t j = 0; j < segs.size() && !gone[i]; ++j) {
+      LineSegment& l = segs[j];
+      if (j == i || gone[j] || l.length <= s.length || std::abs(l.dir.dot(s.dir)) < cos_max) {
+        continue;
+      }
+      const double tol = std::max(2.0, 0.5 * std::max(l.width, s.width));
+      if (std::abs(l.offset(s.p0)) > tol || std::abs(l.offset(s.p1)) > tol) continue;
+      double a = l.along(s.p0), b = l.along(s.p1);
+      if (a > b) std::swap(a, b);
+      if (b < 0 || a > l.length) continue;  // no overlap
+      const double lo = std::min(0.0, a), hi = std::max(l.length, b);
+      const Eigen::Vector2d p0 = l.p0;
+      l.p0 = p0 + lo * l.dir;
+      l.p1 = p0 + hi * l.dir;
+      l.length = hi - lo;
+      l.support += s.support;
+      gone[i] = 1;
+    }
+  }
+  std::vector<LineSegment> rest;
+  for (size_t i = 0; i < segs.size(); ++i) {
+    if (!gone[i]) rest.push_back(segs[i]);
+  }
+  segs = std::move(rest);
+  return turned;
+}
 
 void refine_segment_ends(std::vector<LineSegment>& segs, const cv::Mat& gray, const cv::Mat& roi,
                          double max_trim, double max_extend, double max_bridge, double max_gap_px) {
@@ -246,18 +347,8 @@ void refine_segment_ends(std::vector<LineSegment>& segs, const cv::Mat& gray, co
   for (LineSegment& s : segs) {
     const Eigen::Vector2d n = s.normal();
     const double hw = 0.5 * std::max(2.0, s.width);
-    const double side = hw + std::max(2.0, hw);  // the floor beside the line
-    // Paint contrast at c: the centre (best of three across the width, the fit may be a
-    // pixel off centre) over the brighter side; -1e9 where it cannot be read.
     auto contrast_at = [&](const Eigen::Vector2d& c) {
-      float v = -1.f;
-      for (double o : {-0.5 * hw, 0.0, 0.5 * hw}) {
-        v = std::max(v, bilinear(gray, roi, c.x() + o * n.x(), c.y() + o * n.y()));
-      }
-      const float l = bilinear(gray, roi, c.x() + side * n.x(), c.y() + side * n.y());
-      const float r = bilinear(gray, roi, c.x() - side * n.x(), c.y() - side * n.y());
-      if (v < 0 || l < 0 || r < 0) return -1e9f;
-      return v - std::max(l, r);
+      return contrast_across(gray, roi, c, n, hw);
     };
     // The line's own paint contrast, the median over its middle; an end is where the contrast
     // falls below half of it (floor texture continuing the line is far fainter than paint).

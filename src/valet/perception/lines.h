@@ -47,6 +47,18 @@ struct LineFitOptions {
 std::vector<LineSegment> fit_line_segments(const std::vector<LinePoint>& points,
                                            const LineFitOptions& opt);
 
+// Painted lines of a lot run in a few directions, and a long line's fitted direction is good
+// to a fraction of a degree; a short piece of worn paint, fitted over few noisy points, can be
+// several degrees off, and then a search along it for the rest of its line (the bridging of
+// refine_segment_ends) leaves the paint. Each segment shorter than long_px is turned about its
+// centre to the direction of the long segment nearest its own, if that is within max_deg and
+// the paint of `gray` (CV_8U; empty: not checked) is as bright along the turned line. A
+// turned piece lying along a longer segment (overlapping it, offset within half a line width)
+// is a second fit of the same paint: it is dropped, the longer one spanning both. Returns the
+// number of segments turned.
+int align_to_line_families(std::vector<LineSegment>& segs, const cv::Mat& gray, const cv::Mat& roi,
+                           double long_px, double max_deg);
+
 // Moves each segment's ends to where the paint ends in `gray` (CV_8U), read along the fitted
 // centre line: the fit's extreme points sit on every scanned line only (every 2nd row or
 // column), and a line merged with a collinear bit of floor texture (paver joints) overshoots.

@@ -629,6 +629,25 @@ std::optional<LineSegment> find_row_line(const cv::Mat& gray, const cv::Mat& roi
   return sg;
 }
 
+// Two bays of a row whose entrances bend into the bays at their shared point (corner su of
+// a, sw of b): that end is short (worn paint), not a bay across another. Their outer ends
+// make a line square to the separating lines (within 2 degrees, as row alignment needs it),
+// and the shared point lies at most 1 m inside it; row alignment then moves it out.
+bool short_shared_end(const Slot& a, int su, const Slot& b, int sw, double lot_ppm) {
+  if (a.type == SlotType::kAngled || b.type == SlotType::kAngled) return false;
+  const Vector2d A = a.corners[1 - su], B = b.corners[1 - sw], S = a.corners[su];
+  const Vector2d u = (B - A).normalized();
+  const Vector2d d = (a.corners[su == 0 ? 3 : 2] - a.corners[su]).normalized();
+  const Vector2d db = (b.corners[sw == 0 ? 3 : 2] - b.corners[sw]).normalized();
+  if (d.dot(db) < std::cos(12.0 * M_PI / 180.0)) return false;
+  const Vector2d dm = (d + db).normalized();
+  if (std::abs(u.dot(dm)) > std::sin(2.0 * M_PI / 180.0)) return false;
+  const double den = cross2(u, dm);
+  if (std::abs(den) < 0.5) return false;
+  const double t = cross2(u, S - A) / den;  // along the bays' depth, + inside
+  return t > 0 && t <= 1.0 * lot_ppm;
+}
+
 // The entrance points of a row of bays lie on one line. A point off the line its row agrees
 // on (more than `inlier` px along its separating line, at most `max_move`) sits at a worn end
 // or one merged with a mark in the aisle: it is moved along its separating line onto the row's
@@ -643,7 +662,7 @@ std::optional<LineSegment> find_row_line(const cv::Mat& gray, const cv::Mat& roi
 // line end). Returns the points moved.
 int align_rows(std::vector<Slot>& slots, const std::vector<int>& keep,
                const std::vector<std::array<int, 2>>& slot_pts, std::vector<MarkingPoint>& pts,
-               double tol, double inlier, double max_move, double ppm) {
+               double tol, double inlier, double max_move, double ppm, double lot_scale) {
   const int n = static_cast<int>(keep.size());
   // Clusters of marking points (a point found twice is one point).
   std::vector<int> cid(pts.size(), -1);
@@ -681,9 +700,23 @@ int align_rows(std::vector<Slot>& slots, const std::vector<int>& keep,
     for (int w = u + 1; w < n; ++w) {
       const Slot& b = slots[keep[w]];
       const Vector2d eb = (b.corners[1] - b.corners[0]).normalized();
-      const bool shared = sc[u][0] == sc[w][0] || sc[u][0] == sc[w][1] || sc[u][1] == sc[w][0] ||
-                          sc[u][1] == sc[w][1];
-      if (shared && std::abs(ea.dot(eb)) >= cos12) root[find(u)] = find(w);
+      int shared = -1;
+      for (int x = 0; x < 2; ++x) {
+        for (int y = 0; y < 2; ++y) {
+          if (sc[u][x] == sc[w][y]) shared = sc[u][x];
+        }
+      }
+      // The corners at the shared point (slot_pts is not in corner order).
+      auto corner_at = [&](const Slot& sl) {
+        return (sl.corners[0] - cpx[shared]).squaredNorm() <=
+                       (sl.corners[1] - cpx[shared]).squaredNorm()
+                   ? 0
+                   : 1;
+      };
+      if (shared >= 0 && (std::abs(ea.dot(eb)) >= cos12 ||
+                          short_shared_end(a, corner_at(a), b, corner_at(b), ppm * lot_scale))) {
+        root[find(u)] = find(w);
+      }
     }
   }
   int moved = 0;
@@ -916,6 +949,9 @@ SlotDetection SlotDetector::detect(const cv::Mat& image, const AvmFrame& frame) 
   SlotDetection det;
   det.line_points = static_cast<int>(lf.points.size());
   det.lines = fit_line_segments(lf.points, fit);
+  if (opt_.line_families_deg > 0) {
+    align_to_line_families(det.lines, gray, roi, 1.5 * lot_ppm, opt_.line_families_deg);
+  }
   // Ends where the paint ends: entrance points without an entrance line are line ends.
   // Worn lines: their ends carry on past gaps of up to 0.4 m of floor, for up to 2 m (4 m
   // when the line itself is worn).
@@ -1314,13 +1350,16 @@ SlotDetection SlotDetector::detect(const cv::Mat& image, const AvmFrame& frame) 
         // line (neighbours in a row), not across each other.
         const Vector2d ek = (slots[k].corners[1] - slots[k].corners[0]).normalized();
         const Vector2d eq = (slots[q].corners[1] - slots[q].corners[0]).normalized();
-        bool shared = false;
+        int su = -1, sw = -1;
         for (int u = 0; u < 2; ++u) {
           for (int w = 0; w < 2; ++w) {
-            shared = shared || (slots[k].corners[u] - slots[q].corners[w]).norm() < px.tol;
+            if ((slots[k].corners[u] - slots[q].corners[w]).norm() < px.tol) su = u, sw = w;
           }
         }
-        if (shared && std::abs(ek.dot(eq)) < std::cos(12.0 * M_PI / 180.0)) clash = true;
+        if (su >= 0 && std::abs(ek.dot(eq)) < std::cos(12.0 * M_PI / 180.0) &&
+            !(opt_.align_rows && short_shared_end(slots[k], su, slots[q], sw, lot_ppm))) {
+          clash = true;
+        }
       }
       if (!clash) keep.push_back(k);
       if (log) {
@@ -1526,9 +1565,35 @@ SlotDetection SlotDetector::detect(const cv::Mat& image, const AvmFrame& frame) 
   }
   det.candidates = pts;
   keep = select(true);
+  // The separating lines of one bay are painted alike, or the bay is one of a row (a faint line
+  // among bright ones, far from the cameras or in a shadow): a lone bay between a bright
+  // marking (an arrow's shaft) and a faint floor joint is not one.
+  if (opt_.min_paint_ratio > 0) {
+    std::vector<int> rest;
+    for (int k : keep) {
+      const MarkingPoint& a = pts[slot_pts[k][0]];
+      const MarkingPoint& b = pts[slot_pts[k][1]];
+      bool ok = a.split < 0 || b.split < 0 ||
+                painted_alike(segs[a.split], segs[b.split], opt_.min_paint_ratio);
+      const Vector2d ek = (slots[k].corners[1] - slots[k].corners[0]).normalized();
+      for (int q : keep) {
+        if (ok) break;
+        if (q == k) continue;
+        const Vector2d eq = (slots[q].corners[1] - slots[q].corners[0]).normalized();
+        if (std::abs(ek.dot(eq)) < std::cos(12.0 * M_PI / 180.0)) continue;
+        for (int u = 0; u < 2; ++u) {
+          for (int w = 0; w < 2; ++w) {
+            ok = ok || (slots[k].corners[u] - slots[q].corners[w]).norm() < px.tol;
+          }
+        }
+      }
+      if (ok) rest.push_back(k);
+    }
+    keep = std::move(rest);
+  }
   if (opt_.align_rows) {
     align_rows(slots, keep, slot_pts, pts, px.tol, std::max(2.0, 0.06 * lot_ppm), 1.0 * lot_ppm,
-               ppm);
+               ppm, opt_.lot_scale);
   }
   // Output: the marking points of the kept slots, deduplicated.
   for (int k : keep) {

@@ -87,6 +87,13 @@ struct SlotDetectorOptions {
   double line_width_m = 0.15;  // nominal painted line width
   double min_line_width_m = 0.04, max_line_width_m = 0.40;
   double min_segment_m = 0.45;  // shortest separating/entrance line piece
+  // Pieces shorter than 1.5 m turned to the direction of the long lines nearest theirs, if
+  // within this (worn paint fits a few degrees off; 0: off).
+  double line_families_deg = 6.0;
+  // The two separating lines of a bay carry paint (contrast times width) within this ratio of
+  // each other, or it is one of a row: not an arrow's bright shaft beside a faint floor joint
+  // (0: off).
+  double min_paint_ratio = 0.25;
   // Slot spacing along the entrance: perpendicular/angled (measured across the bay) and
   // parallel bays.
   double min_bay_width_m = 1.9, max_bay_width_m = 3.6;

@@ -335,6 +335,40 @@ TEST_F(SyntheticSlots, TwoShortEndsOfFourMovedOutToTheRow) {
   EXPECT_EQ(evaluate_slots(pred, gt).slot_tp, 0) << "the test no longer builds the case it guards";
 }
 
+// A row of three bays whose second separating line starts 0.35 m short of the entrance (a
+// worn end): the two bays sharing that point have entrances bent by 15 degrees, which would
+// read as bays across each other, and one would be dropped. Their outer ends make a line
+// square to the row, with the short point inside it: both are kept, and row alignment moves
+// the point out.
+TEST_F(SyntheticSlots, ShortEndBetweenTwoBaysOfARowMovedOut) {
+  Scene s = floor_scene(27);
+  const double sp = 2.6 * kPpm, depth = 2.6 * kPpm, in = 0.35 * kPpm;
+  for (int i = 0; i < 4; ++i) {
+    const Vector2d p(420, 40 + i * sp);
+    paint(s.img, p + Vector2d(i == 1 ? in : 0.0, 0), p + Vector2d(depth, 0));
+    if (i < 3) s.entrances.push_back({p, p + Vector2d(0, sp)});
+  }
+  SlotDetectorOptions o = opt();
+  expect_found(s, SlotDetector(o).detect(s.img, frame), "short_end_between");
+}
+
+// An arrow's bright, wide shaft 2.6 m from a faint thin line (a floor joint's edge), both
+// ending on a painted line: shaped like a bay, but its two sides carry paint (contrast times
+// width) six times apart. Not a bay; with the paint rule off it reads as one.
+TEST_F(SyntheticSlots, ArrowShaftBesideAFaintLineIsNoBay) {
+  Scene s = floor_scene(28);
+  const double depth = 2.6 * kPpm;
+  const Vector2d a(420, 150), b(420, 150 + 2.6 * kPpm);
+  paint(s.img, a - Vector2d(0, 0.6 * kPpm), b + Vector2d(0, 0.6 * kPpm));
+  cv::line(s.img, P(a), P(a + Vector2d(depth, 0)), cv::Scalar::all(250), 21, cv::LINE_AA);
+  cv::line(s.img, P(b), P(b + Vector2d(depth, 0)), cv::Scalar::all(175), 9, cv::LINE_AA);
+  SlotDetectorOptions o = opt();
+  EXPECT_TRUE(SlotDetector(o).detect(s.img, frame).slots.empty());
+  o.min_paint_ratio = 0;
+  EXPECT_EQ(SlotDetector(o).detect(s.img, frame).slots.size(), 1u)
+      << "the test no longer builds the case it guards";
+}
+
 // A row of three bays without an entrance line whose third separating line ends next to a
 // short bright dash across it 0.2 m out in the aisle (a lamp's glare on a glossy floor): the
 // dash reads as that line's entrance line, and the junction lands on it. The rest of the row
