@@ -64,7 +64,9 @@ bool bridged(const cv::Mat& gray, const LineSegment& split, const Vector2d& end,
   const double floor_lvl =
       0.5 * (sample(gray, in + n * (hw + 3.0 + hw)) + sample(gray, in - n * (hw + 3.0 + hw)));
   if (paint - floor_lvl < 6.0) return true;  // no contrast to judge by
-  const double thr = floor_lvl + 0.3 * (paint - floor_lvl);
+  // Half the line's own contrast: a glare blob's fringe next to a line end is brighter than
+  // the floor, not as bright as paint.
+  const double thr = floor_lvl + 0.5 * (paint - floor_lvl);
   int n_s = 0, n_bright = 0;
   for (double t = 1.0; t < gap; t += 1.0) {
     ++n_s;

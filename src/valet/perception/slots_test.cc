@@ -392,6 +392,28 @@ TEST_F(SyntheticSlots, JunctionOnAGlareDashFollowsItsRow) {
   EXPECT_EQ(on_dash, 1) << "the test no longer builds the case it guards";
 }
 
+// A lone bay without an entrance line (no row to align it by) whose second separating line
+// ends 0.2 m before a lamp's glare on a glossy floor: a blurred bright blob lying across the
+// line's direction, which reads as a short entrance line. The blob's fringe reaches the line
+// end, but the floor between is not painted: the junction is refused and the entrance stays
+// at the line ends.
+TEST_F(SyntheticSlots, GlareBlobPastALineEndIsNotItsEntranceLine) {
+  Scene s = floor_scene(29);
+  const double depth = 2.6 * kPpm, gap = 0.2 * kPpm;
+  const Vector2d a(420, 150), b(420, 150 + 2.6 * kPpm);
+  paint(s.img, a, a + Vector2d(depth, 0));
+  paint(s.img, b, b + Vector2d(depth, 0));
+  cv::Mat glare(s.img.size(), CV_8UC3, cv::Scalar::all(0));
+  // Its middle 0.15 m to the side of the line, which crosses its fringe.
+  cv::rectangle(glare,
+                cv::Rect(static_cast<int>(b.x() - gap - 12), static_cast<int>(b.y() - 4), 10, 26),
+                cv::Scalar::all(60), cv::FILLED);
+  cv::GaussianBlur(glare, glare, {0, 0}, 3.0);
+  s.img += glare;
+  s.entrances.push_back({a, b});
+  expect_found(s, SlotDetector(opt()).detect(s.img, frame), "glare_blob");
+}
+
 // A row of bays on a painted entrance line that runs under the vehicle mask (PS2.0's black
 // box): the separating line at the mask's edge is hidden, the entrance line comes out from
 // under the mask there. Row completion from the bay on the far side puts the hidden junction
