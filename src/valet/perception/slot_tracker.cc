@@ -56,8 +56,21 @@ SlotDetection SlotTracker::update(const SlotDetection& det, const AvmFrame& fram
   // motion; else the odometry's, if it does not jump from the last motion.
   const SE2 predicted = pose_ * last_motion_;
   SE2 pose = predicted;
-  // With nothing tracked any pose will do: it only fixes where the tracks are kept.
+  const bool last_known = known_;
+  // With nothing tracked any pose will do: it only fixes where the tracks are kept. The motion
+  // is then the odometry's, so that the next frame's search does not start from a stale one.
   known_ = tracks_.empty();
+  if (known_ && odometry) pose = pose_ * *odometry;
+  // A vehicle's turn rate changes little from one frame to the next: a motion fitted to a few
+  // misplaced points (one bay, a worn end) turns by degrees more than the last measured motion
+  // and the odometry say. It must agree with one of them, where there is one.
+  const double max_turn = opt_.max_turn_deg * M_PI / 180.0;
+  auto turn_agrees = [&](const SE2& motion) {
+    if (max_turn <= 0 || (!last_known && !odometry)) return true;
+    auto diff = [](double a, double b) { return std::abs(std::remainder(a - b, 2 * M_PI)); };
+    return (last_known && diff(motion.theta(), last_motion_.theta()) <= max_turn) ||
+           (odometry && diff(motion.theta(), odometry->theta()) <= max_turn);
+  };
   std::vector<int> match(n, -1);  // track index per detection
   std::vector<char> swap(n, 0);
   // One-to-one, closest first: detection d is the bay of track match[d] (entrance points in
@@ -118,7 +131,8 @@ SlotDetection SlotTracker::update(const SlotDetection& det, const AvmFrame& fram
       const double rms = std::sqrt(sum2 / static_cast<double>(cur.size()));
       if (round == 1 || c2.size() == cur.size()) {
         if (rms <= opt_.max_rms_m * k &&
-            (T.translation() - predicted.translation()).norm() <= opt_.search_m * k) {
+            (T.translation() - predicted.translation()).norm() <= opt_.search_m * k &&
+            turn_agrees(pose_.inverse() * T)) {
           pose = T;
           known_ = true;
         }
@@ -133,6 +147,9 @@ SlotDetection SlotTracker::update(const SlotDetection& det, const AvmFrame& fram
     pose = pose_ * *odometry;
     known_ = true;
   }
+  // Unmeasured, the odometry is still the better guess for where to search next frame (and to
+  // gate the next odometry against) than a motion extrapolated again and again.
+  if (!known_ && odometry) pose = pose_ * *odometry;
   last_motion_ = pose_.inverse() * pose;
   pose_ = pose;
   SlotDetection out = det;

@@ -28,8 +28,11 @@ struct SlotTrackerOptions {
   double max_rms_m = 0.12;  // entrance points off the fitted motion (rms): not a motion
   double margin_m = 0.15;   // a carried bay's entrance lies this far inside the image
   double max_jump_m = 0.3;  // odometry this far from the last motion is not used
-  int min_hits = 2;         // detections before a bay is carried into frames that miss it
-  int max_missed = 5;       // consecutive frames a bay is carried without being detected
+  // A motion fitted to the bays turning this much more or less than both the last motion and
+  // the odometry is not used (0: no check).
+  double max_turn_deg = 3.0;
+  int min_hits = 2;    // detections before a bay is carried into frames that miss it
+  int max_missed = 5;  // consecutive frames a bay is carried without being detected
 };
 
 struct SlotTrack {
@@ -49,10 +52,12 @@ class SlotTracker {
 
   // One frame's detections on the AVM `frame` (`image`: that AVM, to tell seen pixels from the
   // black of the vehicle and the blind spots; may be empty). The vehicle's motion since the
-  // previous frame is measured from the bays found again; where they cannot give it,
-  // `odometry` (the current vehicle frame in the previous one, e.g. ground odometry) is used
-  // unless it jumps from the last motion. Returns the detections plus the tracked bays this
-  // frame missed (Slot::tracked), with their marking points.
+  // previous frame is measured from the bays found again (unless it turns far from both the
+  // last motion and the odometry); where they cannot give it, `odometry` (the current vehicle
+  // frame in the previous one, e.g. ground odometry) is used unless it jumps from the last
+  // motion. Unmeasured, the odometry still moves the pose the next search starts from. Returns
+  // the detections plus the tracked bays this frame missed (Slot::tracked), with their marking
+  // points.
   SlotDetection update(const SlotDetection& det, const AvmFrame& frame, const cv::Mat& image,
                        const std::optional<geometry::SE2>& odometry = std::nullopt);
 

@@ -120,6 +120,51 @@ TEST_F(Tracker, NothingCarriedWithoutAMeasuredMotion) {
   EXPECT_EQ(given.slots.size(), 3u);
 }
 
+// One bay found again, one of its points read 0.35 m deeper into the bay (a worn end): fitted
+// to it, the motion turns 8 degrees more than the vehicle does, and would carry the other bays
+// metres off. The last motion and the odometry both say 1 degree: the fit is refused, and
+// nothing is carried.
+TEST_F(Tracker, MotionFittedToOneMisreadBayTurningFarFromTheLastIsRefused) {
+  auto misread = [&](int k) {
+    SlotDetection d = frame_of(pose(k), f, {0});
+    Slot& s = d.slots[0];
+    s.corners_m[0] = pose(k).inverse() * (bay_ground(0)[0] + Vector2d(0.0, -0.35));
+    s.corners[0] = f.to_pixel(s.corners_m[0]);
+    return d;
+  };
+  const SE2 odo = pose(3).inverse() * pose(4);
+  SlotTrackerOptions unchecked;
+  unchecked.max_turn_deg = 0;
+  for (const bool check : {true, false}) {
+    SlotTracker tr(check ? SlotTrackerOptions{} : unchecked);
+    for (int k = 0; k < 4; ++k) tr.update(frame_of(pose(k), f, {0, 1, 2}), f, cv::Mat());
+    const auto out = tr.update(misread(4), f, cv::Mat(), odo);
+    if (check) {
+      // Refused, the odometry (agreeing with the last motion) gives the motion instead.
+      EXPECT_NEAR((tr.pose().translation() - pose(4).translation()).norm(), 0.0, 1e-6);
+      EXPECT_EQ(out.slots.size(), 3u);
+      for (size_t i = 1; i < out.slots.size(); ++i) {
+        const Slot truth = seen_from(pose(4), f, out.slots[i].track_id);
+        EXPECT_NEAR((out.slots[i].corners_m[0] - truth.corners_m[0]).norm(), 0.0, 1e-6);
+      }
+    } else {
+      EXPECT_GT(std::abs(tr.pose().theta() - pose(4).theta()), 5.0 * M_PI / 180.0)
+          << "the test no longer builds the case it guards";
+    }
+  }
+}
+
+// With nothing tracked yet (or any more) the odometry is the motion, so that the search for
+// the bays of the next frames starts from where the vehicle went, not from a stale motion.
+TEST_F(Tracker, WithNothingTrackedTheOdometryIsTheMotion) {
+  SlotTracker tr;
+  for (int k = 0; k < 3; ++k) {
+    tr.update(SlotDetection{}, f, cv::Mat(), pose(k).inverse() * pose(k + 1));
+  }
+  EXPECT_NEAR((tr.pose().translation() - pose(3).translation()).norm(), 0.0, 1e-9);
+  EXPECT_NEAR(tr.pose().theta(), pose(3).theta(), 1e-9);
+}
+
 TEST_F(Tracker, BayFoundAgainIsReportedAtTheMeanOfItsReadings) {
   SlotTracker tr;
   // Readings up to 6 cm off along the row, alternately either way (a common shift of all would
