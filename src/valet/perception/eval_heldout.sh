@@ -3,7 +3,7 @@
 # while developing the detector), indoor with glare and outdoor, passenger and ride-on rigs,
 # every bay type with and without base lines; 60 AVM frames each (300 in all).
 #
-#   [SET=2|3|4] [TRACK=1] src/valet/perception/eval_heldout.sh [OUT] [--render-only|--detect-only]
+#   [SET=2|3|4|5] [TRACK=1] src/valet/perception/eval_heldout.sh [OUT] [--render-only|--detect-only]
 #
 # TRACK=1 runs the detector with --track (slots followed over each recording's frames, the ones
 # a frame misses carried into it); without it every frame is judged on its own detections.
@@ -15,8 +15,10 @@
 # developed on both, so SET=3 is the same recipe on the next unused seeds (110 and 323: the
 # first from 109 and 315 up with wear over 0.4), held out from that session until its first
 # run, which showed lot 110's worn rows; the session then developed on it too, so SET=4 (107,
-# 109, 223, 211, 304, and 115 and 337: the first from 111 and 324 up with wear over 0.4) is
-# the one still unseen.
+# 109, 223, 211, 304, and 115 and 337: the first from 111 and 324 up with wear over 0.4) was
+# held out from the seventh session until its first run; the eighth developed on it, so SET=5
+# (111, 112, 224, 212, 305, and 118 and 344: the first from 116 and 338 up with wear over 0.4;
+# 224, the next outdoor passenger seed, is worn 0.58 too) is the one still unseen.
 #
 # Renders into OUT (default /tmp/valet-heldout), runs `valet detect slots` on every recording
 # (passenger lots with --avm-scale 1.6: their aisles, sized by the car's turning circle, put the
@@ -30,7 +32,17 @@ OUT=${1:-/tmp/valet-heldout}
 MODE=${2:-all}
 ROOT=$(cd "$(dirname "$0")/../../.." && pwd)
 # seed kind rig frames stride avm-scale
-if [ "${SET:-1}" = 4 ]; then
+if [ "${SET:-1}" = 5 ]; then
+  LOTS=(
+    "111 indoor passenger 240 4 1.6"
+    "112 indoor passenger 240 4 1.6"
+    "224 outdoor passenger 240 4 1.6"
+    "212 outdoor rideon 480 8 1"
+    "305 indoor rideon 480 8 1"
+    "118 indoor passenger 240 4 1.6"
+    "344 indoor rideon 480 8 1"
+  )
+elif [ "${SET:-1}" = 4 ]; then
   LOTS=(
     "107 indoor passenger 240 4 1.6"
     "109 indoor passenger 240 4 1.6"
