@@ -634,8 +634,9 @@ std::optional<LineSegment> find_row_line(const cv::Mat& gray, const cv::Mat& roi
 // Two bays of a row whose entrances bend into the bays at their shared point (corner su of
 // a, sw of b): that end is short (worn paint), not a bay across another. Their outer ends
 // make a line square to the separating lines (within 2 degrees, as row alignment needs it),
-// and the shared point lies at most 1 m inside it; row alignment then moves it out.
-bool short_shared_end(const Slot& a, int su, const Slot& b, int sw, double lot_ppm) {
+// and the shared point lies inside it, at most max_inside px (1 m, the most row alignment
+// moves a point); row alignment then moves it out.
+bool short_shared_end(const Slot& a, int su, const Slot& b, int sw, double max_inside) {
   if (a.type == SlotType::kAngled || b.type == SlotType::kAngled) return false;
   const Vector2d A = a.corners[1 - su], B = b.corners[1 - sw], S = a.corners[su];
   const Vector2d u = (B - A).normalized();
@@ -647,7 +648,7 @@ bool short_shared_end(const Slot& a, int su, const Slot& b, int sw, double lot_p
   const double den = cross2(u, dm);
   if (std::abs(den) < 0.5) return false;
   const double t = cross2(u, S - A) / den;  // along the bays' depth, + inside
-  return t > 0 && t <= 1.0 * lot_ppm;
+  return t > 0 && t <= max_inside;
 }
 
 // The entrance points of a row of bays lie on one line. A point off the line its row agrees
@@ -664,7 +665,7 @@ bool short_shared_end(const Slot& a, int su, const Slot& b, int sw, double lot_p
 // line end). Returns the points moved.
 int align_rows(std::vector<Slot>& slots, const std::vector<int>& keep,
                const std::vector<std::array<int, 2>>& slot_pts, std::vector<MarkingPoint>& pts,
-               double tol, double inlier, double max_move, double ppm, double lot_scale) {
+               double tol, double inlier, double max_move, double ppm) {
   const int n = static_cast<int>(keep.size());
   // Clusters of marking points (a point found twice is one point).
   std::vector<int> cid(pts.size(), -1);
@@ -716,7 +717,7 @@ int align_rows(std::vector<Slot>& slots, const std::vector<int>& keep,
                    : 1;
       };
       if (shared >= 0 && (std::abs(ea.dot(eb)) >= cos12 ||
-                          short_shared_end(a, corner_at(a), b, corner_at(b), ppm * lot_scale))) {
+                          short_shared_end(a, corner_at(a), b, corner_at(b), max_move))) {
         root[find(u)] = find(w);
       }
     }
@@ -1359,7 +1360,7 @@ SlotDetection SlotDetector::detect(const cv::Mat& image, const AvmFrame& frame) 
           }
         }
         if (su >= 0 && std::abs(ek.dot(eq)) < std::cos(12.0 * M_PI / 180.0) &&
-            !(opt_.align_rows && short_shared_end(slots[k], su, slots[q], sw, lot_ppm))) {
+            !(opt_.align_rows && short_shared_end(slots[k], su, slots[q], sw, 1.0 * lot_ppm))) {
           clash = true;
         }
       }
@@ -1589,13 +1590,21 @@ SlotDetection SlotDetector::detect(const cv::Mat& image, const AvmFrame& frame) 
           }
         }
       }
-      if (ok) rest.push_back(k);
+      if (ok) {
+        rest.push_back(k);
+        continue;
+      }
+      for (auto& h : det.hypotheses) {
+        if (h.outcome == "kept" && h.a == slots[k].corners[0] && h.b == slots[k].corners[1]) {
+          h.outcome = "unlike";
+        }
+      }
     }
     keep = std::move(rest);
   }
   if (opt_.align_rows) {
     align_rows(slots, keep, slot_pts, pts, px.tol, std::max(2.0, 0.06 * lot_ppm), 1.0 * lot_ppm,
-               ppm, opt_.lot_scale);
+               ppm);
   }
   // Output: the marking points of the kept slots, deduplicated.
   for (int k : keep) {

@@ -56,7 +56,9 @@ struct HypothesisLog {
   SlotType type = SlotType::kPerpendicular;
   double score = 0;
   std::string template_name;
-  std::string outcome;  // "kept", "score", "overlap", "hidden", "double" (two bays)
+  // "kept", "score", "overlap", "hidden", "double" (two bays), "unlike" (a lone bay whose
+  // separating lines are painted far apart)
+  std::string outcome;
 };
 
 // One row-completion reading (debugging): where the next separating line was looked for, the
