@@ -30,7 +30,7 @@ struct SlotTrackerOptions {
   double max_jump_m = 0.3;  // odometry this far from the last motion is not used
   // A motion fitted to the bays turning this much more or less than both the last motion and
   // the odometry is not used (0: no check).
-  double max_turn_deg = 3.0;
+  double max_turn_deg = 2.0;
   int min_hits = 2;    // detections before a bay is carried into frames that miss it
   int max_missed = 5;  // consecutive frames a bay is carried without being detected
 };
