@@ -245,10 +245,11 @@ float bilinear(const cv::Mat& g, const cv::Mat& roi, double x, double y) {
 float contrast_across(const cv::Mat& gray, const cv::Mat& roi, const Eigen::Vector2d& c,
                       const Eigen::Vector2d& n, double hw, bool widest = true) {
   const double side = hw + std::max(2.0, hw);  // the floor beside the line
-  float v = -1.f;
-  for (double o : {-0.5 * hw, 0.0, 0.5 * hw}) {
-    if (!widest && o != 0.0) continue;
-    v = std::max(v, bilinear(gray, roi, c.x() + o * n.x(), c.y() + o * n.y()));
+  float v = bilinear(gray, roi, c.x(), c.y());
+  if (widest) {
+    for (double o : {-0.5 * hw, 0.5 * hw}) {
+      v = std::max(v, bilinear(gray, roi, c.x() + o * n.x(), c.y() + o * n.y()));
+    }
   }
   const float l = bilinear(gray, roi, c.x() + side * n.x(), c.y() + side * n.y());
   const float r = bilinear(gray, roi, c.x() - side * n.x(), c.y() - side * n.y());

@@ -57,10 +57,9 @@ SlotDetection SlotTracker::update(const SlotDetection& det, const AvmFrame& fram
   const SE2 predicted = pose_ * last_motion_;
   SE2 pose = predicted;
   const bool last_known = known_;
-  // With nothing tracked any pose will do: it only fixes where the tracks are kept. The motion
-  // is then the odometry's, so that the next frame's search does not start from a stale one.
+  // With nothing tracked any pose will do: it only fixes where the tracks are kept.
   known_ = tracks_.empty();
-  if (known_ && odometry) pose = pose_ * *odometry;
+  bool measured = false;
   // A vehicle's turn rate changes little from one frame to the next: a motion fitted to a few
   // misplaced points (one bay, a worn end) turns by degrees more than the last measured motion
   // and the odometry say. It must agree with one of them, where there is one.
@@ -134,7 +133,7 @@ SlotDetection SlotTracker::update(const SlotDetection& det, const AvmFrame& fram
             (T.translation() - predicted.translation()).norm() <= opt_.search_m * k &&
             turn_agrees(pose_.inverse() * T)) {
           pose = T;
-          known_ = true;
+          known_ = measured = true;
         }
         break;
       }
@@ -142,14 +141,15 @@ SlotDetection SlotTracker::update(const SlotDetection& det, const AvmFrame& fram
       prev.swap(p2);
     }
   }
-  if (!known_ && odometry &&
-      (odometry->translation() - last_motion_.translation()).norm() <= opt_.max_jump_m * k) {
+  // Not measured from the bays, the motion is the odometry's: known if it does not jump from
+  // the last motion, and even if it does a better guess for where to search next frame (and to
+  // gate the next odometry against) than a motion extrapolated again and again. With nothing
+  // tracked it keeps that search from starting from a stale motion.
+  if (!measured && odometry) {
     pose = pose_ * *odometry;
-    known_ = true;
+    known_ = known_ ||
+             (odometry->translation() - last_motion_.translation()).norm() <= opt_.max_jump_m * k;
   }
-  // Unmeasured, the odometry is still the better guess for where to search next frame (and to
-  // gate the next odometry against) than a motion extrapolated again and again.
-  if (!known_ && odometry) pose = pose_ * *odometry;
   last_motion_ = pose_.inverse() * pose;
   pose_ = pose;
   SlotDetection out = det;

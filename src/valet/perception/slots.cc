@@ -631,6 +631,25 @@ std::optional<LineSegment> find_row_line(const cv::Mat& gray, const cv::Mat& roi
   return sg;
 }
 
+// The entrance corners (of a, of b) at which two bays share a marking point (closer than
+// tol px), or {-1, -1}.
+std::array<int, 2> shared_corner(const Slot& a, const Slot& b, double tol) {
+  std::array<int, 2> at{-1, -1};
+  for (int u = 0; u < 2; ++u) {
+    for (int w = 0; w < 2; ++w) {
+      if ((a.corners[u] - b.corners[w]).norm() < tol) at = {u, w};
+    }
+  }
+  return at;
+}
+
+// Entrances in line (within 12 degrees, either way round).
+bool entrances_in_line(const Slot& a, const Slot& b) {
+  const Vector2d ea = (a.corners[1] - a.corners[0]).normalized();
+  const Vector2d eb = (b.corners[1] - b.corners[0]).normalized();
+  return std::abs(ea.dot(eb)) >= std::cos(12.0 * M_PI / 180.0);
+}
+
 // Two bays of a row whose entrances bend into the bays at their shared point (corner su of
 // a, sw of b): that end is short (worn paint), not a bay across another. Their outer ends
 // make a line square to the separating lines (within 2 degrees, as row alignment needs it),
@@ -1351,15 +1370,8 @@ SlotDetection SlotDetector::detect(const cv::Mat& image, const AvmFrame& frame) 
           clash = true;
         // A marking point lies on one entrance line: bays sharing one have their entrances in
         // line (neighbours in a row), not across each other.
-        const Vector2d ek = (slots[k].corners[1] - slots[k].corners[0]).normalized();
-        const Vector2d eq = (slots[q].corners[1] - slots[q].corners[0]).normalized();
-        int su = -1, sw = -1;
-        for (int u = 0; u < 2; ++u) {
-          for (int w = 0; w < 2; ++w) {
-            if ((slots[k].corners[u] - slots[q].corners[w]).norm() < px.tol) su = u, sw = w;
-          }
-        }
-        if (su >= 0 && std::abs(ek.dot(eq)) < std::cos(12.0 * M_PI / 180.0) &&
+        const auto [su, sw] = shared_corner(slots[k], slots[q], px.tol);
+        if (su >= 0 && !entrances_in_line(slots[k], slots[q]) &&
             !(opt_.align_rows && short_shared_end(slots[k], su, slots[q], sw, 1.0 * lot_ppm))) {
           clash = true;
         }
@@ -1386,16 +1398,7 @@ SlotDetection SlotDetector::detect(const cv::Mat& image, const AvmFrame& frame) 
           const Vector2d en = n.corners[1] - n.corners[0];
           const double ratio = ew.norm() / std::max(1e-9, en.norm());
           if (ratio < 1.7 || ratio > 2.3) continue;
-          if (std::abs(ew.normalized().dot(en.normalized())) < std::cos(12.0 * M_PI / 180.0)) {
-            continue;
-          }
-          bool shared = false;
-          for (int a = 0; a < 2; ++a) {
-            for (int b = 0; b < 2; ++b) {
-              shared = shared || (w.corners[a] - n.corners[b]).norm() < px.tol;
-            }
-          }
-          wide[u] = shared;
+          wide[u] = entrances_in_line(w, n) && shared_corner(w, n, px.tol)[0] >= 0;
         }
       }
       std::vector<int> rest;
@@ -1578,17 +1581,9 @@ SlotDetection SlotDetector::detect(const cv::Mat& image, const AvmFrame& frame) 
       const MarkingPoint& b = pts[slot_pts[k][1]];
       bool ok = a.split < 0 || b.split < 0 ||
                 painted_alike(segs[a.split], segs[b.split], opt_.min_paint_ratio);
-      const Vector2d ek = (slots[k].corners[1] - slots[k].corners[0]).normalized();
       for (int q : keep) {
-        if (ok) break;
-        if (q == k) continue;
-        const Vector2d eq = (slots[q].corners[1] - slots[q].corners[0]).normalized();
-        if (std::abs(ek.dot(eq)) < std::cos(12.0 * M_PI / 180.0)) continue;
-        for (int u = 0; u < 2; ++u) {
-          for (int w = 0; w < 2; ++w) {
-            ok = ok || (slots[k].corners[u] - slots[q].corners[w]).norm() < px.tol;
-          }
-        }
+        ok = ok || (q != k && entrances_in_line(slots[k], slots[q]) &&
+                    shared_corner(slots[k], slots[q], px.tol)[0] >= 0);
       }
       if (ok) {
         rest.push_back(k);
