@@ -3,7 +3,7 @@
 # while developing the detector), indoor with glare and outdoor, passenger and ride-on rigs,
 # every bay type with and without base lines; 60 AVM frames each (300 in all).
 #
-#   [SET=2|3|4|5] [TRACK=1] src/valet/perception/eval_heldout.sh [OUT] [--render-only|--detect-only]
+#   [SET=2|3|4|5|6] [TRACK=1] src/valet/perception/eval_heldout.sh [OUT] [--render-only|--detect-only]
 #
 # TRACK=1 runs the detector with --track (slots followed over each recording's frames, the ones
 # a frame misses carried into it); without it every frame is judged on its own detections.
@@ -18,7 +18,9 @@
 # 109, 223, 211, 304, and 115 and 337: the first from 111 and 324 up with wear over 0.4) was
 # held out from the seventh session until its first run; the eighth developed on it, so SET=5
 # (111, 112, 224, 212, 305, and 118 and 344: the first from 116 and 338 up with wear over 0.4;
-# 224, the next outdoor passenger seed, is worn 0.58 too) is the one still unseen.
+# 224, the next outdoor passenger seed, is worn 0.58 too) was held out from the eighth session
+# until its first run; the ninth developed on it, so SET=6 (113, 114, 225, 213, 306, and 121 and
+# 347: the first from 119 and 345 up with wear over 0.4) is the one still unseen.
 #
 # Renders into OUT (default /tmp/valet-heldout), runs `valet detect slots` on every recording
 # (passenger lots with --avm-scale 1.6: their aisles, sized by the car's turning circle, put the
@@ -32,7 +34,17 @@ OUT=${1:-/tmp/valet-heldout}
 MODE=${2:-all}
 ROOT=$(cd "$(dirname "$0")/../../.." && pwd)
 # seed kind rig frames stride avm-scale
-if [ "${SET:-1}" = 5 ]; then
+if [ "${SET:-1}" = 6 ]; then
+  LOTS=(
+    "113 indoor passenger 240 4 1.6"
+    "114 indoor passenger 240 4 1.6"
+    "225 outdoor passenger 240 4 1.6"
+    "213 outdoor rideon 480 8 1"
+    "306 indoor rideon 480 8 1"
+    "121 indoor passenger 240 4 1.6"
+    "347 indoor rideon 480 8 1"
+  )
+elif [ "${SET:-1}" = 5 ]; then
   LOTS=(
     "111 indoor passenger 240 4 1.6"
     "112 indoor passenger 240 4 1.6"
