@@ -83,6 +83,20 @@ TEST(Cli, ParksInABayTheCamerasFound) {
   EXPECT_LT(std::abs(j.at("heading_error_deg").get<double>()), 1.5);
 }
 
+// The same for a passenger car: its lot's aisle, sized by the car's turning circle, puts the bays
+// beyond PS2.0's 10 m AVM, so the bay search looks through a wider one (lot_avm_geometry).
+TEST(Cli, ParksAPassengerCarInABayTheCamerasFound) {
+  const RunResult r = run("--quiet sim park --scenario " + std::string(VALET_SOURCE_DIR) +
+                          "/scenarios/passenger-lot.yaml --bay cameras --entry reverse");
+  ASSERT_EQ(r.code, 0) << r.err;
+  const auto j = nlohmann::json::parse(r.out);
+  EXPECT_TRUE(j.at("success").get<bool>()) << r.out;
+  EXPECT_EQ(j.at("bay").at("source"), "cameras");
+  EXPECT_FALSE(j.at("bay").at("occupied").get<bool>());
+  EXPECT_LT(j.at("bay").at("corner_error_m").get<double>(), 0.08);
+  EXPECT_LT(std::abs(j.at("heading_error_deg").get<double>()), 1.5);
+}
+
 // The mission on camera input, its first half-minute: SLAM starts, the front camera's arrow
 // detector confirms the first left arrow and the turn at it brings the car into the cross aisle
 // (x = 13.2 m, heading north) without touching anything. The whole job is in mission_test.

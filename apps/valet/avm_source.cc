@@ -21,12 +21,17 @@ cv::Mat AvmSource::render(const std::map<std::string, cv::Mat>& images, int fram
 }
 
 AvmSource make_avm(const camera::Rig& rig, double extent_scale) {
+  surround::AvmGeometry g = surround::default_avm_geometry(rig);
+  g.extent_width *= extent_scale;
+  g.extent_height *= extent_scale;
+  g.ppm /= extent_scale;
+  return make_avm(rig, g);
+}
+
+AvmSource make_avm(const camera::Rig& rig, const surround::AvmGeometry& geometry) {
   AvmSource a;
   surround::AvmOptions opt;
-  opt.geometry = surround::default_avm_geometry(rig);
-  opt.geometry.extent_width *= extent_scale;
-  opt.geometry.extent_height *= extent_scale;
-  opt.geometry.ppm /= extent_scale;
+  opt.geometry = geometry;
   a.geometry = opt.geometry;
   a.lut = surround::build_avm_lut(rig, opt);
   a.frame.width = a.geometry.width();

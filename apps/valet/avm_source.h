@@ -26,5 +26,6 @@ struct AvmSource {
 // `extent_scale` widens the rig's default AVM (same pixel size, coarser resolution): the
 // simulated passenger lots put bay entrances just beyond the default 10 m x 10 m.
 AvmSource make_avm(const camera::Rig& rig, double extent_scale = 1.0);
+AvmSource make_avm(const camera::Rig& rig, const surround::AvmGeometry& geometry);
 
 }  // namespace valet::cli

@@ -33,6 +33,7 @@
 #include "valet/sim/sim_vehicle.h"
 #include "valet/sim/simulation.h"
 #include "valet/sim/world.h"
+#include "valet/surround/views.h"
 
 namespace valet::cli {
 namespace {
@@ -348,25 +349,50 @@ struct CameraBayFinder {
                    ro.seed = seed;
                    return ro;
                  }()),
-        avm(make_avm(s.rig)) {
+        avm(make_avm(s.rig, surround::lot_avm_geometry(s.rig))) {
     detector = std::make_unique<perception::SlotDetector>(
         perception::scaled_slot_options(s.rig.vehicle.length, s.rig.vehicle.width), &db);
     rig = &s.rig;
   }
 
-  // One look; the bay once confirmed.
-  std::optional<Bay> look(const SE2& pose) {
+  // The slots the cameras see at `pose`, as bays in the world.
+  std::vector<std::pair<Bay, bool>> see(const SE2& pose) {
     std::vector<cv::Mat> images;
     renderer.render(pose, looks++, &images);
     std::map<std::string, cv::Mat> by_name;
     for (size_t c = 0; c < rig->cameras.size(); ++c) by_name[rig->cameras[c].name] = images[c];
     const perception::SlotDetection det =
         detector->detect(avm.render(by_name, looks - 1), avm.frame);
+    std::vector<std::pair<Bay, bool>> out;  // bay, occupied
     for (const perception::Slot& slot : det.slots) {
-      if (slot.occupied) continue;
       Bay b;
       for (int i = 0; i < 4; ++i) b.corners[i] = pose * slot.corners_m[i];
       if (!motion::parse_bay_type(perception::slot_type_name(slot.type), &b.type)) continue;
+      out.emplace_back(b, slot.occupied);
+    }
+    return out;
+  }
+
+  // From inside the bay: the slot around the car's footprint centre (its own footprint is
+  // masked, so the slot reads empty or occupied alike).
+  std::optional<Bay> look_inside(const SE2& pose) {
+    const camera::VehicleGeometry& g = rig->vehicle;
+    const Eigen::Vector2d c =
+        pose * Eigen::Vector2d(0.5 * (g.wheelbase + g.front_overhang - g.rear_overhang), 0.0);
+    for (const auto& [b, occupied] : see(pose)) {
+      const Eigen::Vector2d d = c - b.center(), ax = b.axis();
+      if (std::abs(ax.dot(d)) < 0.5 * b.depth() &&
+          std::abs(ax.x() * d.y() - ax.y() * d.x()) < 0.5 * b.entrance_width()) {
+        return b;
+      }
+    }
+    return std::nullopt;
+  }
+
+  // One look; the bay once confirmed.
+  std::optional<Bay> look(const SE2& pose) {
+    for (const auto& [b, occupied] : see(pose)) {
+      if (occupied) continue;
       Candidate* match = nullptr;
       for (Candidate& c : candidates) {
         const double d = (c.bay.entrance_mid() - b.entrance_mid()).norm();
@@ -559,7 +585,14 @@ void run_sim_park(const ParkArgs& a) {
     r.failure = "approach: " + car.state().fault_reason;
     r.collision = true;
   } else {
+    // From inside the bay the cameras see its back, which from the aisle they may not.
+    if (by_cameras) opt.look_again = [&](const SE2& pose) { return finder->look_inside(pose); };
     r = motion::park(g, backend, bay, s.obstacles, opt);
+    if (r.looked_again) {
+      spdlog::info("cameras: a second look from inside the bay moved its back {:.3f} m",
+                   (r.bay.back_mid() - bay.back_mid()).norm());
+      bay = r.bay;
+    }
   }
   const auto fin = car.state();
   if (fin.fault) {
@@ -575,6 +608,7 @@ void run_sim_park(const ParkArgs& a) {
   j["bay"] = {{"id", bay.id}, {"type", motion::bay_type_name(bay.type)}};
   if (by_cameras) {
     j["bay"] = truth;
+    j["bay"]["second_look"] = r.looked_again;  // its depth from a look inside it
     j["camera_looks"] = finder->looks;
   }
 

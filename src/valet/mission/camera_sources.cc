@@ -209,7 +209,7 @@ std::optional<ArrowSighting> CameraArrowSource::read(const cv::Mat& front, bool 
 
 AvmBaySource::AvmBaySource(const camera::Rig& rig) : db_(perception::TemplateDatabase::generate()) {
   surround::AvmOptions opt;
-  opt.geometry = surround::default_avm_geometry(rig);
+  opt.geometry = surround::lot_avm_geometry(rig);
   lut_ = surround::build_avm_lut(rig, opt);
   frame_.width = opt.geometry.width();
   frame_.height = opt.geometry.height();

@@ -505,9 +505,7 @@ void Mission::tick(double t, const std::map<std::string, cv::Mat>* cameras, int 
           // quarter of the bay's slack (as motion::park does).
           const double off = (pose_.translation() - m.plan.goal.translation()).norm();
           const double dth = std::abs(geometry::wrap_angle(pose_.theta() - m.plan.goal.theta()));
-          const double tol = std::max(
-              0.01 * g_.length,
-              0.25 * (motion::bay_margin(g_, m.plan.goal, bay) - motion::required_margin(g_, bay)));
+          const double tol = motion::correction_tolerance(g_, m.plan.goal, bay);
           if (m.replans < 2 && (off > tol || dth > 0.75 * M_PI / 180)) {
             ++m.replans;
             m.park_phase = Impl::ParkPhase::kPlan;

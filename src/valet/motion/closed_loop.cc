@@ -64,16 +64,60 @@ struct Runner {
   }
 };
 
+// A second look's bay is the bay looked at: its axis within 5 degrees, its centre within a
+// quarter of the width across the axis and half a car length along it.
+bool same_bay(const Bay& a, const Bay& b, double car_length) {
+  const Eigen::Vector2d ax = a.axis(), d = b.center() - a.center();
+  // Read from inside, a bay may come with its entrance at the back: the same rectangle.
+  return std::abs(ax.dot(b.axis())) >= std::cos(5.0 * M_PI / 180.0) &&
+         std::abs(ax.x() * d.y() - ax.y() * d.x()) <= 0.25 * a.entrance_width() &&
+         std::abs(ax.dot(d)) <= 0.5 * car_length;
+}
+
+// a with the depth b gives it: b's corners renumbered to match a's (entrance first, the same
+// side first; read from inside a bay may come the other way round), a's back moved along its
+// axis to b's. The rest stays a's: seen from the aisle, in several looks, its entrance and axis
+// are as good; its back is what the aisle view may not reach.
+Bay with_depth_of(const Bay& a, const Bay& b) {
+  static constexpr int kOrders[4][4] = {{0, 1, 2, 3}, {1, 0, 3, 2}, {2, 3, 0, 1}, {3, 2, 1, 0}};
+  Bay best = b;
+  double best_d = std::numeric_limits<double>::infinity();
+  for (const auto& o : kOrders) {
+    Bay c = b;
+    double d = 0;
+    for (int i = 0; i < 4; ++i) {
+      c.corners[i] = b.corners[o[i]];
+      d += (c.corners[i] - a.corners[i]).norm();
+    }
+    if (d < best_d) {
+      best_d = d;
+      best = c;
+    }
+  }
+  const Eigen::Vector2d ax = a.axis();
+  const double deeper = ax.dot(best.back_mid() - a.back_mid());
+  Bay out = a;
+  out.corners[2] += deeper * ax;
+  out.corners[3] += deeper * ax;
+  return out;
+}
+
 }  // namespace
 
 double required_margin(const camera::VehicleGeometry& g, const Bay& bay) {
   return kPaperMarginFraction * bay_margin(g, bay_goal(g, bay, true), bay);
 }
 
+double correction_tolerance(const camera::VehicleGeometry& g, const SE2& goal, const Bay& bay) {
+  return std::max(std::min(0.01 * g.length, 0.02),
+                  0.25 * (bay_margin(g, goal, bay) - required_margin(g, bay)));
+}
+
 ParkResult park(const camera::VehicleGeometry& g, const Backend& backend, const Bay& bay,
                 const Obstacles& obstacles, const ParkOptions& opt) {
   ParkResult res;
   res.method = method_name(opt.method);
+  res.bay = bay;
   res.required_margin = required_margin(g, bay);
   Runner run{g, backend, opt.dt};
   const CollisionChecker exact(g, obstacles, 0.0);
@@ -108,21 +152,31 @@ ParkResult park(const camera::VehicleGeometry& g, const Backend& backend, const 
       res.path_length = plan.path.length();
       ok = track(plan.path);
       if (!ok) res.failure = "tracking timed out";
+      SE2 goal = plan.goal;
+      if (ok && opt.look_again) {
+        run.settle();
+        if (const auto seen = opt.look_again(run.state().pose);
+            seen && same_bay(bay, *seen, g.length)) {
+          res.bay = with_depth_of(bay, *seen);
+          res.looked_again = true;
+          res.required_margin = required_margin(g, res.bay);
+          goal = bay_goal(g, res.bay, plan.reversed_in);
+        }
+      }
       // Short segments (parallel bays) leave tracking errors no time to decay: re-plan from
       // where the car stands, up to twice, while it is off by more than a quarter of the slack.
-      const double tol =
-          std::max(0.01 * g.length, 0.25 * (bay_margin(g, plan.goal, bay) - res.required_margin));
+      const double tol = correction_tolerance(g, goal, res.bay);
       for (int k = 0; k < 2 && ok; ++k) {
         run.settle();
         const SE2 here = run.state().pose;
-        const double off = (here.translation() - plan.goal.translation()).norm();
-        const double dth = std::abs(geometry::wrap_angle(here.theta() - plan.goal.theta()));
+        const double off = (here.translation() - goal.translation()).norm();
+        const double dth = std::abs(geometry::wrap_angle(here.theta() - goal.theta()));
         if (off <= tol && dth <= 0.5 * opt.max_heading_error) break;
         PlannerConfig fix = opt.planner;
         fix.safety_margin = -1.0;  // the car is already between its neighbours
         fix.allow_forward_in = !plan.reversed_in;
         fix.allow_reverse_in = plan.reversed_in;
-        const PlanResult again = plan_parking(g, here, bay, obstacles, fix);
+        const PlanResult again = plan_parking(g, here, res.bay, obstacles, fix);
         if (!again.ok) break;
         ok = track(again.path);
         ++res.replans;
@@ -188,11 +242,11 @@ ParkResult park(const camera::VehicleGeometry& g, const Backend& backend, const 
   }
   res.completed = ok;
   const SE2 fin = run.state().pose;
-  const BayError e = bay_error(g, fin, bay);
+  const BayError e = bay_error(g, fin, res.bay);
   res.lateral_error = e.lateral;
   res.longitudinal_error = e.longitudinal;
   res.heading_error = e.heading;
-  res.margin = bay_margin(g, fin, bay);
+  res.margin = bay_margin(g, fin, res.bay);
   res.time = run.t;
   res.gear_changes = run.gear_changes;
   res.paper_rule = ok && !res.collision && res.margin >= res.required_margin;

@@ -4,6 +4,7 @@
 // parking cases for the offline evaluation.
 #include <cstdint>
 #include <functional>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -26,6 +27,11 @@ struct Backend {
 // bays it scales with the centred car's margin (0.72 of it).
 double required_margin(const camera::VehicleGeometry& g, const Bay& bay);
 
+// How far off the goal (m) a car parked in `bay` may stand before a correction is planned from
+// inside the bay: a quarter of the slack between the goal's margin and the required one, and at
+// least 2 cm (1 % of the length for vehicles under 2 m).
+double correction_tolerance(const camera::VehicleGeometry& g, const SE2& goal, const Bay& bay);
+
 struct ParkOptions {
   Method method = Method::kPlanner;
   PlannerConfig planner;
@@ -34,6 +40,12 @@ struct ParkOptions {
   double time_limit = 120;                      // s
   double max_heading_error = 1.5 * M_PI / 180;  // rad, the target for a success
   double routine_steer_rate = 0.0;  // the routine's early straightening (0: the paper's rule)
+  // Planner method: a second look at the bay once the car stands in it (the cameras see its
+  // back from there, which from the aisle they may not). A bay returned in the same place (axis
+  // within 5 degrees, centre within a quarter of its width across the axis and half a car
+  // length along it) gives the bay planned for its depth: the car is corrected onto that bay,
+  // and judged on it.
+  std::function<std::optional<Bay>(const SE2& pose)> look_again;
 };
 
 struct ParkResult {
@@ -51,9 +63,11 @@ struct ParkResult {
   double min_clearance = 0;  // to obstacles over the run, m
   double time = 0;           // s
   int gear_changes = 0;
-  double path_length = 0;  // m, planned
-  double plan_ms = 0;      // wall time of the planning call
-  int replans = 0;         // corrections planned from inside the bay
+  double path_length = 0;     // m, planned
+  double plan_ms = 0;         // wall time of the planning call
+  int replans = 0;            // corrections planned from inside the bay
+  bool looked_again = false;  // the second look gave the bay its depth
+  Bay bay;                    // the bay judged on (with that depth, or the one given)
 };
 
 ParkResult park(const camera::VehicleGeometry& g, const Backend& backend, const Bay& bay,

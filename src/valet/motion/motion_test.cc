@@ -326,6 +326,89 @@ TEST(Evaluation, PlannerParksEveryBayTypeOnASmallSample) {
   }
 }
 
+camera::VehicleGeometry passenger() {
+  camera::VehicleGeometry g;
+  g.length = 4.7;
+  g.width = 1.85;
+  g.wheelbase = 2.8;
+  g.track = 1.6;
+  g.front_overhang = 0.95;
+  g.rear_overhang = 0.95;
+  g.max_steer = 35 * M_PI / 180;
+  return g;
+}
+
+// The bay planned for is 0.35 m shallower than the painted one (its back unseen from the aisle):
+// centred in it, the car ends outside the painted bay's margin. A second look from inside gives
+// the depth, read the other way round (entrance at the back), and the car is corrected onto it.
+TEST(Park, SecondLookFromInsideTheBayGivesItsDepth) {
+  const auto g = passenger();
+  ParkCase pc = generate_case(g, BayType::kPerpendicular, 1000003ULL);
+  const Bay painted = pc.bay;
+  Bay planned = painted;
+  const Eigen::Vector2d ax = painted.axis();
+  planned.corners[2] -= 0.35 * ax;
+  planned.corners[3] -= 0.35 * ax;
+  auto run = [&](const ParkOptions& o) {
+    KinematicVehicle car(g, pc.start);
+    Backend b{&car, [&car](double dt) { car.step(dt); }};
+    const ParkResult r = park(g, b, planned, pc.obstacles, o);
+    return std::make_pair(r, bay_margin(g, car.state().pose, painted));
+  };
+  ParkOptions o;
+  const auto [blind, blind_margin] = run(o);
+  ASSERT_TRUE(blind.completed) << blind.failure;
+  EXPECT_FALSE(blind.looked_again);
+  EXPECT_LT(blind_margin, required_margin(g, painted));
+  int looks = 0;
+  o.look_again = [&](const SE2&) -> std::optional<Bay> {
+    ++looks;
+    Bay flipped = painted;
+    flipped.corners = {painted.corners[2], painted.corners[3], painted.corners[0],
+                       painted.corners[1]};
+    return flipped;
+  };
+  const auto [seen, seen_margin] = run(o);
+  EXPECT_EQ(looks, 1);
+  ASSERT_TRUE(seen.looked_again) << seen.failure;
+  for (int i = 0; i < 4; ++i) EXPECT_LT((seen.bay.corners[i] - painted.corners[i]).norm(), 1e-9);
+  EXPECT_GE(seen.replans, 1);
+  EXPECT_GE(seen_margin, required_margin(g, painted));
+  EXPECT_TRUE(seen.success) << seen.failure;
+  // A look at some other bay (a car length along the row) is not taken.
+  o.look_again = [&](const SE2&) -> std::optional<Bay> {
+    Bay other = painted;
+    const Eigen::Vector2d along = (painted.corners[1] - painted.corners[0]).normalized();
+    for (auto& c : other.corners) c += g.length * along;
+    return other;
+  };
+  const auto [other, other_margin] = run(o);
+  EXPECT_FALSE(other.looked_again);
+  EXPECT_NEAR(other_margin, blind_margin, 0.02);
+}
+
+// A bay that leaves its parked car less room than the planning margin (a kerb just behind it)
+// is still planned for: the margin shrinks to what the goal leaves.
+TEST(Planner, BayTighterThanTheMarginIsPlannedWithTheRoomItLeaves) {
+  const auto g = passenger();
+  ParkCase pc = generate_case(g, BayType::kPerpendicular, 1000003ULL);
+  const Eigen::Vector2d ax = pc.bay.axis();
+  const double d = pc.bay.depth();
+  Bay tight = pc.bay;
+  tight.corners[2] -= (d - 4.9) * ax;  // 0.1 m each end for the 4.7 m car
+  tight.corners[3] -= (d - 4.9) * ax;
+  // A kerb 0.1 m thick right behind the bay's back.
+  const Eigen::Vector2d across = (tight.corners[1] - tight.corners[0]).normalized();
+  Obstacles obs = pc.obstacles;
+  const Eigen::Vector2d b0 = tight.corners[3] - 2.0 * across, b1 = tight.corners[2] + 2.0 * across;
+  obs.polygons.push_back({b0 + 0.02 * ax, b1 + 0.02 * ax, b1 + 0.12 * ax, b0 + 0.12 * ax});
+  PlannerConfig cfg;
+  const PlanResult r = plan_parking(g, pc.start, tight, obs, cfg);
+  EXPECT_TRUE(r.ok) << r.failure;
+  const CollisionChecker exact(g, obs, 0.0);
+  EXPECT_FALSE(exact.collides(r.path, 0.02));
+}
+
 TEST(Chooser, PaperRoutineOnlyWhereItFits) {
   const auto g = rideon();
   const ParkCase wide = generate_case(g, BayType::kPerpendicular, 1000003ULL, 2.5);

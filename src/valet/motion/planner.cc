@@ -88,7 +88,7 @@ PlanResult plan_parking(const camera::VehicleGeometry& g, const SE2& start, cons
   const double margin = cfg.safety_margin < 0   ? 0.0
                         : cfg.safety_margin > 0 ? cfg.safety_margin
                                                 : 0.04 * g.length;
-  const CollisionChecker checker(g, obstacles, margin);
+  const CollisionChecker exact(g, obstacles, 0.0);
   const double gcc = cfg.gear_change_cost > 0 ? cfg.gear_change_cost : g.length;
   double approach = cfg.approach < 0 ? 0.7 * g.length : cfg.approach;
   // Little room to straighten in a parallel bay: a short straight, if it fits.
@@ -100,6 +100,10 @@ PlanResult plan_parking(const camera::VehicleGeometry& g, const SE2& start, cons
   for (bool reversed : {true, false}) {
     if (reversed ? !cfg.allow_reverse_in : !cfg.allow_forward_in) continue;
     const SE2 goal = bay_goal(g, bay, reversed);
+    // A bay may leave its parked car less room than the margin (a 5.1 m bay against a kerb
+    // leaves a 4.7 m car 0.1 m): the margin is then 0.8 of what the goal leaves.
+    const double room = exact.clearance(goal);
+    const CollisionChecker checker(g, obstacles, room > 0 ? std::min(margin, 0.8 * room) : margin);
     const Direction fin =
         (bay.type == BayType::kParallel || reversed) ? Direction::kReverse : Direction::kForward;
     // A shorter final straight when something stands in front of the bay.

@@ -141,6 +141,30 @@ TEST(AvmGeometry, Defaults) {
   EXPECT_NEAR(s.center.x(), 0.42, 1e-12);
 }
 
+TEST(AvmGeometry, BaySearchReachesIntoTheBaysBesideATurningCircleAisle) {
+  Rig car = synthetic_rig();
+  car.vehicle.length = 4.7;
+  car.vehicle.width = 1.85;
+  car.vehicle.wheelbase = 2.8;
+  car.vehicle.max_steer = 35.0 * M_PI / 180.0;
+  // r_min 4.0 m: half an aisle of 2 r_min + width (4.93 m) plus half a 5 m bay is 7.43 m, so a
+  // 15 m view at 40 px/m, where PS2.0's 10 m view ends just past the entrance.
+  const AvmGeometry g = lot_avm_geometry(car);
+  EXPECT_EQ(g.width(), 600);
+  EXPECT_NEAR(g.extent_width, 15.0, 1e-12);
+  EXPECT_NEAR(g.ppm, 40.0, 1e-12);
+  EXPECT_NEAR(g.center.x(), default_avm_geometry(car).center.x(), 1e-12);
+  EXPECT_NEAR(default_avm_geometry(car).extent_width, 10.0, 1e-12);
+  Rig small = car;
+  small.vehicle.length = 1.2;
+  small.vehicle.wheelbase = 0.8;
+  small.vehicle.width = 0.75;
+  small.vehicle.max_steer = 25.0 * M_PI / 180.0;
+  EXPECT_NEAR(lot_avm_geometry(small).extent_width, default_avm_geometry(small).extent_width,
+              1e-12);
+  EXPECT_NEAR(lot_avm_geometry(small).ppm, default_avm_geometry(small).ppm, 1e-12);
+}
+
 TEST(Lut, QuantizesAndNormalizes) {
   LutHeader h;
   h.width = 4;

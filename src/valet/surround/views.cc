@@ -35,28 +35,40 @@ std::string AvmGeometry::describe() const {
   return buf;
 }
 
+namespace {
+
+// A 600 x 600 image around the footprint centre reaching across half an aisle sized by the
+// vehicle's turning circle (2 r_min + width, the simulator's) and half a bay depth beyond the
+// entrance, and never less than PS2.0's 10 m scaled to the lot: bays scale with the vehicle's
+// width against a PS2.0-class car's 1.85 m (a 2.5 m x 5 m bay becomes 1.0 m x 2.0 m for the
+// 0.75 m ride-on), as the simulator's generator scales them.
+AvmGeometry turning_circle_geometry(const camera::VehicleGeometry& v, AvmGeometry g) {
+  constexpr double kPs2CarWidth = 1.85, kBayDepth = 5.0;
+  const double s = v.width > 0.0 ? v.width / kPs2CarWidth : v.length / 4.8;
+  const double r_min =
+      v.max_steer > 0.0 && v.wheelbase > 0.0 ? v.wheelbase / std::tan(v.max_steer) : 0.0;
+  const double half = std::max(5.0 * s, r_min + 0.5 * v.width + 0.5 * kBayDepth * s);
+  const double extent = std::ceil(2.0 * half / 0.5 - 1e-9) * 0.5;  // whole half metres
+  g.extent_width = g.extent_height = extent;
+  g.ppm = 600.0 / extent;
+  return g;
+}
+
+}  // namespace
+
 AvmGeometry default_avm_geometry(const camera::Rig& rig) {
   const camera::VehicleGeometry& v = rig.vehicle;
   AvmGeometry g;
   g.center = {0.5 * (v.wheelbase + v.front_overhang - v.rear_overhang), 0.0};
-  // Passenger cars: PS2.0's 600 x 600 px = 10 m x 10 m at 60 px/m, exactly.
-  if (v.length > 0.0 && v.length < 3.0) {
-    // A small vehicle (the ride-on car) parks in a lot scaled to it: bays scale with its width
-    // against a PS2.0-class car's 1.85 m (a 2.5 m x 5 m bay becomes 1.0 m x 2.0 m for the 0.75 m
-    // ride-on), as the simulator's generator scales them. Its aisle is set by its turning circle
-    // (2 r_min + width), which for a small car is wide against those bays, so the AVM reaches
-    // from the centre line across half such an aisle and half a bay depth beyond the entrance —
-    // and never less than PS2.0's 10 m scaled to the lot. Same 600 x 600 image.
-    constexpr double kPs2CarWidth = 1.85, kBayDepth = 5.0;
-    const double s = v.width > 0.0 ? v.width / kPs2CarWidth : v.length / 4.8;
-    const double r_min =
-        v.max_steer > 0.0 && v.wheelbase > 0.0 ? v.wheelbase / std::tan(v.max_steer) : 0.0;
-    const double half = std::max(5.0 * s, r_min + 0.5 * v.width + 0.5 * kBayDepth * s);
-    const double extent = std::ceil(2.0 * half / 0.5 - 1e-9) * 0.5;  // whole half metres
-    g.extent_width = g.extent_height = extent;
-    g.ppm = 600.0 / extent;
-  }
+  // Passenger cars: PS2.0's 600 x 600 px = 10 m x 10 m at 60 px/m, exactly. A small vehicle
+  // (the ride-on car) parks in a lot scaled to it, whose aisle, set by its turning circle, is
+  // wide against those bays.
+  if (v.length > 0.0 && v.length < 3.0) g = turning_circle_geometry(v, g);
   return g;
+}
+
+AvmGeometry lot_avm_geometry(const camera::Rig& rig) {
+  return turning_circle_geometry(rig.vehicle, default_avm_geometry(rig));
 }
 
 // ---------------------------------------------------------------------------------------------

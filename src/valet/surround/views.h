@@ -37,6 +37,13 @@ struct AvmGeometry {
 // half their aisle and into the bays beside it (6.5 m at 92.3 px/m for the ride-on rig).
 AvmGeometry default_avm_geometry(const camera::Rig& rig);
 
+// The geometry a bay search uses: the default one, widened for any vehicle as for the small
+// ones, to reach across half an aisle as wide as the vehicle's turning circle needs and half a
+// bay depth beyond it. A passenger car's lot, generated that way, puts its bay entrances at the
+// edge of PS2.0's 10 m; this gives 15 m at 40 px/m for the passenger rig, and the default for
+// the ride-on.
+AvmGeometry lot_avm_geometry(const camera::Rig& rig);
+
 // How the ground is mapped into a camera.
 enum class GroundMapping {
   kRigidPose,   // the 3-D extrinsics: consistent with everything else in the rig
