@@ -3,7 +3,7 @@
 # while developing the detector), indoor with glare and outdoor, passenger and ride-on rigs,
 # every bay type with and without base lines; 60 AVM frames each (300 in all).
 #
-#   [SET=2|3|4|5|6] [TRACK=1] src/valet/perception/eval_heldout.sh [OUT] [--render-only|--detect-only]
+#   [SET=2|3|4|5|6|7] [TRACK=1] src/valet/perception/eval_heldout.sh [OUT] [--render-only|--detect-only]
 #
 # TRACK=1 runs the detector with --track (slots followed over each recording's frames, the ones
 # a frame misses carried into it); without it every frame is judged on its own detections.
@@ -20,7 +20,10 @@
 # (111, 112, 224, 212, 305, and 118 and 344: the first from 116 and 338 up with wear over 0.4;
 # 224, the next outdoor passenger seed, is worn 0.58 too) was held out from the eighth session
 # until its first run; the ninth developed on it, so SET=6 (113, 114, 225, 213, 306, and 121 and
-# 347: the first from 119 and 345 up with wear over 0.4) is the one still unseen.
+# 347: the first from 119 and 345 up with wear over 0.4) was held out until its first run in
+# the ninth session, before that session's one detector change, which came from its lot 213; SET=7
+# (116 and 117, never drawn before, 226, 214, 307, and 138 and 354: the first from 122 and 348
+# up with wear over 0.4) was held out from it until its first run at the session's end.
 #
 # Renders into OUT (default /tmp/valet-heldout), runs `valet detect slots` on every recording
 # (passenger lots with --avm-scale 1.6: their aisles, sized by the car's turning circle, put the
@@ -34,7 +37,17 @@ OUT=${1:-/tmp/valet-heldout}
 MODE=${2:-all}
 ROOT=$(cd "$(dirname "$0")/../../.." && pwd)
 # seed kind rig frames stride avm-scale
-if [ "${SET:-1}" = 6 ]; then
+if [ "${SET:-1}" = 7 ]; then
+  LOTS=(
+    "116 indoor passenger 240 4 1.6"
+    "117 indoor passenger 240 4 1.6"
+    "226 outdoor passenger 240 4 1.6"
+    "214 outdoor rideon 480 8 1"
+    "307 indoor rideon 480 8 1"
+    "138 indoor passenger 240 4 1.6"
+    "354 indoor rideon 480 8 1"
+  )
+elif [ "${SET:-1}" = 6 ]; then
   LOTS=(
     "113 indoor passenger 240 4 1.6"
     "114 indoor passenger 240 4 1.6"
