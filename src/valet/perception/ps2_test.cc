@@ -14,10 +14,10 @@ namespace valet::perception {
 namespace {
 
 // Measured and floors (measured minus about one image's worth), updated with the method.
-// Measured 2026-12-13 (second session): points 1.00 (17/17) / 0.71 (17/24), slots 1.00 (9/9)
-// / 0.64 (9/14) (before: 0.92 / 0.50, 0.86 / 0.43).
-constexpr double PS2_POINT_PRECISION_FLOOR = 0.90, PS2_POINT_RECALL_FLOOR = 0.62;
-constexpr double PS2_SLOT_PRECISION_FLOOR = 0.85, PS2_SLOT_RECALL_FLOOR = 0.50;
+// Measured 2026-12-14 (ninth session): points 1.00 (19/19) / 0.79 (19/24), slots 1.00 (11/11)
+// / 0.79 (11/14) (second session: 1.00 / 0.71, 1.00 / 0.64).
+constexpr double PS2_POINT_PRECISION_FLOOR = 0.90, PS2_POINT_RECALL_FLOOR = 0.70;
+constexpr double PS2_SLOT_PRECISION_FLOOR = 0.90, PS2_SLOT_RECALL_FLOOR = 0.64;
 
 TEST(Ps2Dev, PrecisionRecallFloor) {
   const std::filesystem::path dir = std::string(VALET_SHARED_DIR) + "/data/ps2-dev";
