@@ -21,9 +21,9 @@
 # 224, the next outdoor passenger seed, is worn 0.58 too) was held out from the eighth session
 # until its first run; the ninth developed on it, so SET=6 (113, 114, 225, 213, 306, and 121 and
 # 347: the first from 119 and 345 up with wear over 0.4) was held out until its first run in
-# the ninth session, before that session's one detector change, which came from its lot 213; SET=7
-# (116 and 117, never drawn before, 226, 214, 307, and 138 and 354: the first from 122 and 348
-# up with wear over 0.4) was held out from it until its first run at the session's end.
+# the ninth session. A change that session made from its lot 213 was run once on SET=7 (116 and
+# 117, never drawn before, 226, 214, 307, and 138 and 354: the first from 122 and 348 up with
+# wear over 0.4), then dropped; no code was developed on SET=7.
 #
 # Renders into OUT (default /tmp/valet-heldout), runs `valet detect slots` on every recording
 # (passenger lots with --avm-scale 1.6: their aisles, sized by the car's turning circle, put the

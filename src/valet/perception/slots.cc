@@ -1141,7 +1141,6 @@ SlotDetection SlotDetector::detect(const cv::Mat& image, const AvmFrame& frame) 
     slot.angle_deg = h.theta * 180.0 / M_PI;
 
     // Template confirmation: rectify the line image into the normalized bay frame.
-    bool below_need = false;
     if (opt_.use_templates && !db.empty()) {
       const double span = 1.0 + 2.0 * kMargin;
       // Patch pixel (c, r) -> AVM: a + u * D * eu + v * depth * n.
@@ -1221,14 +1220,10 @@ SlotDetection SlotDetector::detect(const cv::Mat& image, const AvmFrame& frame) 
       // will do (separating lines painted as short stubs match full-depth templates poorly).
       const bool weak = !a.has_entrance_line || !b.has_entrance_line;
       const bool loose = a.relaxed || b.relaxed;
-      const double need = opt_.min_score + (loose ? 0.3 : weak ? 0.15 : -0.15);
-      // A parked car hides more of its bay's lines than hide_occluded can tell: a bay that
-      // reads occupied may match a little less well (decided below, with its occupancy).
-      if (slot.score < need - (loose ? 0.0 : opt_.occupied_score_slack)) {
+      if (slot.score < opt_.min_score + (loose ? 0.3 : weak ? 0.15 : -0.15)) {
         det.hypotheses.push_back({a.px, b.px, h.type, slot.score, slot.template_name, "score"});
         return;
       }
-      below_need = slot.score < need;
     } else {
       slot.score = 1.0;
     }
@@ -1325,10 +1320,6 @@ SlotDetection SlotDetector::detect(const cv::Mat& image, const AvmFrame& frame) 
         }
       }
       slot.occupied = occ;
-    }
-    if (below_need && !slot.occupied) {
-      det.hypotheses.push_back({a.px, b.px, h.type, slot.score, slot.template_name, "score"});
-      return;
     }
     slots.push_back(slot);
     slot_pts.push_back({h.i, h.j});

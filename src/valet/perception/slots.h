@@ -105,7 +105,6 @@ struct SlotDetectorOptions {
   double junction_tolerance_m = 0.35;  // split-line end to entrance-line distance
   int scan_step = 2;                   // line filter on every 2nd row/column (speed)
   double min_score = 0.45;             // template score to accept a slot
-  double occupied_score_slack = 0.1;   // ... this much less for a bay that reads occupied
   bool use_templates = true;
   // Row completion: look on the image for the separating line one bay on from a kept bay.
   bool complete_rows = true;

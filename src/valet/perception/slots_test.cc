@@ -508,50 +508,6 @@ TEST_F(SyntheticSlots, OccupiedBayIsNeverReportedEmpty) {
   EXPECT_GE(empty_others, 1);  // the free neighbours are still reported free
 }
 
-// A car hides most of its bay's separating lines where its floor-coloured shadow covers them,
-// which the occlusion handling of the template match cannot tell from bare floor: the bay
-// matches its template less well. A bay that reads occupied may match by `occupied_score_slack`
-// less than an empty one has to, and is reported, occupied; an empty bay may not.
-TEST_F(SyntheticSlots, BayWhoseLinesACarHidesIsReportedOccupied) {
-  // Three bays without an entrance line: separating lines only, 2.6 m apart, 2.9 m deep; over
-  // the middle bay's lines but for their first 0.8 m, floor-grey shade, with a car's dark body
-  // inside it or not.
-  auto scene = [](bool body) {
-    Scene s = floor_scene(8);
-    for (int i = 0; i <= 3; ++i) {
-      const Vector2d p(200, 40 + i * 156);
-      paint(s.img, p, p + Vector2d(-174, 0));
-    }
-    const cv::Rect shade(26, 186, 124, 170);
-    cv::rectangle(s.img, shade, cv::Scalar::all(108), cv::FILLED);
-    if (body) {
-      cv::rectangle(s.img, cv::Rect(shade.x + 20, shade.y + 20, shade.width - 40,
-                                    shade.height - 40),
-                    cv::Scalar(40, 40, 50), cv::FILLED);
-    }
-    return s;
-  };
-  auto middle = [](const SlotDetection& d) {
-    for (const auto& sl : d.slots) {
-      if (std::abs(0.5 * (sl.corners[0].y() + sl.corners[1].y()) - 274) < 30) return &sl;
-    }
-    return static_cast<const Slot*>(nullptr);
-  };
-  // The middle bay matches 0.72 (the others 0.79 and 0.95): under the bar of 0.75 for bays
-  // without an entrance line that min_score 0.6 sets, within the 0.1 slack of it.
-  SlotDetectorOptions o = opt();
-  o.min_score = 0.60;
-  const Scene car = scene(true);
-  const auto d = SlotDetector(o).detect(car.img, frame);
-  ASSERT_NE(middle(d), nullptr);
-  EXPECT_TRUE(middle(d)->occupied);
-  EXPECT_EQ(d.slots.size(), 3u);
-  // Read empty, the same match is not enough.
-  EXPECT_EQ(middle(SlotDetector(o).detect(scene(false).img, frame)), nullptr);
-  o.occupied_score_slack = 0.0;
-  EXPECT_EQ(middle(SlotDetector(o).detect(car.img, frame)), nullptr);
-}
-
 TEST_F(SyntheticSlots, EmptyFloorGivesNothing) {
   Scene s = floor_scene(7);
   paint(s.img, {100, 50}, {100, 550});  // a lone lane line
