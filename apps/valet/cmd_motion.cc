@@ -376,9 +376,7 @@ struct CameraBayFinder {
   // From inside the bay: the slot around the car's footprint centre (its own footprint is
   // masked, so the slot reads empty or occupied alike).
   std::optional<Bay> look_inside(const SE2& pose) {
-    const camera::VehicleGeometry& g = rig->vehicle;
-    const Eigen::Vector2d c =
-        pose * Eigen::Vector2d(0.5 * (g.wheelbase + g.front_overhang - g.rear_overhang), 0.0);
+    const Eigen::Vector2d c = pose * Eigen::Vector2d(rig->vehicle.footprint_center_x(), 0.0);
     for (const auto& [b, occupied] : see(pose)) {
       const Eigen::Vector2d d = c - b.center(), ax = b.axis();
       if (std::abs(ax.dot(d)) < 0.5 * b.depth() &&

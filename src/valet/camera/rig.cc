@@ -197,6 +197,10 @@ Rig parse_root(const YAML::Node& root) {
 
 double VehicleGeometry::min_turning_radius() const { return wheelbase / std::tan(max_steer); }
 
+double VehicleGeometry::footprint_center_x() const {
+  return 0.5 * (wheelbase + front_overhang - rear_overhang);
+}
+
 double VehicleGeometry::outer_turning_radius() const {
   const double r = min_turning_radius() + 0.5 * width;
   const double ahead = wheelbase + front_overhang;

@@ -28,6 +28,8 @@ struct VehicleGeometry {
   double outer_turning_radius() const;
   // Footprint corners in the vehicle frame, counter-clockwise from front-left.
   std::vector<Eigen::Vector2d> footprint() const;
+  // How far the footprint's centre sits ahead of the rear axle, m.
+  double footprint_center_x() const;
 };
 
 struct RigCamera {

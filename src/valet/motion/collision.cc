@@ -209,9 +209,7 @@ SE2 bay_goal(const camera::VehicleGeometry& g, const Bay& bay, bool reversed_in)
   } else {
     dir = reversed_in ? -bay.axis() : bay.axis();
   }
-  // The footprint's centre sits this far ahead of the rear axle.
-  const double cx = 0.5 * (g.wheelbase + g.front_overhang - g.rear_overhang);
-  const Eigen::Vector2d rear_axle = bay.center() - cx * dir;
+  const Eigen::Vector2d rear_axle = bay.center() - g.footprint_center_x() * dir;
   return {rear_axle.x(), rear_axle.y(), std::atan2(dir.y(), dir.x())};
 }
 
@@ -236,8 +234,7 @@ BayError bay_error(const camera::VehicleGeometry& g, const SE2& pose, const Bay&
                             : bay.axis();
   const Eigen::Vector2d h(std::cos(pose.theta()), std::sin(pose.theta()));
   if (h.dot(dir) < 0) dir = -dir;
-  const double cx = 0.5 * (g.wheelbase + g.front_overhang - g.rear_overhang);
-  const Eigen::Vector2d centre = pose * Eigen::Vector2d(cx, 0.0);
+  const Eigen::Vector2d centre = pose * Eigen::Vector2d(g.footprint_center_x(), 0.0);
   const Eigen::Vector2d d = centre - bay.center();
   BayError e;
   e.longitudinal = d.dot(dir);

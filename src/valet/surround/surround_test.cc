@@ -119,6 +119,17 @@ TEST(AvmGeometry, PixelGroundRoundTripAndOrientation) {
   EXPECT_NEAR((g.to_pixel(g.to_ground(p)) - p).norm(), 0.0, 1e-9);
 }
 
+// `car` with the ride-on's body and steering.
+Rig rideon_sized(Rig car) {
+  car.vehicle.length = 1.2;
+  car.vehicle.wheelbase = 0.8;
+  car.vehicle.front_overhang = 0.22;
+  car.vehicle.rear_overhang = 0.18;
+  car.vehicle.width = 0.75;
+  car.vehicle.max_steer = 25.0 * M_PI / 180.0;
+  return car;
+}
+
 TEST(AvmGeometry, Defaults) {
   Rig car = synthetic_rig();
   const AvmGeometry g = default_avm_geometry(car);
@@ -126,13 +137,7 @@ TEST(AvmGeometry, Defaults) {
   EXPECT_EQ(g.height(), 600);
   EXPECT_DOUBLE_EQ(g.ppm, 60.0);
   EXPECT_NEAR(g.center.x(), 1.4, 1e-12);  // footprint centre
-  Rig small = car;
-  small.vehicle.length = 1.2;
-  small.vehicle.wheelbase = 0.8;
-  small.vehicle.front_overhang = 0.22;
-  small.vehicle.rear_overhang = 0.18;
-  small.vehicle.width = 0.75;
-  small.vehicle.max_steer = 25.0 * M_PI / 180.0;
+  const Rig small = rideon_sized(car);
   const AvmGeometry s = default_avm_geometry(small);
   EXPECT_EQ(s.width(), 600);
   EXPECT_EQ(s.height(), 600);
@@ -155,11 +160,7 @@ TEST(AvmGeometry, BaySearchReachesIntoTheBaysBesideATurningCircleAisle) {
   EXPECT_NEAR(g.ppm, 40.0, 1e-12);
   EXPECT_NEAR(g.center.x(), default_avm_geometry(car).center.x(), 1e-12);
   EXPECT_NEAR(default_avm_geometry(car).extent_width, 10.0, 1e-12);
-  Rig small = car;
-  small.vehicle.length = 1.2;
-  small.vehicle.wheelbase = 0.8;
-  small.vehicle.width = 0.75;
-  small.vehicle.max_steer = 25.0 * M_PI / 180.0;
+  const Rig small = rideon_sized(car);
   EXPECT_NEAR(lot_avm_geometry(small).extent_width, default_avm_geometry(small).extent_width,
               1e-12);
   EXPECT_NEAR(lot_avm_geometry(small).ppm, default_avm_geometry(small).ppm, 1e-12);

@@ -59,7 +59,7 @@ AvmGeometry turning_circle_geometry(const camera::VehicleGeometry& v, AvmGeometr
 AvmGeometry default_avm_geometry(const camera::Rig& rig) {
   const camera::VehicleGeometry& v = rig.vehicle;
   AvmGeometry g;
-  g.center = {0.5 * (v.wheelbase + v.front_overhang - v.rear_overhang), 0.0};
+  g.center = {v.footprint_center_x(), 0.0};
   // Passenger cars: PS2.0's 600 x 600 px = 10 m x 10 m at 60 px/m, exactly. A small vehicle
   // (the ride-on car) parks in a lot scaled to it, whose aisle, set by its turning circle, is
   // wide against those bays.
