@@ -4,6 +4,8 @@
 #include <cmath>
 #include <limits>
 
+#include <opencv2/imgproc.hpp>
+
 #include "valet/geometry/fit.h"
 
 namespace valet::perception {
@@ -39,6 +41,68 @@ bool seen(const cv::Mat& image, const Vector2d& p) {
     }
   }
   return true;
+}
+
+// The geometric median of the readings' corner c (Weiszfeld, from the mean): a reading of a
+// worn end far off the others moves it little.
+Vector2d median_point(const std::vector<std::array<Vector2d, 4>>& readings, int c, Vector2d m) {
+  for (int it = 0; it < 20; ++it) {
+    Vector2d num = Vector2d::Zero();
+    double den = 0;
+    for (const auto& r : readings) {
+      const double w = 1.0 / std::max((r[c] - m).norm(), 1e-4);
+      num += w * r[c];
+      den += w;
+    }
+    m = num / den;
+  }
+  return m;
+}
+
+// Removes the slots marked in `drop`, and the marking points only they used.
+void erase_slots(SlotDetection& det, const std::vector<char>& drop) {
+  if (std::find(drop.begin(), drop.end(), 1) == drop.end()) return;
+  std::vector<char> used(det.marking_points.size(), 0), dropped_use(det.marking_points.size(), 0);
+  for (size_t i = 0; i < det.slots.size(); ++i) {
+    for (int p : det.slots[i].points) {
+      if (p >= 0) (drop[i] ? dropped_use : used)[p] = 1;
+    }
+  }
+  std::vector<int> remap(det.marking_points.size(), -1);
+  std::vector<MarkingPoint> pts;
+  for (size_t q = 0; q < det.marking_points.size(); ++q) {
+    if (dropped_use[q] && !used[q]) continue;
+    remap[q] = static_cast<int>(pts.size());
+    pts.push_back(det.marking_points[q]);
+  }
+  std::vector<Slot> slots;
+  for (size_t i = 0; i < det.slots.size(); ++i) {
+    if (drop[i]) continue;
+    Slot s = det.slots[i];
+    for (int& p : s.points) {
+      if (p >= 0) p = remap[p];
+    }
+    slots.push_back(s);
+  }
+  det.marking_points = std::move(pts);
+  det.slots = std::move(slots);
+}
+
+// The share of the smaller of two bays (corners in the same frame) that the other covers.
+double overlap_share(const std::array<Vector2d, 4>& a, const std::array<Vector2d, 4>& b) {
+  auto polygon = [](const std::array<Vector2d, 4>& q) {
+    std::vector<cv::Point2f> p;
+    for (const Vector2d& c : q) {
+      p.emplace_back(static_cast<float>(c.x()), static_cast<float>(c.y()));
+    }
+    if (cv::contourArea(p, true) < 0) std::reverse(p.begin(), p.end());
+    return p;
+  };
+  const std::vector<cv::Point2f> pa = polygon(a), pb = polygon(b);
+  std::vector<cv::Point2f> both;
+  const double area = std::min(cv::contourArea(pa), cv::contourArea(pb));
+  if (area <= 0) return 0;
+  return cv::intersectConvexConvex(pa, pb, both, true) / area;
 }
 
 }  // namespace
@@ -158,14 +222,16 @@ SlotDetection SlotTracker::update(const SlotDetection& det, const AvmFrame& fram
   if (!known_) return out;
 
   // Tracks updated with the detections found again; the others start tracks. A bay is where
-  // the mean of its detections puts it (on the ground, in the first frame's vehicle frame), and
-  // a bay found again is reported there: single readings of a worn line end scatter by a few
-  // centimetres more than their mean does.
+  // its detections put it (on the ground, in the first frame's vehicle frame): their mean, and
+  // from three on their geometric median, and a bay found again is reported there: single
+  // readings of a worn line end scatter by a few centimetres more than their mean does, and now
+  // and then one is off by decimetres, which would move a mean.
   associate(pose_, opt_.match_m * k);
   const SE2 inv = pose_.inverse();
   std::vector<char> hit(tracks_.size(), 0);
   std::vector<Vector2d> point_sum(out.marking_points.size(), Vector2d::Zero());
   std::vector<int> point_count(out.marking_points.size(), 0);
+  std::vector<int> det_track(n);
   for (int d = 0; d < n; ++d) {
     SlotTrack* t;
     if (match[d] >= 0) {
@@ -176,15 +242,25 @@ SlotDetection SlotTracker::update(const SlotDetection& det, const AvmFrame& fram
       t = &tracks_.back();
       t->id = next_id_++;
     }
+    det_track[d] = static_cast<int>(t - tracks_.data());
     // A bay read with its entrance the other way round starts afresh.
     if (match[d] < 0 || swap[d]) {
       t->sum.fill(Vector2d::Zero());
       t->count = 0;
     }
     ++t->count;
+    if (t->count == 1) t->readings.clear();
+    std::array<Vector2d, 4> r;
     for (int c = 0; c < 4; ++c) {
-      t->sum[c] += pose_ * det.slots[d].corners_m[c];
+      r[c] = pose_ * det.slots[d].corners_m[c];
+      t->sum[c] += r[c];
       t->corners[c] = t->sum[c] / t->count;
+    }
+    t->readings.push_back(r);
+    // The latest readings only: the median's cost stays bounded on a bay seen for long.
+    if (t->readings.size() > 64) t->readings.erase(t->readings.begin());
+    if (t->count >= 3) {
+      for (int c = 0; c < 4; ++c) t->corners[c] = median_point(t->readings, c, t->corners[c]);
     }
     t->last = det.slots[d];
     ++t->hits;
@@ -214,21 +290,48 @@ SlotDetection SlotTracker::update(const SlotDetection& det, const AvmFrame& fram
     return p.x() >= margin && p.y() >= margin && p.x() < frame.width - margin &&
            p.y() < frame.height - margin && seen(image, p);
   };
-  for (size_t t = 0; t < tracks_.size(); ++t) {
-    const SlotTrack& tr = tracks_[t];
-    if (hit[t] || tr.hits < opt_.min_hits || frames_ - tr.last_seen > opt_.max_missed) continue;
-    Slot s = tr.last;
+  // A track's bay in this frame, if it is one to carry into it.
+  auto carried = [&](const SlotTrack& tr, Slot& s) {
+    if (tr.hits < opt_.min_hits || frames_ - tr.last_seen > opt_.max_missed) return false;
+    s = tr.last;
     for (int c = 0; c < 4; ++c) {
       s.corners_m[c] = inv * tr.corners[c];
       s.corners[c] = frame.to_pixel(s.corners_m[c]);
     }
-    if (!inside(s.corners[0]) || !inside(s.corners[1])) continue;
-    // Not where the frame has a bay already (the same one, found a little off).
+    return inside(s.corners[0]) && inside(s.corners[1]);
+  };
+  // Bays do not overlap. A reading that overlaps a bay found more often, which this frame
+  // misses, is a misreading of it (a worn end read short or run on into the aisle, two bays
+  // whose middle line a parked car hides read as one): that bay is reported instead. A reading
+  // that persists gains detections of its own and, once it has more, stands. Only with the
+  // motion measured on this frame's bays: a motion from odometry alone can put every tracked
+  // bay a little off, and then the frame's own readings are the better ones.
+  if (opt_.max_overlap > 0 && measured) {
+    std::vector<char> drop(out.slots.size(), 0);
+    Slot s;
+    for (size_t t = 0; t < tracks_.size(); ++t) {
+      if (hit[t] || !carried(tracks_[t], s)) continue;
+      for (int d = 0; d < n; ++d) {
+        if (tracks_[det_track[d]].hits < tracks_[t].hits &&
+            overlap_share(out.slots[d].corners, s.corners) > opt_.max_overlap) {
+          drop[d] = 1;
+        }
+      }
+    }
+    erase_slots(out, drop);
+  }
+  for (size_t t = 0; t < tracks_.size(); ++t) {
+    const SlotTrack& tr = tracks_[t];
+    Slot s;
+    if (hit[t] || !carried(tr, s)) continue;
+    // Not where the frame has a bay already (the same one, found a little off, or one
+    // overlapping it).
     bool taken = false;
     const Vector2d mid = 0.5 * (s.corners[0] + s.corners[1]);
     const double w = (s.corners[1] - s.corners[0]).norm();
     for (const Slot& o : out.slots) {
-      taken = taken || (0.5 * (o.corners[0] + o.corners[1]) - mid).norm() < 0.4 * w;
+      taken = taken || (0.5 * (o.corners[0] + o.corners[1]) - mid).norm() < 0.4 * w ||
+              (opt_.max_overlap > 0 && overlap_share(o.corners, s.corners) > opt_.max_overlap);
     }
     if (taken) continue;
     s.tracked = true;

@@ -33,14 +33,19 @@ struct SlotTrackerOptions {
   double max_turn_deg = 2.0;
   int min_hits = 2;    // detections before a bay is carried into frames that miss it
   int max_missed = 5;  // consecutive frames a bay is carried without being detected
+  // A detection covering more than this share of a bay (of the smaller) found more often,
+  // which the frame misses, is dropped for it (0: off).
+  double max_overlap = 0.3;
 };
 
 struct SlotTrack {
   int id = 0;
-  // Where the bay is: the mean of its detections, in the first frame's vehicle frame (metres).
+  // Where the bay is: the mean of its detections (from three on, their geometric median), in
+  // the first frame's vehicle frame (metres).
   std::array<Eigen::Vector2d, 4> corners;
   std::array<Eigen::Vector2d, 4> sum{};  // of the detections' corners
   int count = 0;                         // detections in `sum`
+  std::vector<std::array<Eigen::Vector2d, 4>> readings;  // the detections' corners
   Slot last;                             // the latest detection (type, score, occupancy, ...)
   int hits = 0;
   int last_seen = 0;  // frame count when last detected

@@ -182,6 +182,104 @@ TEST_F(Tracker, BayFoundAgainIsReportedAtTheMeanOfItsReadings) {
   }
 }
 
+// Bays do not overlap. Bays 0, 1 and 2 found in four frames; then a frame reads bay 1 with a
+// point 0.4 m into the aisle (a worn line run on into a mark; too far to be bay 1 again), or
+// bays 1 and 2 as one bay twice as wide (their middle line hidden by a parked car): the bays
+// found four times are reported instead. A misreading that persists stands once found more
+// often than the bays it overlaps; with the motion from odometry alone (no bay found again,
+// every carried bay perhaps a little off) the frame's own readings stand.
+TEST_F(Tracker, ReadingOverlappingABayFoundMoreOftenGivesWayToIt) {
+  auto off = [&](int k) {
+    SlotDetection d = frame_of(pose(k), f, {0, 1, 2, 3});
+    Slot& s = d.slots[1];
+    s.corners_m[0] = pose(k).inverse() * (bay_ground(1)[0] + Vector2d(0.0, 0.4));
+    s.corners[0] = f.to_pixel(s.corners_m[0]);
+    return d;
+  };
+  auto doubled = [&](int k) {
+    SlotDetection d = frame_of(pose(k), f, {0, 3});
+    Slot s = seen_from(pose(k), f, 2);
+    const Slot one = seen_from(pose(k), f, 1);
+    s.corners_m[1] = one.corners_m[1];
+    s.corners_m[2] = one.corners_m[2];
+    for (int c = 0; c < 4; ++c) s.corners[c] = f.to_pixel(s.corners_m[c]);
+    d.slots.push_back(s);
+    return d;
+  };
+  SlotTrackerOptions unchecked;
+  unchecked.max_overlap = 0;
+  for (const bool check : {true, false}) {
+    for (const bool twice : {false, true}) {
+      SlotTracker tr(check ? SlotTrackerOptions{} : unchecked);
+      for (int k = 0; k < 4; ++k) tr.update(frame_of(pose(k), f, {0, 1, 2, 3}), f, cv::Mat());
+      const auto out = tr.update(twice ? doubled(4) : off(4), f, cv::Mat());
+      ASSERT_TRUE(tr.motion_known());
+      int right = 0;
+      for (const Slot& s : out.slots) {
+        for (int i = 0; i < 4; ++i) {
+          const Slot truth = seen_from(pose(4), f, i);
+          bool same = true;
+          for (int c = 0; c < 2; ++c) {
+            same = same && (s.corners_m[c] - truth.corners_m[c]).norm() < 1e-6;
+          }
+          right += same;
+        }
+      }
+      if (check) {
+        EXPECT_EQ(out.slots.size(), 4u) << twice;
+        EXPECT_EQ(right, 4) << twice;
+      } else {
+        // Without the rule the misreading is reported too.
+        EXPECT_EQ(out.slots.size(), twice ? 5u : 4u) << twice;
+        EXPECT_EQ(right, twice ? 4 : 3) << twice;
+      }
+    }
+  }
+  // A misreading found in more frames than the bay it overlaps stands.
+  SlotTracker tr;
+  for (int k = 0; k < 2; ++k) tr.update(frame_of(pose(k), f, {0, 1, 2, 3}), f, cv::Mat());
+  SlotDetection last;
+  for (int k = 2; k < 5; ++k) last = tr.update(off(k), f, cv::Mat());
+  ASSERT_EQ(last.slots.size(), 4u);
+  EXPECT_GT((last.slots[1].corners_m[0] - seen_from(pose(4), f, 1).corners_m[0]).norm(), 0.3);
+  // Motion from odometry alone (every reading half a bay off: none found again): the frame's
+  // readings stand.
+  SlotTracker odo;
+  for (int k = 0; k < 4; ++k) odo.update(frame_of(pose(k), f, {0, 1, 2, 3}), f, cv::Mat());
+  SlotDetection shifted;
+  for (int i : {0, 1, 2, 3}) {
+    Slot s = seen_from(pose(4), f, i);
+    for (int c = 0; c < 4; ++c) {
+      s.corners_m[c] = pose(4).inverse() * (bay_ground(i)[c] + Vector2d(1.25, 0.0));
+      s.corners[c] = f.to_pixel(s.corners_m[c]);
+    }
+    shifted.slots.push_back(s);
+  }
+  const auto out = odo.update(shifted, f, cv::Mat(), pose(3).inverse() * pose(4));
+  EXPECT_TRUE(odo.motion_known());
+  ASSERT_EQ(out.slots.size(), 4u);
+  for (const Slot& s : out.slots) EXPECT_FALSE(s.tracked);
+}
+
+// One reading of five puts bay 1's first point 0.2 m into the bay (a worn end read short,
+// still close enough to be the same bay): the mean of the readings would be 4 cm off, their
+// median is not moved by it.
+TEST_F(Tracker, OneReadingFarOffTheOthersMovesTheBayLittle) {
+  SlotTracker tr;
+  SlotDetection out;
+  for (int k = 0; k < 5; ++k) {
+    SlotDetection d = frame_of(pose(k), f, {0, 1, 2, 3, 4, 5});
+    if (k == 2) {
+      Slot& s = d.slots[1];
+      s.corners_m[0] = pose(k).inverse() * (bay_ground(1)[0] + Vector2d(0.0, -0.2));
+      s.corners[0] = f.to_pixel(s.corners_m[0]);
+    }
+    out = tr.update(d, f, cv::Mat());
+  }
+  const Slot truth = seen_from(pose(4), f, 1);
+  EXPECT_LT((out.slots[1].corners_m[0] - truth.corners_m[0]).norm(), 0.01);
+}
+
 TEST_F(Tracker, CarriedBayMustBeInTheImage) {
   SlotTracker tr;
   for (int k = 0; k < 3; ++k) tr.update(frame_of(pose(k), f, {0, 1, 2}), f, cv::Mat());
