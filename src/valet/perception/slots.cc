@@ -684,12 +684,13 @@ bool short_shared_end(const Slot& a, int su, const Slot& b, int sw, double max_i
 // line end). Returns the points moved.
 int align_rows(std::vector<Slot>& slots, const std::vector<int>& keep,
                const std::vector<std::array<int, 2>>& slot_pts, std::vector<MarkingPoint>& pts,
-               double tol, double inlier, double max_move, double ppm) {
+               const std::vector<LineSegment>& segs, double tol, double inlier, double max_move,
+               double max_lone, double long_px, double ppm) {
   const int n = static_cast<int>(keep.size());
   // Clusters of marking points (a point found twice is one point).
   std::vector<int> cid(pts.size(), -1);
   std::vector<Vector2d> cpx, cdir;
-  std::vector<char> cfixed;
+  std::vector<char> cfixed, clong;
   std::vector<std::array<int, 2>> sc(n);
   for (int u = 0; u < n; ++u) {
     for (int e = 0; e < 2; ++e) {
@@ -704,8 +705,13 @@ int align_rows(std::vector<Slot>& slots, const std::vector<int>& keep,
         cpx.push_back(pts[i].px);
         cdir.push_back(pts[i].split_dir);
         cfixed.push_back(0);
+        clong.push_back(0);
       }
       if (pts[i].has_entrance_line) cfixed[cid[i]] = 1;
+      const int sg = pts[i].split;
+      if (sg >= 0 && sg < static_cast<int>(segs.size()) && segs[sg].length >= long_px) {
+        clong[cid[i]] = 1;
+      }
       sc[u][e] = cid[i];
     }
   }
@@ -755,16 +761,62 @@ int align_rows(std::vector<Slot>& slots, const std::vector<int>& keep,
       }
     }
     const int m = static_cast<int>(cl.size());
-    if (m < 3 || (m == 3 && !square)) continue;
+    if (m < 2 || (m == 3 && !square) || (m == 2 && (!square || max_lone <= 0))) continue;
     Vector2d sbar = Vector2d::Zero();
     for (int c : cl) sbar += cdir[c].dot(cdir[cl[0]]) >= 0 ? cdir[c] : Vector2d(-cdir[c]);
     sbar.normalize();
-    // How far point c lies from the line (o, d), along its separating line (+: into the bay).
+    // The step along point c's separating line onto the line (o, d) (+: the point lies out in
+    // the aisle beyond the line, -: short of it, inside the bay).
     auto offset = [&](int c, const Vector2d& o, const Vector2d& d) {
       const double den = cross2(d, cdir[c]);
       if (std::abs(den) < 0.3) return std::numeric_limits<double>::infinity();
       return -cross2(d, cpx[c] - o) / den;
     };
+    // A lone bay, perpendicular or parallel: its entrance is square to its separating lines,
+    // and paint wears from the entrance inward, so of two ends that disagree the outer one is
+    // the entrance. The inner one (not a junction) is moved out to it.
+    auto move = [&](int c, double t) {
+      const Vector2d old = cpx[c];
+      cpx[c] = old + t * cdir[c];
+      for (size_t i = 0; i < pts.size(); ++i) {
+        if (cid[i] == c) pts[i].px = cpx[c];
+      }
+      for (int u : members) {
+        Slot& sl = slots[keep[u]];
+        for (int e = 0; e < 2; ++e) {
+          if ((sl.corners[e] - old).norm() >= tol) continue;
+          const Vector2d delta = cpx[c] - sl.corners[e];
+          sl.corners[e] = cpx[c];
+          // A base line keeps the back where it was seen.
+          if (!sl.base_line) sl.corners[e == 0 ? 3 : 2] += delta;
+        }
+        const Vector2d en = sl.corners[1] - sl.corners[0];
+        sl.width_m = en.norm() / ppm;
+        sl.depth_m = std::abs(cross2(en.normalized(), sl.corners[3] - sl.corners[0])) / ppm;
+      }
+      ++moved;
+    };
+    if (m == 2) {
+      const Vector2d d(-sbar.y(), sbar.x());
+      // t0: point 0 onto the square line through point 1 (< 0: point 0 is the inner one).
+      // At most 8 degrees off square: an angled bay's separating lines, fitted a few degrees
+      // off, can make it read as perpendicular by 12 degrees or less.
+      const double t0 = offset(cl[0], cpx[cl[1]], d);
+      const double skew_max = std::tan(8.0 * M_PI / 180.0) * (cpx[cl[1]] - cpx[cl[0]]).norm();
+      // And the square line needs a separating line long enough (1.5 m) for its direction to
+      // be good to a degree, in an empty bay: a parked car's side, read as a separating line 6
+      // degrees off, would move a right end.
+      bool empty = true;
+      for (int u : members) empty = empty && !slots[keep[u]].occupied;
+      if (!std::isfinite(t0) || std::abs(t0) <= inlier || std::abs(t0) > max_lone ||
+          std::abs(t0) > skew_max || !(clong[cl[0]] || clong[cl[1]]) || !empty) {
+        continue;
+      }
+      const int inner = t0 < 0 ? cl[0] : cl[1];
+      if (cfixed[inner]) continue;
+      move(inner, offset(inner, cpx[inner == cl[0] ? cl[1] : cl[0]], d));
+      continue;
+    }
     struct Candidate {
       Vector2d o, d;
       int in = 0;
@@ -827,25 +879,7 @@ int align_rows(std::vector<Slot>& slots, const std::vector<int>& keep,
       const double t = offset(c, bo, bd);
       if ((cfixed[c] && outward_only) || std::abs(t) <= inlier || std::abs(t) > max_move) continue;
       if (outward_only && t > 0) continue;
-      const Vector2d old = cpx[c];
-      cpx[c] = old + t * cdir[c];
-      for (size_t i = 0; i < pts.size(); ++i) {
-        if (cid[i] == c) pts[i].px = cpx[c];
-      }
-      for (int u : members) {
-        Slot& sl = slots[keep[u]];
-        for (int e = 0; e < 2; ++e) {
-          if ((sl.corners[e] - old).norm() >= tol) continue;
-          const Vector2d delta = cpx[c] - sl.corners[e];
-          sl.corners[e] = cpx[c];
-          // A base line keeps the back where it was seen.
-          if (!sl.base_line) sl.corners[e == 0 ? 3 : 2] += delta;
-        }
-        const Vector2d en = sl.corners[1] - sl.corners[0];
-        sl.width_m = en.norm() / ppm;
-        sl.depth_m = std::abs(cross2(en.normalized(), sl.corners[3] - sl.corners[0])) / ppm;
-      }
-      ++moved;
+      move(c, t);
     }
   }
   return moved;
@@ -1598,8 +1632,8 @@ SlotDetection SlotDetector::detect(const cv::Mat& image, const AvmFrame& frame) 
     keep = std::move(rest);
   }
   if (opt_.align_rows) {
-    align_rows(slots, keep, slot_pts, pts, px.tol, std::max(2.0, 0.06 * lot_ppm), 1.0 * lot_ppm,
-               ppm);
+    align_rows(slots, keep, slot_pts, pts, det.lines, px.tol, std::max(2.0, 0.06 * lot_ppm),
+               1.0 * lot_ppm, opt_.lone_bay_square_m * lot_ppm, 1.5 * lot_ppm, ppm);
   }
   // Output: the marking points of the kept slots, deduplicated.
   for (int k : keep) {

@@ -110,6 +110,10 @@ struct SlotDetectorOptions {
   bool complete_rows = true;
   // Row alignment: an entrance point off the line the rest of its row lies on is moved onto it.
   bool align_rows = true;
+  // A lone perpendicular or parallel bay (no neighbour sharing a point): an end short of the
+  // square line through the other end, by at most this (full-size-lot metres), is moved out to
+  // it (0: off).
+  double lone_bay_square_m = 0.6;
   // Vehicle footprint in the AVM (px), masked out; empty: none.
   cv::Rect vehicle_mask;
   // The region searched: side strips of this width beside the vehicle mask (0: whole image).

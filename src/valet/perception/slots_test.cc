@@ -311,6 +311,28 @@ TEST_F(SyntheticSlots, EndOffTheRowMovedOntoItsEntranceLine) {
   EXPECT_EQ(off, 1) << "the test no longer builds the case it guards";
 }
 
+// A lone perpendicular bay (no neighbours: a row of one) whose second separating line starts
+// 0.3 m short of the entrance (worn paint): its entrance is square to its separating lines, so
+// the short end is moved out to the square line through the other end, and the bay is found.
+// Without the rule its point is off by more than the PS2.0 tolerance.
+TEST_F(SyntheticSlots, ShortEndOfALoneBayMovedOutToSquare) {
+  Scene s = floor_scene(26);
+  const double sp = 2.6 * kPpm, depth = 3.5 * kPpm, in = 0.3 * kPpm;
+  const Vector2d p(420, 150);
+  paint(s.img, p, p + Vector2d(depth, 0));
+  paint(s.img, p + Vector2d(in, sp), p + Vector2d(depth, sp));
+  s.entrances.push_back({p, p + Vector2d(0, sp)});
+  SlotDetectorOptions o = opt();
+  expect_found(s, SlotDetector(o).detect(s.img, frame), "lone_short_end");
+  o.lone_bay_square_m = 0;
+  SlotLabels gt, pred;
+  for (const auto& e : s.entrances) gt.entrances.push_back(e), gt.occupied.push_back(false);
+  for (const auto& sl : SlotDetector(o).detect(s.img, frame).slots) {
+    pred.entrances.push_back({sl.corners[0], sl.corners[1]});
+  }
+  EXPECT_EQ(evaluate_slots(pred, gt).slot_tp, 0) << "the test no longer builds the case it guards";
+}
+
 // A row of three bays whose two middle separating lines both start 0.35 m short of the
 // entrance (worn ends): two points of four off, no majority. The row's line is then where the
 // outermost ends agree, square to the separating lines, and the short ends are moved out to
