@@ -681,7 +681,9 @@ bool short_shared_end(const Slot& a, int su, const Slot& b, int sw, double max_i
 // short by amounts that grow along the row. Angled rows need four points. A point on a painted
 // entrance line (a junction) moves only when a majority of its row says so: a junction is
 // placed well unless its "entrance line" was something else (a lamp's glare dash just past a
-// line end). Returns the points moved.
+// line end). A lone bay (a row of two points) has its short end moved out to the square line
+// through the other end, by at most `max_lone`, when one of its separating lines is `long_px`
+// long and it is empty. Returns the points moved.
 int align_rows(std::vector<Slot>& slots, const std::vector<int>& keep,
                const std::vector<std::array<int, 2>>& slot_pts, std::vector<MarkingPoint>& pts,
                const std::vector<LineSegment>& segs, double tol, double inlier, double max_move,
@@ -772,9 +774,7 @@ int align_rows(std::vector<Slot>& slots, const std::vector<int>& keep,
       if (std::abs(den) < 0.3) return std::numeric_limits<double>::infinity();
       return -cross2(d, cpx[c] - o) / den;
     };
-    // A lone bay, perpendicular or parallel: its entrance is square to its separating lines,
-    // and paint wears from the entrance inward, so of two ends that disagree the outer one is
-    // the entrance. The inner one (not a junction) is moved out to it.
+    // Moves point c by t along its separating line, with the corners of its bays.
     auto move = [&](int c, double t) {
       const Vector2d old = cpx[c];
       cpx[c] = old + t * cdir[c];
@@ -796,6 +796,9 @@ int align_rows(std::vector<Slot>& slots, const std::vector<int>& keep,
       }
       ++moved;
     };
+    // A lone bay, perpendicular or parallel: its entrance is square to its separating lines,
+    // and paint wears from the entrance inward, so of two ends that disagree the outer one is
+    // the entrance. The inner one (not a junction) is moved out to it.
     if (m == 2) {
       const Vector2d d(-sbar.y(), sbar.x());
       // t0: point 0 onto the square line through point 1 (< 0: point 0 is the inner one).
