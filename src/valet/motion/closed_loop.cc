@@ -408,8 +408,8 @@ ParkCase generate_case(const camera::VehicleGeometry& g, BayType type, std::uint
     if (k == 0 || u01(rng) > 0.6) continue;
     const Bay nb = bay_at(k);
     const SE2 pose = bay_goal(g, nb, u01(rng) < 0.5);
-    const Eigen::Vector2d ctr =
-        pose * Eigen::Vector2d(g.footprint_center_x(), 0) + Eigen::Vector2d(uni(-0.3, 0.3), uni(-0.3, 0.3)) * slack;
+    const Eigen::Vector2d ctr = pose * Eigen::Vector2d(g.footprint_center_x(), 0) +
+                                Eigen::Vector2d(uni(-0.3, 0.3), uni(-0.3, 0.3)) * slack;
     c.obstacles.add_box(ctr, pose.theta() + uni(-0.03, 0.03), g.length, g.width);
   }
   // The far side of the aisle: a wall (or a row of parked cars' fronts).

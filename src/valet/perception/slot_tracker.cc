@@ -290,16 +290,18 @@ SlotDetection SlotTracker::update(const SlotDetection& det, const AvmFrame& fram
     return p.x() >= margin && p.y() >= margin && p.x() < frame.width - margin &&
            p.y() < frame.height - margin && seen(image, p);
   };
-  // A track's bay in this frame, if it is one to carry into it.
-  auto carried = [&](const SlotTrack& tr, Slot& s) {
-    if (tr.hits < opt_.min_hits || frames_ - tr.last_seen > opt_.max_missed) return false;
-    s = tr.last;
+  // The bays of the tracks this frame missed that are to be carried into it, in this frame.
+  std::vector<std::optional<Slot>> carry(tracks_.size());
+  for (size_t t = 0; t < tracks_.size(); ++t) {
+    const SlotTrack& tr = tracks_[t];
+    if (hit[t] || tr.hits < opt_.min_hits || frames_ - tr.last_seen > opt_.max_missed) continue;
+    Slot s = tr.last;
     for (int c = 0; c < 4; ++c) {
       s.corners_m[c] = inv * tr.corners[c];
       s.corners[c] = frame.to_pixel(s.corners_m[c]);
     }
-    return inside(s.corners[0]) && inside(s.corners[1]);
-  };
+    if (inside(s.corners[0]) && inside(s.corners[1])) carry[t] = s;
+  }
   // Bays do not overlap. A reading that overlaps a bay found more often, which this frame
   // misses, is a misreading of it (a worn end read short or run on into the aisle, two bays
   // whose middle line a parked car hides read as one): that bay is reported instead. A reading
@@ -308,12 +310,11 @@ SlotDetection SlotTracker::update(const SlotDetection& det, const AvmFrame& fram
   // bay a little off, and then the frame's own readings are the better ones.
   if (opt_.max_overlap > 0 && measured) {
     std::vector<char> drop(out.slots.size(), 0);
-    Slot s;
     for (size_t t = 0; t < tracks_.size(); ++t) {
-      if (hit[t] || !carried(tracks_[t], s)) continue;
+      if (!carry[t]) continue;
       for (int d = 0; d < n; ++d) {
         if (tracks_[det_track[d]].hits < tracks_[t].hits &&
-            overlap_share(out.slots[d].corners, s.corners) > opt_.max_overlap) {
+            overlap_share(out.slots[d].corners, carry[t]->corners) > opt_.max_overlap) {
           drop[d] = 1;
         }
       }
@@ -321,9 +322,9 @@ SlotDetection SlotTracker::update(const SlotDetection& det, const AvmFrame& fram
     erase_slots(out, drop);
   }
   for (size_t t = 0; t < tracks_.size(); ++t) {
+    if (!carry[t]) continue;
     const SlotTrack& tr = tracks_[t];
-    Slot s;
-    if (hit[t] || !carried(tr, s)) continue;
+    Slot s = *carry[t];
     // Not where the frame has a bay already (the same one, found a little off, or one
     // overlapping it).
     bool taken = false;
