@@ -97,6 +97,26 @@ TEST(Cli, ParksAPassengerCarInABayTheCamerasFound) {
   EXPECT_LT(std::abs(j.at("heading_error_deg").get<double>()), 1.5);
 }
 
+// The second look from inside the bay: on this generated lot the bays are 4.86 m deep, the
+// aisle looks leave the nominal 5.0 m, and the car stood centred on that ends on the true bay's
+// back line. From inside, the row's base line beside the car gives the depth.
+TEST(Cli, SecondLookFromInsideTheBayReadsItsBack) {
+  const std::string sc =
+      (std::filesystem::temp_directory_path() / "valet_cli_second_look.yaml").string();
+  ASSERT_EQ(run("--quiet sim generate --seed 202 --kind outdoor --rig " +
+                std::string(VALET_SOURCE_DIR) + "/data/rigs/passenger.yaml --out " + sc)
+                .code,
+            0);
+  const RunResult r =
+      run("--quiet sim park --scenario " + sc + " --bay cameras --entry reverse --find-after 8");
+  std::filesystem::remove(sc);
+  ASSERT_EQ(r.code, 0) << r.err;
+  const auto j = nlohmann::json::parse(r.out);
+  EXPECT_TRUE(j.at("bay").at("second_look").get<bool>()) << r.out;
+  EXPECT_LT(j.at("bay").at("corner_error_m").get<double>(), 0.05) << r.out;
+  EXPECT_TRUE(j.at("success").get<bool>()) << r.out;
+}
+
 // The mission on camera input, its first half-minute: SLAM starts, the front camera's arrow
 // detector confirms the first left arrow and the turn at it brings the car into the cross aisle
 // (x = 13.2 m, heading north) without touching anything. The whole job is in mission_test.

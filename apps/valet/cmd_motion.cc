@@ -361,10 +361,10 @@ struct CameraBayFinder {
     renderer.render(pose, looks++, &images);
     std::map<std::string, cv::Mat> by_name;
     for (size_t c = 0; c < rig->cameras.size(); ++c) by_name[rig->cameras[c].name] = images[c];
-    const perception::SlotDetection det =
-        detector->detect(avm.render(by_name, looks - 1), avm.frame);
+    last_image = avm.render(by_name, looks - 1);
+    last = detector->detect(last_image, avm.frame);
     std::vector<std::pair<Bay, bool>> out;  // bay, occupied
-    for (const perception::Slot& slot : det.slots) {
+    for (const perception::Slot& slot : last.slots) {
       Bay b;
       for (int i = 0; i < 4; ++i) b.corners[i] = pose * slot.corners_m[i];
       if (!motion::parse_bay_type(perception::slot_type_name(slot.type), &b.type)) continue;
@@ -373,18 +373,29 @@ struct CameraBayFinder {
     return out;
   }
 
-  // From inside the bay: the slot around the car's footprint centre (its own footprint is
-  // masked, so the slot reads empty or occupied alike).
-  std::optional<Bay> look_inside(const SE2& pose) {
-    const Eigen::Vector2d c = pose * Eigen::Vector2d(rig->vehicle.footprint_center_x(), 0.0);
-    for (const auto& [b, occupied] : see(pose)) {
-      const Eigen::Vector2d d = c - b.center(), ax = b.axis();
-      if (std::abs(ax.dot(d)) < 0.5 * b.depth() &&
-          std::abs(ax.x() * d.y() - ax.y() * d.x()) < 0.5 * b.entrance_width()) {
-        return b;
-      }
+  // From inside the bay planned for: its back where the cameras see it (from the aisle they
+  // may not), read on the lines the detector finds around the known entrance and axis. nullopt
+  // when no back is seen: the nominal depth says nothing new.
+  std::optional<Bay> look_inside(const SE2& pose, const Bay& planned) {
+    see(pose);
+    const SE2 inv = pose.inverse();
+    auto px = [&](const Eigen::Vector2d& w) { return avm.frame.to_pixel(inv * w); };
+    const Eigen::Vector2d a = px(planned.corners[0]), b = px(planned.corners[1]);
+    const Eigen::Vector2d axis = (px(planned.corners[0] + planned.axis()) - a).normalized();
+    perception::SlotType type = perception::SlotType::kPerpendicular;
+    if (const auto t = perception::slot_type_from_name(motion::bay_type_name(planned.type))) {
+      type = *t;
     }
-    return std::nullopt;
+    const auto depth = detector->measure_back(last_image, avm.frame, last, a, b, axis, type);
+    if (!depth) return std::nullopt;
+    // Back corners at that distance across the entrance line, along the bay's axis.
+    const Eigen::Vector2d ax = planned.axis();
+    const Eigen::Vector2d eu = (planned.corners[1] - planned.corners[0]).normalized();
+    const double across = std::abs(eu.x() * ax.y() - eu.y() * ax.x());
+    Bay out = planned;
+    out.corners[2] = planned.corners[1] + ax * (*depth / across);
+    out.corners[3] = planned.corners[0] + ax * (*depth / across);
+    return out;
   }
 
   // One look; the bay once confirmed.
@@ -413,6 +424,8 @@ struct CameraBayFinder {
   }
 
   const camera::Rig* rig = nullptr;
+  cv::Mat last_image;  // the latest look's AVM and its detection
+  perception::SlotDetection last;
 };
 
 // A camera-found bay judged against the ground truth: the nearest true bay, the corner error, and
@@ -584,7 +597,9 @@ void run_sim_park(const ParkArgs& a) {
     r.collision = true;
   } else {
     // From inside the bay the cameras see its back, which from the aisle they may not.
-    if (by_cameras) opt.look_again = [&](const SE2& pose) { return finder->look_inside(pose); };
+    if (by_cameras) {
+      opt.look_again = [&](const SE2& pose) { return finder->look_inside(pose, bay); };
+    }
     r = motion::park(g, backend, bay, s.obstacles, opt);
     if (r.looked_again) {
       spdlog::info("cameras: a second look from inside the bay moved its back {:.3f} m",

@@ -63,6 +63,7 @@ nlohmann::json slots_to_json(const SlotDetection& det, const AvmFrame& frame) {
     o["occupied"] = s.occupied;
     o["score"] = s.score;
     o["base_line"] = s.base_line;
+    o["depth_measured"] = s.depth_measured;
     o["width_m"] = s.width_m;
     o["depth_m"] = s.depth_m;
     o["angle_deg"] = s.angle_deg;

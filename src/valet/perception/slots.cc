@@ -787,8 +787,8 @@ int align_rows(std::vector<Slot>& slots, const std::vector<int>& keep,
           if ((sl.corners[e] - old).norm() >= tol) continue;
           const Vector2d delta = cpx[c] - sl.corners[e];
           sl.corners[e] = cpx[c];
-          // A base line keeps the back where it was seen.
-          if (!sl.base_line) sl.corners[e == 0 ? 3 : 2] += delta;
+          // A back that was seen stays where it was seen.
+          if (!sl.depth_measured) sl.corners[e == 0 ? 3 : 2] += delta;
         }
         const Vector2d en = sl.corners[1] - sl.corners[0];
         sl.width_m = en.norm() / ppm;
@@ -1135,7 +1135,7 @@ SlotDetection SlotDetector::detect(const cv::Mat& image, const AvmFrame& frame) 
     // Depth: a painted base line if one is seen, else where both split lines end inside the
     // ROI at the same depth, else the nominal depth.
     double depth = nominal;
-    bool base = false;
+    bool base = false, depth_seen = false;
     for (const auto& sg : segs) {
       if (std::abs(sg.dir.dot(eu)) < std::cos(10.0 * M_PI / 180.0)) continue;
       const double d0 = n.dot(sg.p0 - a.px), d1 = n.dot(sg.p1 - a.px);
@@ -1160,6 +1160,7 @@ SlotDetection SlotDetector::detect(const cv::Mat& image, const AvmFrame& frame) 
       if (inside(roi, fa, 6) && inside(roi, fb, 6) && std::abs(dfa - dfb) < 0.5 * lot_ppm &&
           0.5 * (dfa + dfb) > 0.6 * nominal && 0.5 * (dfa + dfb) < 1.4 * nominal) {
         depth = 0.5 * (dfa + dfb);
+        depth_seen = true;
       }
     }
     const Vector2d back = s * (depth / std::sin(h.theta));
@@ -1173,6 +1174,7 @@ SlotDetection SlotDetector::detect(const cv::Mat& image, const AvmFrame& frame) 
     slot.points = {h.i, h.j};
     slot.type = h.type;
     slot.base_line = base;
+    slot.depth_measured = base || depth_seen;
     slot.width_m = h.D / ppm;
     slot.depth_m = depth / ppm;
     slot.angle_deg = h.theta * 180.0 / M_PI;
@@ -1661,6 +1663,153 @@ SlotDetection SlotDetector::detect(const cv::Mat& image, const AvmFrame& frame) 
     det.slots.push_back(s);
   }
   return det;
+}
+
+std::optional<double> SlotDetector::measure_back(const cv::Mat& image, const AvmFrame& frame,
+                                                 const SlotDetection& det, const Vector2d& a,
+                                                 const Vector2d& b, const Vector2d& axis,
+                                                 SlotType type) const {
+  const double ppm = frame.px_per_m, lot_ppm = ppm * opt_.lot_scale;
+  const double D = (b - a).norm();
+  if (D < 1.0 || image.empty()) return std::nullopt;
+  const Vector2d eu = (b - a) / D;
+  Vector2d n(-eu.y(), eu.x());
+  if (n.dot(axis) < 0) n = -n;
+  const double cos_in = n.dot(axis);  // across the entrance per unit along the axis
+  if (cos_in < 0.3) return std::nullopt;
+  const double nominal =
+      (type == SlotType::kParallel ? opt_.parallel_depth_m : opt_.perpendicular_depth_m) * ppm *
+      cos_in;
+  // The ROI as detect() saw it: line ends next to unseen pixels were not seen to end.
+  cv::Mat gray;
+  if (image.channels() == 3) {
+    cv::cvtColor(image, gray, cv::COLOR_BGR2GRAY);
+  } else {
+    gray = image;
+  }
+  cv::Mat roi;
+  fill_roi_mask(roi, gray.size(), opt_.vehicle_mask, 0.0);
+  mask_unseen(gray, roi);
+  const double tol = opt_.junction_tolerance_m * ppm;
+  // Along the entrance line, the back of the bay is offset by this per unit of depth.
+  const double slant = eu.dot(axis) / cos_in;
+  // Where a line along the axis crosses the entrance line, in bay widths from a: the row's
+  // separating lines sit near whole numbers (this bay's at 0 and 1).
+  auto row_place = [&](const LineSegment& sg) -> std::optional<double> {
+    if (std::abs(sg.dir.dot(axis)) < std::cos(6.0 * M_PI / 180.0)) return std::nullopt;
+    if (sg.length < 0.5 * lot_ppm) return std::nullopt;
+    const double nd = n.dot(sg.dir);
+    const Vector2d q = sg.p0 - sg.dir * (n.dot(sg.p0 - a) / nd);
+    const double k = eu.dot(q - a) / D, kr = std::round(k);
+    if (kr < -1 || kr > 2 || std::abs(k - kr) * D > 2.0 * tol) return std::nullopt;
+    return kr;
+  };
+  // The paint of the bay's own separating lines (beside the car, in full view): a base line is
+  // painted like them, a floor joint or a shadow's edge is not.
+  const LineSegment* ref = nullptr;
+  for (const auto& sg : det.lines) {
+    const auto k = row_place(sg);
+    if (k && (*k == 0 || *k == 1) && (!ref || sg.length > ref->length)) ref = &sg;
+  }
+  if (!ref) return std::nullopt;
+
+  // A base line: paint along the entrance line at one depth, over the bay and the next bay on
+  // either side (the row's back line runs on behind its neighbours, where the car may hide the
+  // bay's own stretch). Read on the image at every depth in reach: what lines the detector
+  // fitted there may break at the car's mask. The paint must stand out by half the contrast of
+  // the bay's separating lines (a floor joint does not) over most of what is in view.
+  const double hw = 0.5 * std::max(2.0, ref->width), side = hw + std::max(3.0, hw);
+  const double c0 = 0.5 * ref->contrast;
+  std::vector<double> share;
+  const int d_lo = static_cast<int>(0.6 * nominal), d_hi = static_cast<int>(1.4 * nominal);
+  for (int d = d_lo; d <= d_hi; ++d) {
+    // Per bay's stretch (the neighbours', the bay's own): a parked car hides its bay's stretch.
+    double best = 0;
+    for (int k = -1; k <= 1; ++k) {
+      int seen = 0, paint = 0;
+      for (double u = k * D; u <= (k + 1) * D; u += 2.0) {
+        const Vector2d c = a + eu * (u + d * slant) + n * static_cast<double>(d);
+        if (!inside(roi, c + side * n, 0) || !inside(roi, c - side * n, 0)) continue;
+        ++seen;
+        const double v = std::max(
+            {sample(gray, c), sample(gray, c + 0.5 * hw * n), sample(gray, c - 0.5 * hw * n)});
+        if (v - std::max(sample(gray, c + side * n), sample(gray, c - side * n)) > c0) ++paint;
+      }
+      if (seen >= 0.15 * D) best = std::max(best, paint / static_cast<double>(seen));
+    }
+    share.push_back(best);
+  }
+  std::optional<double> best_base;
+  const auto top = std::max_element(share.begin(), share.end());
+  if (top != share.end() && *top >= 0.6) {
+    // The middle of the run of depths near the best: the line's width.
+    auto lo = top, hi = top;
+    while (lo != share.begin() && *(lo - 1) >= 0.8 * *top) --lo;
+    while (hi + 1 != share.end() && *(hi + 1) >= 0.8 * *top) ++hi;
+    best_base = d_lo + 0.5 * static_cast<double>((lo - share.begin()) + (hi - share.begin()));
+  }
+  if (best_base) return *best_base / ppm;
+
+  // Separating lines of the row (this bay's two, and the neighbours' outer ones) seen to end,
+  // with what lies past the end: the floor going on, as bright as beside the line, or not (a
+  // wall, or a car in the facing bay hiding the rest of a line that runs on).
+  struct End {
+    double d;
+    bool open;
+  };
+  std::vector<End> ends;
+  const double c_ref = std::max(10.0, ref->contrast);
+  for (const auto& sg : det.lines) {
+    if (!row_place(sg) || !painted_alike(sg, *ref)) continue;
+    const bool p1_far = n.dot(sg.p1 - a) > n.dot(sg.p0 - a);
+    const Vector2d end = p1_far ? sg.p1 : sg.p0;
+    const Vector2d out = p1_far ? sg.dir : Vector2d(-sg.dir);
+    const double d = n.dot(end - a);
+    if (d < 0.6 * nominal || d > 1.4 * nominal) continue;
+    if (!inside(roi, end + out * tol, 3)) continue;
+    const Vector2d off = sg.normal() * (std::max(2.0, sg.width) + 3.0);
+    double past = 0, beside = 0;
+    int m = 0;
+    for (double t = 0.3; t <= 1.0; t += 0.1, ++m) {
+      past += sample(gray, end + out * (t * tol));
+      beside += 0.5 * (sample(gray, end - out * (t * tol) + off) +
+                       sample(gray, end - out * (t * tol) - off));
+    }
+    ends.push_back({d, std::abs(past - beside) / m <= 0.35 * c_ref});
+  }
+  std::sort(ends.begin(), ends.end(), [](const End& x, const End& y) { return x.d < y.d; });
+  // A wall across the row: past that depth the image differs from the floor before it nearly
+  // everywhere along the row (parked cars leave floor between them).
+  auto wall_at = [&](double d) {
+    int seen = 0, other = 0;
+    for (double u = -D; u <= 2.0 * D; u += 2.0) {
+      const Vector2d c = a + eu * (u + d * slant) + n * d;
+      const Vector2d p = c + n * (0.6 * tol), q = c - n * (0.6 * tol);
+      if (!inside(roi, p, 0) || !inside(roi, q, 0)) continue;
+      ++seen;
+      if (std::abs(sample(gray, p) - sample(gray, q)) > 0.35 * c_ref) ++other;
+    }
+    return seen >= 0.5 * D && other >= 0.8 * seen;
+  };
+  // The largest group within 0.15 m (full-size lot), two lines at least, all open or at a wall.
+  size_t best_n = 0;
+  double best_mean = 0;
+  for (size_t i = 0; i < ends.size(); ++i) {
+    size_t j = i;
+    double sum = 0;
+    bool open = true;
+    while (j < ends.size() && ends[j].d - ends[i].d <= 0.15 * lot_ppm) {
+      open = open && ends[j].open;
+      sum += ends[j++].d;
+    }
+    const double mean = sum / static_cast<double>(j - i);
+    if (j - i > best_n && j - i >= 2 && (open || wall_at(mean))) {
+      best_n = j - i;
+      best_mean = mean;
+    }
+  }
+  if (best_n >= 2) return best_mean / ppm;
+  return std::nullopt;
 }
 
 cv::Mat draw_slots(const cv::Mat& image, const SlotDetection& det) {

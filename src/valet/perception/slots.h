@@ -40,6 +40,9 @@ struct Slot {
   SlotType type = SlotType::kPerpendicular;
   bool occupied = false;
   bool base_line = false;  // a painted base line was seen (otherwise inferred)
+  // The back was seen: a base line, or both separating lines ending at one depth. Otherwise
+  // depth_m is the nominal depth of the options (a parking manoeuvre should look again).
+  bool depth_measured = false;
   double score = 0;        // template-matching score, [0, 1]
   std::string template_name;
   double width_m = 0, depth_m = 0, angle_deg = 90;  // angle between entrance and split lines
@@ -138,6 +141,16 @@ class SlotDetector {
   // `image`: BGR or grey AVM image; `frame`: its metric definition.
   SlotDetection detect(const cv::Mat& image, const AvmFrame& frame) const;
   const SlotDetectorOptions& options() const { return opt_; }
+  // A second look at a bay found earlier: the back of the bay with entrance corners `a`, `b`
+  // (AVM pixels) and unit direction `axis` into it, read on `det`, this detector's detection on
+  // `image` (from inside the bay, where its own entrance line is under the car). The distance of
+  // the back from the entrance line, across it, in metres: a painted base line across the bay or
+  // its row's neighbours, else two or more of the row's separating lines ending in view at one
+  // depth; nullopt when neither is seen (then the depth is only the nominal one).
+  std::optional<double> measure_back(const cv::Mat& image, const AvmFrame& frame,
+                                     const SlotDetection& det, const Eigen::Vector2d& a,
+                                     const Eigen::Vector2d& b, const Eigen::Vector2d& axis,
+                                     SlotType type) const;
 
  private:
   SlotDetectorOptions opt_;

@@ -7,6 +7,7 @@
 #include <cmath>
 #include <filesystem>
 #include <functional>
+#include <optional>
 #include <random>
 
 #include <opencv2/imgcodecs.hpp>
@@ -103,6 +104,8 @@ TEST_F(SyntheticSlots, PerpendicularRowWithBaseLine) {
   for (const auto& sl : d.slots) {
     EXPECT_EQ(sl.type, SlotType::kPerpendicular);
     EXPECT_FALSE(sl.occupied);
+    EXPECT_TRUE(sl.depth_measured);
+    EXPECT_NEAR(sl.depth_m, 2.9, 0.05);
   }
 }
 
@@ -111,6 +114,8 @@ TEST_F(SyntheticSlots, PerpendicularWithoutBaseLine) {
   bay_row(s, {400, 60}, {0, 1}, {1, 0}, 2, 2.5, 5.0, 90, false);
   const auto d = SlotDetector(opt()).detect(s.img, frame);
   expect_found(s, d, "no_base_line");
+  // The lines run past the image border: the depth is the nominal one, and says so.
+  for (const auto& sl : d.slots) EXPECT_FALSE(sl.depth_measured);
 }
 
 TEST_F(SyntheticSlots, ParallelBays) {
@@ -506,6 +511,47 @@ TEST_F(SyntheticSlots, BayRunningPastTheImageBorderIsNotReportedEmpty) {
     expect_found(s, d, "past_border");
     ASSERT_EQ(d.slots.size(), 1u);
     EXPECT_EQ(d.slots[0].occupied, x0 > 450) << x0;
+  }
+}
+
+// A second look from inside a bay (the car's mask over its middle): its back is read from a
+// base line, else from the separating lines' ends when they end in view on open floor or at a
+// wall across the row; not when they run on past the image, end where the image is unseen, or
+// run on under a car in the facing bay.
+TEST_F(SyntheticSlots, BackOfAKnownBayReadFromInside) {
+  const Vector2d a(225, 170), b(375, 170), axis(0, 1);  // the middle bay of three, 2.5 m wide
+  enum Past { kFloor, kUnseen, kWall, kCar };
+  struct Case {
+    const char* what;
+    double depth_m;
+    bool base;
+    Past past;
+    std::optional<double> want;
+  };
+  const Case cases[] = {{"base line", 4.5, true, kFloor, 4.5},
+                        // cv::line's round caps run half the line width past the end.
+                        {"line ends", 4.7, false, kFloor, 4.7 + 0.075},
+                        {"lines run on", 8.0, false, kFloor, std::nullopt},
+                        {"ends unseen", 4.5, false, kUnseen, std::nullopt},
+                        {"wall", 8.0, false, kWall, 4.5},
+                        {"car behind", 8.0, false, kCar, std::nullopt}};
+  for (const Case& c : cases) {
+    Scene s = floor_scene(31);
+    bay_row(s, {75, 170}, {1, 0}, {0, 1}, 3, 2.5, c.depth_m, 90, c.base);
+    // Past 4.5 m (y = 440): the unseen region; a wall's smear over the whole row; a car in
+    // the facing bay, over the bay's own lines and a little beyond.
+    if (c.past == kUnseen) cv::rectangle(s.img, cv::Rect(0, 430, 600, 40), cv::Scalar::all(0), -1);
+    if (c.past == kWall) cv::rectangle(s.img, cv::Rect(0, 440, 600, 160), cv::Scalar::all(45), -1);
+    if (c.past == kCar) {
+      cv::rectangle(s.img, cv::Rect(205, 440, 190, 160), cv::Scalar(150, 60, 40), -1);
+    }
+    const SlotDetector det(opt());
+    const auto d = det.detect(s.img, frame);
+    const auto back = det.measure_back(s.img, frame, d, a, b, axis, SlotType::kPerpendicular);
+    ASSERT_EQ(back.has_value(), c.want.has_value()) << c.what;
+    if (c.want) {
+      EXPECT_NEAR(*back, *c.want, 0.05) << c.what;
+    }
   }
 }
 
