@@ -59,6 +59,26 @@ Vector2d median_point(const std::vector<std::array<Vector2d, 4>>& readings, int 
   return m;
 }
 
+double median_of(std::vector<double> v) {
+  auto m = v.begin() + v.size() / 2;
+  std::nth_element(v.begin(), m, v.end());
+  return *m;
+}
+
+// The track's back at the median of the depths seen, along its separating lines from its
+// entrance.
+void place_back(SlotTrack& t) {
+  const Vector2d e = t.corners[1] - t.corners[0];
+  const Vector2d split = (t.corners[3] - t.corners[0]) + (t.corners[2] - t.corners[1]);
+  if (e.norm() < 1e-9 || split.norm() < 1e-9) return;
+  const Vector2d eu = e.normalized(), s = split.normalized();
+  const double across = std::abs(eu.x() * s.y() - eu.y() * s.x());
+  if (across < 0.3) return;
+  const double depth = median_of(t.depths) / across;
+  t.corners[2] = t.corners[1] + s * depth;
+  t.corners[3] = t.corners[0] + s * depth;
+}
+
 // Removes the slots marked in `drop`, and the marking points only they used.
 void erase_slots(SlotDetection& det, const std::vector<char>& drop) {
   if (std::find(drop.begin(), drop.end(), 1) == drop.end()) return;
@@ -247,6 +267,7 @@ SlotDetection SlotTracker::update(const SlotDetection& det, const AvmFrame& fram
     if (match[d] < 0 || swap[d]) {
       t->sum.fill(Vector2d::Zero());
       t->count = 0;
+      t->depths.clear();
     }
     ++t->count;
     if (t->count == 1) t->readings.clear();
@@ -262,12 +283,21 @@ SlotDetection SlotTracker::update(const SlotDetection& det, const AvmFrame& fram
     if (t->count >= 3) {
       for (int c = 0; c < 4; ++c) t->corners[c] = median_point(t->readings, c, t->corners[c]);
     }
+    if (det.slots[d].depth_measured) {
+      t->depths.push_back(det.slots[d].depth_m);
+      if (t->depths.size() > 64) t->depths.erase(t->depths.begin());
+    }
+    if (!t->depths.empty()) place_back(*t);
     t->last = det.slots[d];
     ++t->hits;
     t->last_seen = frames_;
     Slot& o = out.slots[d];
     o.track_id = t->id;
     o.track_hits = t->hits;
+    if (!t->depths.empty()) {
+      o.depth_measured = true;
+      o.depth_m = median_of(t->depths);
+    }
     for (int c = 0; c < 4; ++c) {
       o.corners_m[c] = inv * t->corners[c];
       o.corners[c] = frame.to_pixel(o.corners_m[c]);
@@ -299,6 +329,10 @@ SlotDetection SlotTracker::update(const SlotDetection& det, const AvmFrame& fram
     for (int c = 0; c < 4; ++c) {
       s.corners_m[c] = inv * tr.corners[c];
       s.corners[c] = frame.to_pixel(s.corners_m[c]);
+    }
+    if (!tr.depths.empty()) {
+      s.depth_measured = true;
+      s.depth_m = median_of(tr.depths);
     }
     if (inside(s.corners[0]) && inside(s.corners[1])) carry[t] = s;
   }

@@ -46,6 +46,10 @@ struct SlotTrack {
   std::array<Eigen::Vector2d, 4> sum{};  // of the detections' corners
   int count = 0;                         // detections in `sum`
   std::vector<std::array<Eigen::Vector2d, 4>> readings;  // the detections' corners
+  // The depths (m, across the entrance line) of the detections that saw the back
+  // (Slot::depth_measured), the latest 64; when there are any, the back lies at their median,
+  // whatever the nominal depth of the others.
+  std::vector<double> depths;
   Slot last;                             // the latest detection (type, score, occupancy, ...)
   int hits = 0;
   int last_seen = 0;  // frame count when last detected

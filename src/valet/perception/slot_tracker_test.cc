@@ -290,5 +290,36 @@ TEST_F(Tracker, CarriedBayMustBeInTheImage) {
   EXPECT_EQ(out.slots.size(), 2u);
 }
 
+// A bay's back seen in one frame only (the others give the nominal depth) stays where it was
+// seen: the tracked back is the median of the measured depths, not of all readings.
+TEST_F(Tracker, BackSeenOnceOutweighsNominalDepths) {
+  SlotTracker tr;
+  for (int k = 0; k < 6; ++k) {
+    SlotDetection d = frame_of(pose(k), f, {0, 1, 2});
+    for (Slot& s : d.slots) s.depth_m = 5.0;  // nominal: bay_ground's backs
+    if (k == 2) {
+      // Bay 1's back seen 0.4 m nearer the entrance.
+      Slot& s = d.slots[1];
+      const Vector2d in = (s.corners_m[3] - s.corners_m[0]).normalized();
+      for (int c = 2; c < 4; ++c) {
+        s.corners_m[c] -= 0.4 * in;
+        s.corners[c] = f.to_pixel(s.corners_m[c]);
+      }
+      s.depth_m = 4.6;
+      s.depth_measured = true;
+    }
+    const auto out = tr.update(d, f, cv::Mat());
+    ASSERT_EQ(out.slots.size(), 3u);
+    if (k < 2) continue;
+    const Slot& s = out.slots[1];
+    EXPECT_TRUE(s.depth_measured) << k;
+    EXPECT_NEAR(s.depth_m, 4.6, 1e-9) << k;
+    const Vector2d back = 0.5 * (s.corners_m[2] + s.corners_m[3]);
+    const Vector2d entrance = 0.5 * (s.corners_m[0] + s.corners_m[1]);
+    EXPECT_NEAR((back - entrance).norm(), 4.6, 1e-3) << k;
+    EXPECT_FALSE(out.slots[0].depth_measured) << k;
+  }
+}
+
 }  // namespace
 }  // namespace valet::perception

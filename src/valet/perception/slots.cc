@@ -1720,33 +1720,55 @@ std::optional<double> SlotDetector::measure_back(const cv::Mat& image, const Avm
   // the bay's separating lines (a floor joint does not) over most of what is in view.
   const double hw = 0.5 * std::max(2.0, ref->width), side = hw + std::max(3.0, hw);
   const double c0 = 0.5 * ref->contrast;
-  std::vector<double> share;
   const int d_lo = static_cast<int>(0.6 * nominal), d_hi = static_cast<int>(1.4 * nominal);
-  for (int d = d_lo; d <= d_hi; ++d) {
-    // Per bay's stretch (the neighbours', the bay's own): a parked car hides its bay's stretch.
-    double best = 0;
-    for (int k = -1; k <= 1; ++k) {
-      int seen = 0, paint = 0;
-      for (double u = k * D; u <= (k + 1) * D; u += 2.0) {
-        const Vector2d c = a + eu * (u + d * slant) + n * static_cast<double>(d);
+  const int nd = d_hi - d_lo + 1;
+  // Per bay's stretch (the left neighbour's, the bay's own, the right neighbour's; a parked car
+  // hides its bay's stretch): samples in view and paint, per depth.
+  std::array<std::vector<int>, 3> seen, paint;
+  for (int k = 0; k < 3; ++k) {
+    seen[k].assign(nd, 0);
+    paint[k].assign(nd, 0);
+    for (int q = 0; q < nd; ++q) {
+      const double d = d_lo + q;
+      for (double u = (k - 1) * D; u <= k * D; u += 2.0) {
+        const Vector2d c = a + eu * (u + d * slant) + n * d;
         if (!inside(roi, c + side * n, 0) || !inside(roi, c - side * n, 0)) continue;
-        ++seen;
+        ++seen[k][q];
         const double v = std::max(
             {sample(gray, c), sample(gray, c + 0.5 * hw * n), sample(gray, c - 0.5 * hw * n)});
-        if (v - std::max(sample(gray, c + side * n), sample(gray, c - side * n)) > c0) ++paint;
+        if (v - std::max(sample(gray, c + side * n), sample(gray, c - side * n)) > c0) {
+          ++paint[k][q];
+        }
       }
-      if (seen >= 0.15 * D) best = std::max(best, paint / static_cast<double>(seen));
     }
-    share.push_back(best);
+  }
+  auto share = [&](int k, int q) {
+    return seen[k][q] >= 0.15 * D ? paint[k][q] / static_cast<double>(seen[k][q]) : 0.0;
+  };
+  int bk = 0, bq = 0;
+  for (int k = 0; k < 3; ++k) {
+    for (int q = 0; q < nd; ++q) {
+      if (share(k, q) > share(bk, bq)) bk = k, bq = q;
+    }
   }
   std::optional<double> best_base;
-  const auto top = std::max_element(share.begin(), share.end());
-  if (top != share.end() && *top >= 0.6) {
-    // The middle of the run of depths near the best: the line's width.
-    auto lo = top, hi = top;
-    while (lo != share.begin() && *(lo - 1) >= 0.8 * *top) --lo;
-    while (hi + 1 != share.end() && *(hi + 1) >= 0.8 * *top) ++hi;
-    best_base = d_lo + 0.5 * static_cast<double>((lo - share.begin()) + (hi - share.begin()));
+  const double top = share(bk, bq);
+  if (top >= 0.6) {
+    // The run of depths within 80 % of the best: the line's width. Its middle is the line's,
+    // unless one side of the run is cut by the region out of view (the car's mask right in
+    // front of the line): then half a line width in from the other side.
+    int lo = bq, hi = bq;
+    while (lo > 0 && share(bk, lo - 1) >= 0.8 * top) --lo;
+    while (hi + 1 < nd && share(bk, hi + 1) >= 0.8 * top) ++hi;
+    auto cut = [&](int q) { return q < 0 || q >= nd || seen[bk][q] < 0.7 * seen[bk][bq]; };
+    const double half = 0.5 * std::max(0.0, ref->width - 1.0);
+    if (!cut(lo - 1) && !cut(hi + 1)) {
+      best_base = d_lo + 0.5 * (lo + hi);
+    } else if (!cut(hi + 1)) {
+      best_base = d_lo + hi - half;
+    } else if (!cut(lo - 1)) {
+      best_base = d_lo + lo + half;
+    }
   }
   if (best_base) return *best_base / ppm;
 
@@ -1781,15 +1803,15 @@ std::optional<double> SlotDetector::measure_back(const cv::Mat& image, const Avm
   // A wall across the row: past that depth the image differs from the floor before it nearly
   // everywhere along the row (parked cars leave floor between them).
   auto wall_at = [&](double d) {
-    int seen = 0, other = 0;
+    int in_view = 0, other = 0;
     for (double u = -D; u <= 2.0 * D; u += 2.0) {
       const Vector2d c = a + eu * (u + d * slant) + n * d;
       const Vector2d p = c + n * (0.6 * tol), q = c - n * (0.6 * tol);
       if (!inside(roi, p, 0) || !inside(roi, q, 0)) continue;
-      ++seen;
+      ++in_view;
       if (std::abs(sample(gray, p) - sample(gray, q)) > 0.35 * c_ref) ++other;
     }
-    return seen >= 0.5 * D && other >= 0.8 * seen;
+    return in_view >= 0.5 * D && other >= 0.8 * in_view;
   };
   // The largest group within 0.15 m (full-size lot), two lines at least, all open or at a wall.
   size_t best_n = 0;

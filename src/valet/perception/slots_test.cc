@@ -520,7 +520,7 @@ TEST_F(SyntheticSlots, BayRunningPastTheImageBorderIsNotReportedEmpty) {
 // run on under a car in the facing bay.
 TEST_F(SyntheticSlots, BackOfAKnownBayReadFromInside) {
   const Vector2d a(225, 170), b(375, 170), axis(0, 1);  // the middle bay of three, 2.5 m wide
-  enum Past { kFloor, kUnseen, kWall, kCar };
+  enum Past { kFloor, kUnseen, kWall, kCar, kParkedBeside };
   struct Case {
     const char* what;
     double depth_m;
@@ -529,6 +529,9 @@ TEST_F(SyntheticSlots, BackOfAKnownBayReadFromInside) {
     std::optional<double> want;
   };
   const Case cases[] = {{"base line", 4.5, true, kFloor, 4.5},
+                        // Its near edge out of view (the AVM's blind region behind the car,
+                        // to y = 420), the neighbours' stretches under parked cars.
+                        {"base line at the mask", 4.2, true, kParkedBeside, 4.2},
                         // cv::line's round caps run half the line width past the end.
                         {"line ends", 4.7, false, kFloor, 4.7 + 0.075},
                         {"lines run on", 8.0, false, kFloor, std::nullopt},
@@ -542,6 +545,12 @@ TEST_F(SyntheticSlots, BackOfAKnownBayReadFromInside) {
     // the facing bay, over the bay's own lines and a little beyond.
     if (c.past == kUnseen) cv::rectangle(s.img, cv::Rect(0, 430, 600, 40), cv::Scalar::all(0), -1);
     if (c.past == kWall) cv::rectangle(s.img, cv::Rect(0, 440, 600, 160), cv::Scalar::all(45), -1);
+    if (c.past == kParkedBeside) {
+      cv::rectangle(s.img, cv::Rect(215, 400, 170, 10), cv::Scalar::all(0), -1);
+      for (const int x : {85, 395}) {
+        cv::rectangle(s.img, cv::Rect(x, 330, 120, 150), cv::Scalar(150, 60, 40), -1);
+      }
+    }
     if (c.past == kCar) {
       cv::rectangle(s.img, cv::Rect(205, 440, 190, 160), cv::Scalar(150, 60, 40), -1);
     }
@@ -550,7 +559,7 @@ TEST_F(SyntheticSlots, BackOfAKnownBayReadFromInside) {
     const auto back = det.measure_back(s.img, frame, d, a, b, axis, SlotType::kPerpendicular);
     ASSERT_EQ(back.has_value(), c.want.has_value()) << c.what;
     if (c.want) {
-      EXPECT_NEAR(*back, *c.want, 0.05) << c.what;
+      EXPECT_NEAR(*back, *c.want, 0.03) << c.what;
     }
   }
 }
