@@ -455,6 +455,29 @@ std::vector<MarkingPoint> crossing_points(const std::vector<MarkingPoint>& pts,
   return out;
 }
 
+// Samples every 2 px along a painted line from p, `len` px along the unit `d`: the centre (the
+// brightest of it and half the half-width `hw` to either side) beats the brighter of the two
+// sides, `side` px out, by c0. Counts all samples, those in view (both sides inside the ROI)
+// and those that read as paint.
+struct PaintCount {
+  int all = 0, seen = 0, paint = 0;
+};
+PaintCount count_paint(const cv::Mat& gray, const cv::Mat& roi, const Vector2d& p,
+                       const Vector2d& d, double len, double hw, double side, double c0) {
+  const Vector2d n(-d.y(), d.x());
+  PaintCount k;
+  for (double t = 0; t <= len; t += 2.0) {
+    ++k.all;
+    const Vector2d c = p + t * d;
+    if (!inside(roi, c + side * n, 0) || !inside(roi, c - side * n, 0)) continue;
+    ++k.seen;
+    const double v =
+        std::max({sample(gray, c), sample(gray, c + 0.5 * hw * n), sample(gray, c - 0.5 * hw * n)});
+    if (v - std::max(sample(gray, c + side * n), sample(gray, c - side * n)) > c0) ++k.paint;
+  }
+  return k;
+}
+
 // The share of samples (every 2 px from p to q, along a painted line of width w) where the
 // centre beats the brighter side by c0: how much paint a worn stretch of line still shows;
 // 0 when under 70 % of it can be read (outside the image or the ROI).
@@ -462,19 +485,9 @@ double paint_share(const cv::Mat& gray, const cv::Mat& roi, const Vector2d& p, c
                    double w, double c0) {
   const double len = (q - p).norm();
   if (len < 1.0) return 0.0;
-  const Vector2d d = (q - p) / len, n(-d.y(), d.x());
   const double hw = 0.5 * std::max(2.0, w), side = hw + std::max(2.0, hw);
-  int seen = 0, all = 0, paint = 0;
-  for (double t = 0; t <= len; t += 2.0) {
-    ++all;
-    const Vector2d c = p + t * d;
-    if (!inside(roi, c + side * n, 0) || !inside(roi, c - side * n, 0)) continue;
-    ++seen;
-    const double v =
-        std::max({sample(gray, c), sample(gray, c + 0.5 * hw * n), sample(gray, c - 0.5 * hw * n)});
-    if (v - std::max(sample(gray, c + side * n), sample(gray, c - side * n)) > c0) ++paint;
-  }
-  return seen >= 0.7 * all ? paint / double(seen) : 0.0;
+  const PaintCount k = count_paint(gray, roi, p, (q - p) / len, len, hw, side, c0);
+  return k.seen >= 0.7 * k.all ? k.paint / double(k.seen) : 0.0;
 }
 
 // Row completion: the separating line next to a confirmed bay, looked for on the image where
@@ -1730,16 +1743,10 @@ std::optional<double> SlotDetector::measure_back(const cv::Mat& image, const Avm
     paint[k].assign(nd, 0);
     for (int q = 0; q < nd; ++q) {
       const double d = d_lo + q;
-      for (double u = (k - 1) * D; u <= k * D; u += 2.0) {
-        const Vector2d c = a + eu * (u + d * slant) + n * d;
-        if (!inside(roi, c + side * n, 0) || !inside(roi, c - side * n, 0)) continue;
-        ++seen[k][q];
-        const double v = std::max(
-            {sample(gray, c), sample(gray, c + 0.5 * hw * n), sample(gray, c - 0.5 * hw * n)});
-        if (v - std::max(sample(gray, c + side * n), sample(gray, c - side * n)) > c0) {
-          ++paint[k][q];
-        }
-      }
+      const PaintCount pc =
+          count_paint(gray, roi, a + eu * ((k - 1) * D + d * slant) + n * d, eu, D, hw, side, c0);
+      seen[k][q] = pc.seen;
+      paint[k][q] = pc.paint;
     }
   }
   auto share = [&](int k, int q) {
