@@ -14,10 +14,10 @@ namespace valet::perception {
 namespace {
 
 // Measured and floors (measured minus about one image's worth), updated with the method.
-// Measured 2026-12-14 (ninth session): points 1.00 (19/19) / 0.79 (19/24), slots 1.00 (10/10)
-// / 0.71 (10/14) (second session: 1.00 / 0.71, 1.00 / 0.64).
+// Measured 2026-12-14 (twelfth session): points 1.00 (19/19) / 0.79 (19/24), slots 1.00 (11/11)
+// / 0.79 (11/14) (ninth session: slots 1.00 / 0.71; second session: 1.00 / 0.71, 1.00 / 0.64).
 constexpr double PS2_POINT_PRECISION_FLOOR = 0.90, PS2_POINT_RECALL_FLOOR = 0.70;
-constexpr double PS2_SLOT_PRECISION_FLOOR = 0.90, PS2_SLOT_RECALL_FLOOR = 0.64;
+constexpr double PS2_SLOT_PRECISION_FLOOR = 0.90, PS2_SLOT_RECALL_FLOOR = 0.71;
 
 TEST(Ps2Dev, PrecisionRecallFloor) {
   const std::filesystem::path dir = std::string(VALET_SHARED_DIR) + "/data/ps2-dev";

@@ -1270,7 +1270,8 @@ SlotDetection SlotDetector::detect(const cv::Mat& image, const AvmFrame& frame) 
       // Bays without any entrance line rest on two lines alone: ask for a clearer match. Two
       // junctions on a painted entrance line are strong evidence by themselves: a weaker match
       // will do (separating lines painted as short stubs match full-depth templates poorly).
-      const bool weak = !a.has_entrance_line || !b.has_entrance_line;
+      const bool weak = !(a.has_entrance_line || a.hidden_junction) ||
+                        !(b.has_entrance_line || b.hidden_junction);
       const bool loose = a.relaxed || b.relaxed;
       if (slot.score < opt_.min_score + (loose ? 0.3 : weak ? 0.15 : -0.15)) {
         det.hypotheses.push_back({a.px, b.px, h.type, slot.score, slot.template_name, "score"});
@@ -1539,6 +1540,7 @@ SlotDetection SlotDetector::detect(const cv::Mat& image, const AvmFrame& frame) 
             m.split_dir = P.split_dir;
             m.entrance_dir = eu;
             m.has_entrance_line = false;
+            m.hidden_junction = true;
             m.split = -1;
             m.entrance = best_q;
             det.row_reads.push_back({c, P.px, 1.0, true});

@@ -26,6 +26,9 @@ struct MarkingPoint {
   Eigen::Vector2d split_dir;      // unit, along the separating line into the slot
   Eigen::Vector2d entrance_dir;   // unit, along the entrance line (arbitrary sign)
   bool has_entrance_line = true;  // false: inferred from the separating line's end alone
+  // A painted entrance line ends at it where the image stops (the vehicle mask, PS2.0's black
+  // box): the junction is hidden, not missing.
+  bool hidden_junction = false;
   // From two line ends paired on looser terms (directions or end contrasts further apart):
   // its bays need a clearer template match.
   bool relaxed = false;
