@@ -445,27 +445,36 @@ TEST_F(SyntheticSlots, GlareBlobPastALineEndIsNotItsEntranceLine) {
 // box): the separating line at the mask's edge is hidden, the entrance line comes out from
 // under the mask there. Row completion from the bay on the far side puts the hidden junction
 // where the entrance line leaves the mask, and the bay beyond it is found; without row
-// completion it is not.
+// completion it is not. The bay under the mask, between the hidden junction and the next line
+// out, is found too (the entrance line reaches the junction: the score of two junctions on a
+// painted entrance line), and reported occupied: the cameras cannot see into it.
 TEST_F(SyntheticSlots, JunctionHiddenByTheVehicleMaskIsWhereTheEntranceLineLeavesIt) {
   Scene s = floor_scene(23);
   const double y = 300, depth = 5.0 * kPpm;
   paint(s.img, {40, y}, {560, y});
-  for (double x : {100.0, 252.0, 400.0, 550.0}) paint(s.img, {x, y}, {x, y + depth});
+  for (double x : {100.0, 252.0, 550.0}) paint(s.img, {x, y}, {x, y + depth});
+  // The line beyond the mask a 0.7 m stub: the bay under the mask matches 0.57, under the
+  // weak-point score (0.60), over the junctions' (0.30).
+  paint(s.img, {400, y}, {400, y + 0.7 * kPpm});
   cv::rectangle(s.img, s.vehicle, cv::Scalar::all(0), cv::FILLED);
-  auto found = [&](const SlotDetection& d) {
+  auto find = [&](const SlotDetection& d, double x0, double x1) -> const Slot* {
     for (const auto& sl : d.slots) {
       const Vector2d a = sl.corners[0], b = sl.corners[1];
-      const Vector2d p(100, y), q(252, y);
+      const Vector2d p(x0, y), q(x1, y);
       if (((a - p).norm() < 10 && (b - q).norm() < 10) ||
           ((a - q).norm() < 10 && (b - p).norm() < 10))
-        return true;
+        return &sl;
     }
-    return false;
+    return nullptr;
   };
   SlotDetectorOptions o = opt();
-  EXPECT_TRUE(found(SlotDetector(o).detect(s.img, frame)));
+  const SlotDetection d = SlotDetector(o).detect(s.img, frame);
+  EXPECT_TRUE(find(d, 100, 252));
+  const Slot* under = find(d, 252, 400);
+  ASSERT_TRUE(under);
+  EXPECT_TRUE(under->occupied);
   o.complete_rows = false;
-  EXPECT_FALSE(found(SlotDetector(o).detect(s.img, frame)));
+  EXPECT_FALSE(find(SlotDetector(o).detect(s.img, frame), 100, 252));
 }
 
 // A bay beside the aisle whose second separating line shows a third of the first one's paint
