@@ -175,7 +175,12 @@ Scenario generate_scenario(uint64_t seed, const std::string& kind, const camera:
 
   // Structure: walls and pillars indoors, curbs and lamp posts outdoors; posters and signs.
   const double wall_h = indoor ? s.lighting.ceiling_height : 2.0;
-  const Eigen::Vector2d c0(0, 0), c1(X, 0), c2(X, Y), c3(0, Y);
+  // The edge rows' bays end at the lot's edge, their base lines centred on it: walls and curbs
+  // stand just outside the paint (their boxes are centred on from-to), so the inner face is
+  // where it stops.
+  const double wall_t = 0.25, curb_w = 0.2;
+  const double out = 0.5 * (indoor ? wall_t : curb_w) + 0.5 * s.default_paint.width;
+  const Eigen::Vector2d c0(-out, -out), c1(X + out, -out), c2(X + out, Y + out), c3(-out, Y + out);
   const Eigen::Vector2d corners[] = {c0, c1, c2, c3};
   const Color wall_color =
       indoor ? Color(uni(0.55, 0.75), uni(0.55, 0.72), uni(0.5, 0.7)) : Color(0.6, 0.58, 0.55);
@@ -185,7 +190,7 @@ Scenario generate_scenario(uint64_t seed, const std::string& kind, const camera:
       w.from = corners[i];
       w.to = corners[(i + 1) % 4];
       w.height = wall_h;
-      w.thickness = 0.25;
+      w.thickness = wall_t;
       w.color = wall_color;
       s.walls.push_back(w);
     } else {
@@ -193,7 +198,7 @@ Scenario generate_scenario(uint64_t seed, const std::string& kind, const camera:
       c.from = corners[i];
       c.to = corners[(i + 1) % 4];
       c.height = 0.15;
-      c.width = 0.2;
+      c.width = curb_w;
       s.curbs.push_back(c);
     }
   }
@@ -220,13 +225,15 @@ Scenario generate_scenario(uint64_t seed, const std::string& kind, const camera:
   }
   int pseed = 0;
   for (size_t w = 0; w < s.walls.size(); ++w) {
-    const double len = (s.walls[w].to - s.walls[w].from).norm();
+    // Along the lot's edge (the edge walls run `out` past it at each end).
+    const bool edge = indoor && w < 4;
+    const double len = (s.walls[w].to - s.walls[w].from).norm() - (edge ? 2 * out : 0.0);
     const int face = 0;  // walls run counter-clockwise or face the lot: the left side
     for (double at = uni(1, 3); at < len - 1.0; at += uni(2.5, 5.0)) {
       PosterSpec p;
       p.on = "wall";
       p.index = static_cast<int>(w);
-      p.at = at;
+      p.at = at + (edge ? out : 0.0);
       p.face = face;
       p.size = Eigen::Vector2d(uni(0.6, 1.4), uni(0.7, 1.2));
       p.z = std::min(wall_h - p.size.y() / 2 - 0.05, uni(1.0, 1.8));

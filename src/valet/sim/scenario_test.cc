@@ -3,6 +3,8 @@
 #include <algorithm>
 #include <set>
 #include <string>
+#include <tuple>
+#include <vector>
 
 #include "valet/camera/rig.h"
 #include "valet/common/error.h"
@@ -154,6 +156,40 @@ TEST(Scenario, ShippedRoutesDriveWithoutCollision) {
   for (const char* name : {"rideon-indoor", "rideon-outdoor", "passenger-lot"}) {
     const Scenario s = load_scenario(std::string(VALET_SOURCE_DIR "/scenarios/") + name + ".yaml");
     drive_lap(s, camera::load_rig(std::string(VALET_SOURCE_DIR "/scenarios/") + s.rig));
+  }
+}
+
+// The edge rows' bays end at the wall's or the curb's inner face, their base lines painted whole
+// before it, not under it (the cameras read a bay's back where its paint ends; a bay under the
+// wall cannot be parked in to its end).
+TEST(Generate, BaysEndAtTheWallsAndCurbsFaces) {
+  for (const char* rig_name : {"rideon", "passenger"}) {
+    const camera::Rig rig =
+        camera::load_rig(std::string(VALET_SOURCE_DIR "/data/rigs/") + rig_name + ".yaml");
+    for (uint64_t seed = 201; seed <= 204; ++seed) {
+      for (const char* kind : {"indoor", "outdoor"}) {
+        const Scenario s = generate_scenario(seed, kind, rig);
+        const World w = build_world(s);
+        std::vector<std::tuple<Eigen::Vector2d, Eigen::Vector2d, double>> edges;
+        for (const auto& wl : s.walls) edges.emplace_back(wl.from, wl.to, 0.5 * wl.thickness);
+        for (const auto& c : s.curbs) edges.emplace_back(c.from, c.to, 0.5 * c.width);
+        double closest = 1e9;
+        for (const auto& b : w.gt.bays) {
+          for (const Eigen::Vector2d& p : b.corners) {
+            for (const auto& [a, e, half] : edges) {
+              const Eigen::Vector2d d = e - a;
+              const double u = std::clamp((p - a).dot(d) / d.squaredNorm(), 0.0, 1.0);
+              closest = std::min(closest, (p - (a + u * d)).norm() - half);
+            }
+          }
+        }
+        // Corners lie on the lines' centres: the base line's half width on the floor before the
+        // face, and no more (the edge rows reach the edge).
+        const double hw = 0.5 * s.default_paint.width;
+        EXPECT_GE(closest, hw - 1e-9) << rig_name << " " << kind << " " << seed;
+        EXPECT_LT(closest, hw + 0.01) << rig_name << " " << kind << " " << seed;
+      }
+    }
   }
 }
 
