@@ -1754,14 +1754,18 @@ std::optional<double> SlotDetector::measure_back(const cv::Mat& image, const Avm
   auto share = [&](int k, int q) {
     return seen[k][q] >= 0.15 * D ? paint[k][q] / static_cast<double>(seen[k][q]) : 0.0;
   };
-  int bk = 0, bq = 0;
-  for (int k = 0; k < 3; ++k) {
-    for (int q = 0; q < nd; ++q) {
-      if (share(k, q) > share(bk, bq)) bk = k, bq = q;
+  // The first line going in from the entrance: what lies past the back (a curb's bright edge,
+  // a wall's foot, the facing row's lines) may read as paint too. Its depth is where the
+  // stretch reading most paint peaks.
+  int bk = 0, bq = -1;
+  for (int q = 0; q < nd; ++q) {
+    for (int k = 0; k < 3; ++k) {
+      if (share(k, q) >= 0.6 && (bq < 0 || share(k, q) > share(bk, bq))) bk = k, bq = q;
     }
+    if (bq >= 0 && q > bq && std::max({share(0, q), share(1, q), share(2, q)}) < 0.6) break;
   }
   std::optional<double> best_base;
-  const double top = share(bk, bq);
+  const double top = bq >= 0 ? share(bk, bq) : 0.0;
   if (top >= 0.6) {
     // The run of depths within 80 % of the best: the line's width. Its middle is the line's,
     // unless one side of the run is cut by the region out of view (the car's mask right in
@@ -1822,9 +1826,11 @@ std::optional<double> SlotDetector::measure_back(const cv::Mat& image, const Avm
     }
     return in_view >= 0.5 * D && other >= 0.8 * in_view;
   };
-  // The largest group within 0.15 m (full-size lot), two lines at least, all open or at a wall.
+  // The largest group within 0.15 m (full-size lot), two lines at least, all open or at a wall;
+  // of groups as large, the farthest. Its farthest end is the depth: worn paint ends short of
+  // where it was painted to, never past it.
   size_t best_n = 0;
-  double best_mean = 0;
+  double best_d = 0;
   for (size_t i = 0; i < ends.size(); ++i) {
     size_t j = i;
     double sum = 0;
@@ -1834,12 +1840,12 @@ std::optional<double> SlotDetector::measure_back(const cv::Mat& image, const Avm
       sum += ends[j++].d;
     }
     const double mean = sum / static_cast<double>(j - i);
-    if (j - i > best_n && j - i >= 2 && (open || wall_at(mean))) {
+    if (j - i >= best_n && j - i >= 2 && (open || wall_at(mean))) {
       best_n = j - i;
-      best_mean = mean;
+      best_d = ends[j - 1].d;
     }
   }
-  if (best_n >= 2) return best_mean / ppm;
+  if (best_n >= 2) return best_d / ppm;
   return std::nullopt;
 }
 

@@ -529,7 +529,7 @@ TEST_F(SyntheticSlots, BayRunningPastTheImageBorderIsNotReportedEmpty) {
 // run on under a car in the facing bay.
 TEST_F(SyntheticSlots, BackOfAKnownBayReadFromInside) {
   const Vector2d a(225, 170), b(375, 170), axis(0, 1);  // the middle bay of three, 2.5 m wide
-  enum Past { kFloor, kUnseen, kWall, kCar, kParkedBeside };
+  enum Past { kFloor, kUnseen, kWall, kCar, kParkedBeside, kCurb, kWorn };
   struct Case {
     const char* what;
     double depth_m;
@@ -541,15 +541,27 @@ TEST_F(SyntheticSlots, BackOfAKnownBayReadFromInside) {
                         // Its near edge out of view (the AVM's blind region behind the car,
                         // to y = 420), the neighbours' stretches under parked cars.
                         {"base line at the mask", 4.2, true, kParkedBeside, 4.2},
+                        // A worn base line, then a curb whose far edge reads as more paint.
+                        {"base line before a curb", 4.2, true, kCurb, 4.2},
                         // cv::line's round caps run half the line width past the end.
                         {"line ends", 4.7, false, kFloor, 4.7 + 0.075},
+                        // Worn ends short of the painted 4.7 m by 0.1-0.14 m but one: the farthest.
+                        {"worn line ends", 4.7, false, kWorn, 4.7 + 0.075},
                         {"lines run on", 8.0, false, kFloor, std::nullopt},
                         {"ends unseen", 4.5, false, kUnseen, std::nullopt},
                         {"wall", 8.0, false, kWall, 4.5},
                         {"car behind", 8.0, false, kCar, std::nullopt}};
   for (const Case& c : cases) {
     Scene s = floor_scene(31);
-    bay_row(s, {75, 170}, {1, 0}, {0, 1}, 3, 2.5, c.depth_m, 90, c.base);
+    if (c.past == kWorn) {
+      paint(s.img, {39, 170}, {561, 170});
+      const double len_m[] = {4.56, 4.58, 4.6, 4.7};
+      for (int i = 0; i < 4; ++i) {
+        paint(s.img, {75.0 + 150 * i, 170}, {75.0 + 150 * i, 170 + len_m[i] * kPpm});
+      }
+    } else {
+      bay_row(s, {75, 170}, {1, 0}, {0, 1}, 3, 2.5, c.depth_m, 90, c.base);
+    }
     // Past 4.5 m (y = 440): the unseen region; a wall's smear over the whole row; a car in
     // the facing bay, over the bay's own lines and a little beyond.
     if (c.past == kUnseen) cv::rectangle(s.img, cv::Rect(0, 430, 600, 40), cv::Scalar::all(0), -1);
@@ -559,6 +571,13 @@ TEST_F(SyntheticSlots, BackOfAKnownBayReadFromInside) {
       for (const int x : {85, 395}) {
         cv::rectangle(s.img, cv::Rect(x, 330, 120, 150), cv::Scalar(150, 60, 40), -1);
       }
+    }
+    if (c.past == kCurb) {
+      for (int x = 80; x < 600; x += 30) {
+        cv::rectangle(s.img, cv::Rect(x, 414, 6, 16), cv::Scalar::all(126), -1);
+      }
+      cv::rectangle(s.img, cv::Rect(0, 432, 600, 20), cv::Scalar::all(150), -1);
+      cv::rectangle(s.img, cv::Rect(0, 452, 600, 4), cv::Scalar::all(235), -1);
     }
     if (c.past == kCar) {
       cv::rectangle(s.img, cv::Rect(205, 440, 190, 160), cv::Scalar(150, 60, 40), -1);
