@@ -331,6 +331,10 @@ void run_mission(const MissionArgs& a) {
     const bool correct = tb.bay && tb.distance < 0.5 * tb.bay->entrance_width();
     bay["correct"] = correct;
     bay["looks"] = job.bays_tried().back().looks;
+    bay["back_seen_from_inside"] = job.bays_tried().back().back_seen;
+    if (job.bays_tried().back().back_seen) {
+      bay["aisle_depth_m"] = job.bays_tried().back().aisle_depth;
+    }
     bay["type"] = motion::bay_type_name(chosen.type);
     bay["corners"] = json::array();
     for (const auto& c : chosen.corners) bay["corners"].push_back({c.x(), c.y()});

@@ -388,14 +388,7 @@ struct CameraBayFinder {
     }
     const auto depth = detector->measure_back(last_image, avm.frame, last, a, b, axis, type);
     if (!depth) return std::nullopt;
-    // Back corners at that distance across the entrance line, along the bay's axis.
-    const Eigen::Vector2d ax = planned.axis();
-    const Eigen::Vector2d eu = (planned.corners[1] - planned.corners[0]).normalized();
-    const double across = std::abs(eu.x() * ax.y() - eu.y() * ax.x());
-    Bay out = planned;
-    out.corners[2] = planned.corners[1] + ax * (*depth / across);
-    out.corners[3] = planned.corners[0] + ax * (*depth / across);
-    return out;
+    return motion::with_back_at(planned, *depth);
   }
 
   // One look; the bay once confirmed.

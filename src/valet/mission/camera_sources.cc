@@ -219,15 +219,19 @@ AvmBaySource::AvmBaySource(const camera::Rig& rig) : db_(perception::TemplateDat
       perception::scaled_slot_options(rig.vehicle.length, rig.vehicle.width), &db_);
 }
 
-std::vector<SlotSighting> AvmBaySource::look(const std::map<std::string, cv::Mat>& cameras) {
+cv::Mat AvmBaySource::avm(const std::map<std::string, cv::Mat>& cameras) const {
   std::vector<cv::Mat> src;
   for (const auto& s : lut_.header().sources) {
     auto it = cameras.find(s.name);
     if (it == cameras.end()) throw InputError("AVM look: camera '" + s.name + "' missing");
     src.push_back(it->second);
   }
+  return lut_.apply(src);
+}
+
+std::vector<SlotSighting> AvmBaySource::look(const std::map<std::string, cv::Mat>& cameras) {
   ++looks_;
-  const perception::SlotDetection det = detector_->detect(lut_.apply(src), frame_);
+  const perception::SlotDetection det = detector_->detect(avm(cameras), frame_);
   std::vector<SlotSighting> out;
   for (const perception::Slot& slot : det.slots) {
     SlotSighting s;
@@ -237,6 +241,20 @@ std::vector<SlotSighting> AvmBaySource::look(const std::map<std::string, cv::Mat
     out.push_back(s);
   }
   return out;
+}
+
+std::optional<double> AvmBaySource::back_depth(const std::map<std::string, cv::Mat>& cameras,
+                                               const SlotSighting& bay) {
+  const cv::Mat image = avm(cameras);
+  const perception::SlotDetection det = detector_->detect(image, frame_);
+  const Eigen::Vector2d a = frame_.to_pixel(bay.corners[0]), b = frame_.to_pixel(bay.corners[1]);
+  const Eigen::Vector2d into =
+      0.5 * (bay.corners[2] + bay.corners[3]) - 0.5 * (bay.corners[0] + bay.corners[1]);
+  const Eigen::Vector2d axis =
+      (frame_.to_pixel(bay.corners[0] + into.normalized()) - a).normalized();
+  const auto type = perception::slot_type_from_name(motion::bay_type_name(bay.type));
+  return detector_->measure_back(image, frame_, det, a, b, axis,
+                                 type.value_or(perception::SlotType::kPerpendicular));
 }
 
 }  // namespace valet::mission

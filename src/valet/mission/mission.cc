@@ -98,6 +98,7 @@ struct Mission::Impl {
   std::unique_ptr<motion::PathTracker> tracker;
   motion::PlanResult plan;
   int replans = 0, attempts = 0;
+  bool looked_inside = false;  // the second look from inside this attempt's bay was made
   double phase_since = 0;
 
   // Summon.
@@ -163,6 +164,11 @@ std::optional<SE2> Mission::ground_from_mission() const {
 }
 
 bool Mission::wants_all_cameras() const {
+  if (state_ == State::kPark) {
+    // The second look from inside the bay, in the first settle.
+    return impl_->park_phase == Impl::ParkPhase::kSettle && !impl_->looked_inside &&
+           bay_source_ != nullptr;
+  }
   return state_ == State::kFollow && impl_->frames_in_follow % std::max(1, cfg_.look_every) == 0;
 }
 
@@ -423,6 +429,7 @@ void Mission::tick(double t, const std::map<std::string, cv::Mat>* cameras, int 
             m.park_phase = Impl::ParkPhase::kStop;
             m.phase_since = t;
             m.replans = 0;
+            m.looked_inside = false;
             ++m.attempts;
             transition(State::kPark,
                        fmt::format("empty {} bay confirmed after {} looks, centre ({:.2f}, {:.2f})",
@@ -501,6 +508,25 @@ void Mission::tick(double t, const std::map<std::string, cv::Mat>* cameras, int 
         case Impl::ParkPhase::kSettle: {
           brake();
           if (!standing() || t - m.phase_since < 0.5 || !frame_pose) break;
+          if (!m.looked_inside && bay_source_) {
+            // From inside, the cameras may see the back the aisle view did not reach (the car
+            // hides the bay's own entrance line, not its back): the goal moves with it.
+            if (!cameras || cameras->size() < 2) break;  // wait for a frame with every camera
+            m.looked_inside = true;
+            SlotSighting in_car;
+            in_car.type = bay.type;
+            const SE2 inv = pose_.inverse();
+            for (int i = 0; i < 4; ++i) in_car.corners[i] = inv * bay.corners[i];
+            if (const auto depth = bay_source_->back_depth(*cameras, in_car)) {
+              ChosenBay& c = tried_.back();
+              c.aisle_depth = bay.depth();
+              c.back_seen = true;
+              c.bay = motion::with_back_at(bay, *depth);
+              m.plan.goal = motion::bay_goal(g_, bay, m.plan.reversed_in);
+              spdlog::info("mission: from inside, the bay's back at {:.2f} m (was {:.2f} m)",
+                           bay.depth(), c.aisle_depth);
+            }
+          }
           // Up to two corrections from inside the bay while the estimate is off by more than a
           // quarter of the bay's slack (as motion::park does).
           const double off = (pose_.translation() - m.plan.goal.translation()).norm();

@@ -106,6 +106,15 @@ class BaySource {
   virtual ~BaySource() = default;
   // The four cameras by name (the AVM is made from them).
   virtual std::vector<SlotSighting> look(const std::map<std::string, cv::Mat>& cameras) = 0;
+  // A second look from inside `bay` (vehicle frame), once the car stands in it: the bay's depth
+  // across its entrance line (m) where the cameras see its back, which from the aisle they may
+  // not; nullopt when they do not (the depth stays as it was).
+  virtual std::optional<double> back_depth(const std::map<std::string, cv::Mat>& cameras,
+                                           const SlotSighting& bay) {
+    (void)cameras;
+    (void)bay;
+    return std::nullopt;
+  }
 };
 
 struct MissionConfig {
@@ -142,6 +151,10 @@ struct ChosenBay {
   motion::Bay bay;  // mission frame
   int looks = 0;
   double time = 0;  // confirmed at
+  // The second look from inside the bay saw its back; `bay` has that depth (it had the aisle
+  // view's, `aisle_depth`, before).
+  bool back_seen = false;
+  double aisle_depth = 0;
 };
 
 class Mission {

@@ -152,29 +152,47 @@ class FakeArrows final : public ArrowSource {
   perception::ArrowCommandFilter filter_{10};
 };
 
-// The slot detector's stand-in: bays within 3 m, in the vehicle frame, occupancy as it is.
+// The slot detector's stand-in: bays within 3 m, in the vehicle frame, occupancy as it is. With
+// `aisle_depth`, the bays look that deep from the aisle (a nominal depth: their backs unseen),
+// and a second look from inside one reads its true depth.
 class FakeBays final : public BaySource {
  public:
-  FakeBays(const motion::KinematicVehicle* car, std::vector<Bay> bays)
-      : car_(car), bays_(std::move(bays)) {}
+  FakeBays(const motion::KinematicVehicle* car, std::vector<Bay> bays, double aisle_depth = 0)
+      : car_(car), bays_(std::move(bays)), aisle_depth_(aisle_depth) {}
   std::vector<SlotSighting> look(const std::map<std::string, cv::Mat>&) override {
     std::vector<SlotSighting> out;
     ++looks;
     for (const auto& b : bays_) {
       if ((b.center() - car_->pose().translation()).norm() > 3.0) continue;
+      const Bay seen = aisle_depth_ > 0 ? motion::with_back_at(b, aisle_depth_) : b;
       SlotSighting s;
-      for (int i = 0; i < 4; ++i) s.corners[i] = car_->pose().inverse() * b.corners[i];
+      for (int i = 0; i < 4; ++i) s.corners[i] = car_->pose().inverse() * seen.corners[i];
       s.type = b.type;
       s.occupied = b.occupied;
       out.push_back(s);
     }
     return out;
   }
-  int looks = 0;
+  std::optional<double> back_depth(const std::map<std::string, cv::Mat>& cameras,
+                                   const SlotSighting& bay) override {
+    if (cameras.size() < 4) throw std::runtime_error("back_depth without every camera");
+    ++inside_looks;
+    const Eigen::Vector2d mid = car_->pose() * (0.5 * (bay.corners[0] + bay.corners[1]));
+    for (const auto& b : bays_) {
+      // The bay asked about, with the car (its rear axle) in it.
+      if ((b.entrance_mid() - mid).norm() < 0.25 &&
+          (b.center() - car_->pose().translation()).norm() < 1.0) {
+        return b.depth();
+      }
+    }
+    return std::nullopt;
+  }
+  int looks = 0, inside_looks = 0;
 
  private:
   const motion::KinematicVehicle* car_;
   std::vector<Bay> bays_;
+  double aisle_depth_ = 0;
 };
 
 // A 16 m x 9 m loop driven counter-clockwise from (2, 0) heading east; a left arrow 2.3 m before
@@ -206,11 +224,13 @@ struct MissionRun {
   std::unique_ptr<Blind> blind;
   std::unique_ptr<Mission> mission;
   FakeArrows* arrows = nullptr;
+  FakeBays* bays = nullptr;
   double t = 0;
 };
 
 MissionRun make_run(const Lot& lot, MissionConfig cfg, bool with_arrows = true,
-                    double loop_after = 20, Eigen::Vector2d first_lap_error = {0, 0}) {
+                    double loop_after = 20, Eigen::Vector2d first_lap_error = {0, 0},
+                    double aisle_depth = 0) {
   MissionRun r;
   const camera::Rig rig = rideon();
   r.car = std::make_unique<motion::KinematicVehicle>(rig.vehicle, lot.start);
@@ -218,6 +238,8 @@ MissionRun make_run(const Lot& lot, MissionConfig cfg, bool with_arrows = true,
   auto arrows = std::make_unique<FakeArrows>(r.car.get(),
                                              with_arrows ? lot.arrows : std::vector<WorldArrow>{});
   r.arrows = arrows.get();
+  auto bays = std::make_unique<FakeBays>(r.car.get(), lot.bays, aisle_depth);
+  r.bays = bays.get();
   // The full-lock turn starts one turning radius (plus half the steering ramp) before the cross
   // aisle, which lies 2.3 m past the arrows.
   const double R = rig.vehicle.wheelbase / std::tan(rig.vehicle.max_steer);
@@ -225,7 +247,7 @@ MissionRun make_run(const Lot& lot, MissionConfig cfg, bool with_arrows = true,
   r.mission = std::make_unique<Mission>(
       rig, r.blind.get(),
       std::make_unique<FakeLocalizer>(r.car.get(), 5, 0.005, loop_after, first_lap_error),
-      std::move(arrows), std::make_unique<FakeBays>(r.car.get(), lot.bays), cfg);
+      std::move(arrows), std::move(bays), cfg);
   return r;
 }
 
@@ -302,6 +324,31 @@ TEST(Mission, FollowsTheMostRecentLapAfterALateLoop) {
   EXPECT_GT(r.mission->lap_start(), 130);
   EXPECT_LT(r.mission->lap_start(), static_cast<int>(kfs.size()) - 100);
   EXPECT_GT(r.mission->explore_distance(), 60);
+}
+
+// Seen from the aisle the bays read 0.8 m too deep (a nominal depth); centred on that, the car
+// would stand 0.4 m past the true back. From inside, the second look reads the true back, and the
+// car is corrected into the bay.
+TEST(Mission, SecondLookFromInsideTheBayMovesItsBack) {
+  const Lot lot;
+  MissionRun r = make_run(lot, MissionConfig{}, true, 20, {0, 0}, /*aisle_depth=*/2.8);
+  std::optional<SE2> parked_truth;
+  drive(r, 600, [&](State before) {
+    if (r.mission->state() == State::kParked && before != State::kParked) {
+      parked_truth = r.car->pose();
+    }
+  });
+  ASSERT_EQ(r.mission->state(), State::kDone) << r.mission->failure();
+  EXPECT_EQ(r.bays->inside_looks, 1);
+  ASSERT_EQ(r.mission->bays_tried().size(), 1u);
+  const ChosenBay& c = r.mission->bays_tried()[0];
+  EXPECT_TRUE(c.back_seen);
+  EXPECT_NEAR(c.aisle_depth, 2.8, 0.05);
+  EXPECT_NEAR(c.bay.depth(), 2.0, 0.05);
+  ASSERT_TRUE(parked_truth);
+  const camera::Rig rig = rideon();
+  EXPECT_GE(motion::bay_margin(rig.vehicle, *parked_truth, lot.bays[2]),
+            motion::required_margin(rig.vehicle, lot.bays[2]));
 }
 
 TEST(Mission, FailsWithAReasonWhenTheLoopNeverCloses) {

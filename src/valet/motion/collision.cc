@@ -201,6 +201,17 @@ Eigen::Vector2d Bay::axis() const { return (back_mid() - entrance_mid()).normali
 
 double Bay::depth() const { return (back_mid() - entrance_mid()).dot(axis()); }
 
+Bay with_back_at(const Bay& bay, double depth) {
+  const Eigen::Vector2d ax = bay.axis();
+  const Eigen::Vector2d eu = (bay.corners[1] - bay.corners[0]).normalized();
+  // Along the axis, the back lies depth / sin(axis, entrance) from the entrance corners.
+  const double across = std::max(0.1, std::abs(eu.x() * ax.y() - eu.y() * ax.x()));
+  Bay out = bay;
+  out.corners[2] = bay.corners[1] + ax * (depth / across);
+  out.corners[3] = bay.corners[0] + ax * (depth / across);
+  return out;
+}
+
 SE2 bay_goal(const camera::VehicleGeometry& g, const Bay& bay, bool reversed_in) {
   Eigen::Vector2d dir;
   if (bay.type == BayType::kParallel) {

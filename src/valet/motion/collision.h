@@ -68,6 +68,10 @@ struct Bay {
   double depth() const;  // along the axis
 };
 
+// The bay with its back `depth` metres across the entrance line (measured perpendicular to it),
+// the back corners moved along the bay's axis: the entrance and axis stay as they were.
+Bay with_back_at(const Bay& bay, double depth);
+
 // Rear-axle pose that centres the footprint in the bay: facing out of the bay (reversed in)
 // when `reversed_in`, else facing in. Parallel bays: heading along the entrance side, `reversed_in`
 // picks which way.
