@@ -1776,7 +1776,9 @@ std::optional<double> SlotDetector::measure_back(const cv::Mat& image, const Avm
     auto cut = [&](int q) { return q < 0 || q >= nd || seen[bk][q] < 0.7 * seen[bk][bq]; };
     const double half = 0.5 * std::max(0.0, ref->width - 1.0);
     if (!cut(lo - 1) && !cut(hi + 1)) {
-      best_base = d_lo + 0.5 * (lo + hi);
+      // Narrower than half a line, in full view: an edge (a curb's bright rim past a base line
+      // too worn or too hidden to read), not paint; then no base line is seen.
+      if (hi - lo + 1 >= 0.5 * ref->width) best_base = d_lo + 0.5 * (lo + hi);
     } else if (!cut(hi + 1)) {
       best_base = d_lo + hi - half;
     } else if (!cut(lo - 1)) {

@@ -529,7 +529,7 @@ TEST_F(SyntheticSlots, BayRunningPastTheImageBorderIsNotReportedEmpty) {
 // run on under a car in the facing bay.
 TEST_F(SyntheticSlots, BackOfAKnownBayReadFromInside) {
   const Vector2d a(225, 170), b(375, 170), axis(0, 1);  // the middle bay of three, 2.5 m wide
-  enum Past { kFloor, kUnseen, kWall, kCar, kParkedBeside, kCurb, kWorn };
+  enum Past { kFloor, kUnseen, kWall, kCar, kParkedBeside, kCurb, kCurbWorn, kWorn };
   struct Case {
     const char* what;
     double depth_m;
@@ -543,6 +543,9 @@ TEST_F(SyntheticSlots, BackOfAKnownBayReadFromInside) {
                         {"base line at the mask", 4.2, true, kParkedBeside, 4.2},
                         // A worn base line, then a curb whose far edge reads as more paint.
                         {"base line before a curb", 4.2, true, kCurb, 4.2},
+                        // Worn to a third before it: the curb's thin rim is no base line;
+                        // the lines' ends (at the base line's far edge) give the depth.
+                        {"worn base line before a curb", 4.2, true, kCurbWorn, 4.2 + 0.075},
                         // cv::line's round caps run half the line width past the end.
                         {"line ends", 4.7, false, kFloor, 4.7 + 0.075},
                         // Worn ends short of the painted 4.7 m by 0.1-0.14 m but one: the farthest.
@@ -572,12 +575,13 @@ TEST_F(SyntheticSlots, BackOfAKnownBayReadFromInside) {
         cv::rectangle(s.img, cv::Rect(x, 330, 120, 150), cv::Scalar(150, 60, 40), -1);
       }
     }
-    if (c.past == kCurb) {
+    if (c.past == kCurb || c.past == kCurbWorn) {
       for (int x = 80; x < 600; x += 30) {
-        cv::rectangle(s.img, cv::Rect(x, 414, 6, 16), cv::Scalar::all(126), -1);
+        const int gap = c.past == kCurb ? 6 : 20;
+        cv::rectangle(s.img, cv::Rect(x, 414, gap, 16), cv::Scalar::all(126), -1);
       }
       cv::rectangle(s.img, cv::Rect(0, 432, 600, 20), cv::Scalar::all(150), -1);
-      cv::rectangle(s.img, cv::Rect(0, 452, 600, 4), cv::Scalar::all(235), -1);
+      cv::rectangle(s.img, cv::Rect(0, 452, 600, 2), cv::Scalar::all(235), -1);
     }
     if (c.past == kCar) {
       cv::rectangle(s.img, cv::Rect(205, 440, 190, 160), cv::Scalar(150, 60, 40), -1);
