@@ -511,13 +511,16 @@ void Mission::tick(double t, const std::map<std::string, cv::Mat>* cameras, int 
           if (!m.looked_inside && bay_source_) {
             // From inside, the cameras may see the back the aisle view did not reach (the car
             // hides the bay's own entrance line, not its back): the goal moves with it.
-            if (!cameras || cameras->size() < 2) break;  // wait for a frame with every camera
+            const bool all = cameras && cameras->size() >= 2;
+            // Wait a little for a frame with every camera; a camera link that sends the front
+            // one alone gets no second look.
+            if (!all && t - m.phase_since < 2.0) break;
             m.looked_inside = true;
             SlotSighting in_car;
             in_car.type = bay.type;
             const SE2 inv = pose_.inverse();
             for (int i = 0; i < 4; ++i) in_car.corners[i] = inv * bay.corners[i];
-            if (const auto depth = bay_source_->back_depth(*cameras, in_car)) {
+            if (const auto depth = all ? bay_source_->back_depth(*cameras, in_car) : std::nullopt) {
               ChosenBay& c = tried_.back();
               c.aisle_depth = bay.depth();
               c.back_seen = true;
