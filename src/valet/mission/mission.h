@@ -165,8 +165,8 @@ class Mission {
           std::unique_ptr<BaySource> bays, MissionConfig config = {});
   ~Mission();
 
-  // Whether the next camera frame should carry all four cameras (an AVM look); otherwise the
-  // front camera alone is needed.
+  // Whether the next camera frame should carry all four cameras (an AVM look while following,
+  // or the second look from inside the bay); otherwise the front camera alone is needed.
   bool wants_all_cameras() const;
   // One control tick at time `t`. `cameras` (by name) when a camera frame was captured at this
   // tick, else nullptr; `frame_index` numbers the frames.
