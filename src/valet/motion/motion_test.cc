@@ -114,6 +114,29 @@ TEST(RouteFollowing, KeyframeInUnreachableAreaOnTheLeftReversesToTheRight) {
   EXPECT_LT((car.pose().translation() - pts.back()).norm(), 0.1);
 }
 
+// A keyframe the car falls back into the unreachable area of on every approach (beside the line
+// it comes back on) is given up after max_corrections reverses, for the next one.
+TEST(RouteFollowing, KeyframeUnreachableOnEveryApproachIsGivenUp) {
+  const auto g = rideon();
+  std::vector<Eigen::Vector2d> pts{{0, 0}, {0.3, 0.5}};
+  for (int i = 0; i < 9; ++i) pts.emplace_back(1.5 + 0.3 * i, 0.5);
+  RouteFollowerConfig cfg;
+  RouteFollower f(pts, g, cfg);
+  ASSERT_LT(f.arrival_radius(), 0.5);
+  const SE2 beside(0, 0, 0), back(-2.0, 0.5, 0);  // keyframe 1 in the area / straight ahead
+  for (int k = 0; k < cfg.max_corrections; ++k) {
+    FollowCommand c = f.update(beside);
+    EXPECT_EQ(c.target, 1);
+    EXPECT_EQ(c.mode, FollowCommand::Mode::kCorrecting) << k;
+    c = f.update(back);
+    EXPECT_EQ(c.mode, FollowCommand::Mode::kDriving) << k;
+  }
+  const FollowCommand c = f.update(beside);
+  EXPECT_EQ(c.target, 2);
+  EXPECT_EQ(c.mode, FollowCommand::Mode::kDriving);
+  EXPECT_EQ(c.direction, Direction::kForward);
+}
+
 TEST(RouteFollowing, FollowAndReturnAtPaperScale) {
   const auto g = rideon();
   KinematicVehicle car(g, SE2(0, 0, 0));

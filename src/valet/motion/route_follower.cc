@@ -98,6 +98,7 @@ FollowCommand RouteFollower::update(const SE2& pose) {
       } else {
         ++target_;
         correcting_ = false;
+        corrections_ = 0;
       }
       continue;
     }
@@ -113,7 +114,14 @@ FollowCommand RouteFollower::update(const SE2& pose) {
   // In the final stop the keyframe is close by and may sit inside the area: no correction then.
   const bool stopping = target_ == last && cfg_.stop_at_end && p.norm() < arrival_;
   if (!correcting_ && !stopping && in_unreachable_area(p, radius_, arrival_)) {
+    if (corrections_ >= cfg_.max_corrections && target_ < last) {
+      // Reversed for it often enough: on to the next keyframe.
+      ++target_;
+      corrections_ = 0;
+      return update(pose);
+    }
     correcting_ = true;
+    ++corrections_;
     correct_side_ = p.y() > 0 ? 1 : -1;
   }
   if (correcting_ && !in_unreachable_area(p, radius_ * (1.0 + cfg_.exit_hysteresis), arrival_)) {

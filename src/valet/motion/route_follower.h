@@ -51,6 +51,9 @@ struct RouteFollowerConfig {
   bool clamp_radius_to_vehicle = true;
   // Leave the corrective reverse only once the keyframe is this far (fraction of r) outside.
   double exit_hysteresis = 0.25;
+  // Corrective reverses for one keyframe before it is given up for the next: a keyframe just
+  // beside the line the car comes back on can fall into the area on every approach.
+  int max_corrections = 3;
   // Steering aims at least this far ahead along the keyframe polyline (m; 0: one wheelbase), so
   // steering stays calm when the target keyframe is very near (a refinement of the paper).
   double min_lookahead = 0.0;
@@ -93,6 +96,7 @@ class RouteFollower {
   int target_ = 0;
   bool correcting_ = false, finished_ = false;
   int correct_side_ = 0;  // +1: keyframe on the left
+  int corrections_ = 0;   // corrective reverses for the current target
 };
 
 }  // namespace valet::motion
