@@ -378,15 +378,11 @@ struct CameraBayFinder {
   // when no back is seen: the nominal depth says nothing new.
   std::optional<Bay> look_inside(const SE2& pose, const Bay& planned) {
     see(pose);
-    const SE2 inv = pose.inverse();
-    auto px = [&](const Eigen::Vector2d& w) { return avm.frame.to_pixel(inv * w); };
-    const Eigen::Vector2d a = px(planned.corners[0]), b = px(planned.corners[1]);
-    const Eigen::Vector2d axis = (px(planned.corners[0] + planned.axis()) - a).normalized();
-    perception::SlotType type = perception::SlotType::kPerpendicular;
-    if (const auto t = perception::slot_type_from_name(motion::bay_type_name(planned.type))) {
-      type = *t;
-    }
-    const auto depth = detector->measure_back(last_image, avm.frame, last, a, b, axis, type);
+    std::array<Eigen::Vector2d, 4> in_car;
+    for (int i = 0; i < 4; ++i) in_car[i] = pose.inverse() * planned.corners[i];
+    const auto type = perception::slot_type_from_name(motion::bay_type_name(planned.type));
+    const auto depth = detector->measure_back(last_image, avm.frame, last, in_car,
+                                              type.value_or(perception::SlotType::kPerpendicular));
     if (!depth) return std::nullopt;
     return motion::with_back_at(planned, *depth);
   }

@@ -246,14 +246,8 @@ std::vector<SlotSighting> AvmBaySource::look(const std::map<std::string, cv::Mat
 std::optional<double> AvmBaySource::back_depth(const std::map<std::string, cv::Mat>& cameras,
                                                const SlotSighting& bay) {
   const cv::Mat image = avm(cameras);
-  const perception::SlotDetection det = detector_->detect(image, frame_);
-  const Eigen::Vector2d a = frame_.to_pixel(bay.corners[0]), b = frame_.to_pixel(bay.corners[1]);
-  const Eigen::Vector2d into =
-      0.5 * (bay.corners[2] + bay.corners[3]) - 0.5 * (bay.corners[0] + bay.corners[1]);
-  const Eigen::Vector2d axis =
-      (frame_.to_pixel(bay.corners[0] + into.normalized()) - a).normalized();
   const auto type = perception::slot_type_from_name(motion::bay_type_name(bay.type));
-  return detector_->measure_back(image, frame_, det, a, b, axis,
+  return detector_->measure_back(image, frame_, detector_->detect(image, frame_), bay.corners,
                                  type.value_or(perception::SlotType::kPerpendicular));
 }
 

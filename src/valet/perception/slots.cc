@@ -1851,6 +1851,17 @@ std::optional<double> SlotDetector::measure_back(const cv::Mat& image, const Avm
   return std::nullopt;
 }
 
+std::optional<double> SlotDetector::measure_back(const cv::Mat& image, const AvmFrame& frame,
+                                                 const SlotDetection& det,
+                                                 const std::array<Vector2d, 4>& corners_m,
+                                                 SlotType type) const {
+  const Vector2d into = 0.5 * (corners_m[2] + corners_m[3]) - 0.5 * (corners_m[0] + corners_m[1]);
+  if (into.norm() < 1e-9) return std::nullopt;
+  const Vector2d a = frame.to_pixel(corners_m[0]), b = frame.to_pixel(corners_m[1]);
+  const Vector2d axis = (frame.to_pixel(corners_m[0] + into.normalized()) - a).normalized();
+  return measure_back(image, frame, det, a, b, axis, type);
+}
+
 cv::Mat draw_slots(const cv::Mat& image, const SlotDetection& det) {
   cv::Mat out;
   if (image.channels() == 1) {

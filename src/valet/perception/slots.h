@@ -154,6 +154,12 @@ class SlotDetector {
                                      const SlotDetection& det, const Eigen::Vector2d& a,
                                      const Eigen::Vector2d& b, const Eigen::Vector2d& axis,
                                      SlotType type) const;
+  // The same for a bay given in the vehicle frame (metres): entrance corners first, then the
+  // back corners going round (its axis from the entrance's middle to the back's).
+  std::optional<double> measure_back(const cv::Mat& image, const AvmFrame& frame,
+                                     const SlotDetection& det,
+                                     const std::array<Eigen::Vector2d, 4>& corners_m,
+                                     SlotType type) const;
 
  private:
   SlotDetectorOptions opt_;
