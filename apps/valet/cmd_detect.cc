@@ -486,6 +486,7 @@ void run_eval_slots(const EvalSlotArgs& a) {
                            return v;
                          }()},
                         {"false", entrances(pred, c.false_slots)},
+                        {"empty_reported_occupied", entrances(pred, c.occupied_empty_slots)},
                         {"matched_points", [&] {
                            nlohmann::json v = nlohmann::json::array();
                            for (const auto& m : c.matched_points) {

@@ -187,7 +187,10 @@ SlotEvalCounts evaluate_slots(const SlotLabels& pred, const SlotLabels& gt,
     }
     const bool pred_occ = i < pred.occupied.size() && pred.occupied[i];
     if (gt.occupied[hit] && !pred_occ) ++c.occupied_reported_empty;
-    if (!gt.occupied[hit] && pred_occ) ++c.empty_reported_occupied;
+    if (!gt.occupied[hit] && pred_occ) {
+      ++c.empty_reported_occupied;
+      c.occupied_empty_slots.push_back(static_cast<int>(i));
+    }
   }
   for (size_t k = 0; k < used.size(); ++k) {
     if (!used[k] && !slot_ign(k)) c.missed_slots.push_back(static_cast<int>(k));

@@ -54,6 +54,7 @@ struct SlotEvalCounts {
   // Per image only (add() does not merge them): which labels went unmatched, for diagnosis.
   std::vector<int> missed_slots;  // indices into gt.entrances (ignored ones not listed)
   std::vector<int> false_slots;   // indices into pred.entrances
+  std::vector<int> occupied_empty_slots;  // pred.entrances of empty bays marked occupied
   std::vector<std::array<Eigen::Vector2d, 2>> matched_points;  // {prediction, label}, px
   void add(const SlotEvalCounts& o);
   double point_precision() const { return point_pred ? double(point_tp) / point_pred : 1.0; }

@@ -830,7 +830,19 @@ int align_rows(std::vector<Slot>& slots, const std::vector<int>& keep,
       }
       const int inner = t0 < 0 ? cl[0] : cl[1];
       if (cfixed[inner]) continue;
-      move(inner, offset(inner, cpx[inner == cl[0] ? cl[1] : cl[0]], d));
+      // Not past a painted line on the way (an entrance line the end was read just short of,
+      // on a bay a degree or two off square): the end stops on it.
+      double t = offset(inner, cpx[inner == cl[0] ? cl[1] : cl[0]], d);
+      for (const LineSegment& sg : segs) {
+        if (std::abs(sg.dir.dot(d)) < cos12) continue;
+        const double tl = offset(inner, sg.p0, sg.dir);
+        if (!std::isfinite(tl) || tl * t <= 0 || std::abs(tl) >= std::abs(t) - inlier) continue;
+        const Vector2d q = cpx[inner] + tl * cdir[inner];
+        const double along = sg.dir.dot(q - sg.p0);
+        if (along < -0.5 * sg.width || along > sg.length + 0.5 * sg.width) continue;
+        t = tl;
+      }
+      move(inner, t);
       continue;
     }
     struct Candidate {
@@ -1299,9 +1311,17 @@ SlotDetection SlotDetector::detect(const cv::Mat& image, const AvmFrame& frame) 
           cv::Point2d(bay_pt(0.9, -fl).x(), bay_pt(0.9, -fl).y()),
           cv::Point2d(bay_pt(0.9, -0.25 * fl).x(), bay_pt(0.9, -0.25 * fl).y()),
           cv::Point2d(bay_pt(0.1, -0.25 * fl).x(), bay_pt(0.1, -0.25 * fl).y())};
-      // Work in the bounding box of both regions only.
+      // Work in the bounding box of both regions only (and of the strip just past the back of
+      // a bay the colour test sees to its back, for the back-band rule below).
       std::vector<cv::Point> all = inner;
       all.insert(all.end(), floor.begin(), floor.end());
+      const double past_back = 0.3 * lot_ppm;
+      const bool sees_back = depth <= vis + 0.5;
+      if (sees_back) {
+        const double e = (depth + past_back) / vis;
+        all.emplace_back(cv::Point2d(bay_pt(0.15, e).x(), bay_pt(0.15, e).y()));
+        all.emplace_back(cv::Point2d(bay_pt(0.85, e).x(), bay_pt(0.85, e).y()));
+      }
       const cv::Rect box = cv::boundingRect(all) & cv::Rect(0, 0, gray.cols, gray.rows);
       // The whole inner part, also where it runs past the image border: the share seen is of
       // all of it (a bay mostly outside the image is not seen, so not empty).
@@ -1343,14 +1363,73 @@ SlotDetection SlotDetector::detect(const cv::Mat& image, const AvmFrame& frame) 
           double sdmax = 0;
           for (int ch = 0; ch < 3; ++ch) sdmax = std::max(sdmax, sd[ch]);
           const double thr = std::max(30.0, 2.5 * sdmax);
-          cv::Mat dev(box.size(), CV_8U, cv::Scalar(0));
+          // dev: unlike the floor; dev2: at half the threshold (for the stain rule below).
+          const double thr2 = std::max(15.0, 0.5 * thr);
+          cv::Mat dev(box.size(), CV_8U, cv::Scalar(0)), dev2(box.size(), CV_8U, cv::Scalar(0));
           for (int y = 0; y < box.height; ++y) {
             const cv::Vec3b* cp = col.ptr<cv::Vec3b>(y);
             unsigned char* dp = dev.ptr<unsigned char>(y);
+            unsigned char* dp2 = dev2.ptr<unsigned char>(y);
             for (int x = 0; x < box.width; ++x) {
               double dmax = 0;
               for (int ch = 0; ch < 3; ++ch) dmax = std::max(dmax, std::abs(cp[x][ch] - mu[ch]));
               dp[x] = dmax > thr ? 255 : 0;
+              dp2[x] = dmax > thr2 ? 255 : 0;
+            }
+          }
+          bool stains = false;
+          cv::Mat dev_all = dev.clone();
+          if (opt_.stain_max_m > 0) {
+            // Stains: flat marks on the floor (oil, water, patching) are compact blobs, while
+            // anything standing up is smeared outward by the AVM into a long streak (a 0.5 m
+            // cone 2.5 m from a camera 1 m up: 2.5 m) and a car is larger still. Blobs at most
+            // stain_max_m across and half that squared in area, clear of the inner part's far
+            // edge (where a streak would run on out of view), are left out.
+            cv::Mat lab, stats, cent;
+            // Blobs at half the threshold: a stain's soft rim is part of it, and a tyre joins
+            // the body of a car near the floor's colour.
+            const int nl =
+                cv::connectedComponentsWithStats(dev2 & vin, lab, stats, cent, 8, CV_32S);
+            if (nl > 1) {
+              // Where a blob may be cut off: the far edge, and the edges of what is seen
+              // (image border, vehicle mask).
+              cv::Mat far_edge;
+              cv::copyMakeBorder(~rb, far_edge, 1, 1, 1, 1, cv::BORDER_CONSTANT, cv::Scalar(0));
+              if (box.x == 0) far_edge.col(0).setTo(255);
+              if (box.y == 0) far_edge.row(0).setTo(255);
+              if (box.br().x == gray.cols) far_edge.col(far_edge.cols - 1).setTo(255);
+              if (box.br().y == gray.rows) far_edge.row(far_edge.rows - 1).setTo(255);
+              cv::dilate(far_edge, far_edge, cv::Mat(), cv::Point(-1, -1), 2);
+              far_edge = far_edge(cv::Rect(1, 1, box.width, box.height)).clone();
+              cv::line(far_edge, inner[2], inner[3], cv::Scalar(255),
+                       std::max(3, cvRound(0.2 * lot_ppm)));
+              std::vector<char> stain(nl, 0);
+              const double dmax = opt_.stain_max_m * lot_ppm;
+              const double amax = 0.5 * dmax * dmax;
+              for (int l = 1; l < nl; ++l) {
+                const double w = stats.at<int>(l, cv::CC_STAT_WIDTH),
+                             hh = stats.at<int>(l, cv::CC_STAT_HEIGHT);
+                stain[l] = std::hypot(w, hh) <= dmax && stats.at<int>(l, cv::CC_STAT_AREA) <= amax;
+              }
+              for (int y = 0; y < box.height; ++y) {
+                const int* lp = lab.ptr<int>(y);
+                const uchar* fp = far_edge.ptr<uchar>(y);
+                for (int x = 0; x < box.width; ++x) {
+                  if (lp[x] > 0 && fp[x]) stain[lp[x]] = 0;
+                }
+              }
+              for (int y = 0; y < box.height; ++y) {
+                const int* lp = lab.ptr<int>(y);
+                uchar* dp = dev.ptr<uchar>(y);
+                uchar* dp2 = dev2.ptr<uchar>(y);
+                for (int x = 0; x < box.width; ++x) {
+                  if (lp[x] > 0 && stain[lp[x]]) {
+                    dp[x] = 0;
+                    dp2[x] = 0;
+                    stains = true;
+                  }
+                }
+              }
             }
           }
           cv::Mat near_m(box.size(), CV_8U, cv::Scalar(0));
@@ -1359,9 +1438,90 @@ SlotDetection SlotDetector::detect(const cv::Mat& image, const AvmFrame& frame) 
           cv::fillConvexPoly(near_m, near_q, cv::Scalar(255));
           const cv::Mat vnear = vin & near_m, vfar = vin & ~near_m;
           const int nn = cv::countNonZero(vnear), nf = cv::countNonZero(vfar);
-          const double fn = nn > 0 ? cv::countNonZero(dev & vnear) / double(nn) : 0.0;
-          const double ff = nf > 0 ? cv::countNonZero(dev & vfar) / double(nf) : 0.0;
-          if (fn > opt_.occupied_fraction || ff > opt_.occupied_fraction) occ = true;
+          double fn = nn > 0 ? cv::countNonZero(dev & vnear) / double(nn) : 0.0;
+          double ff = nf > 0 ? cv::countNonZero(dev & vfar) / double(nf) : 0.0;
+          const double f_max = opt_.occupied_fraction;
+          if (stains && ((nn > 0 && cv::countNonZero(dev_all & vnear) > f_max * nn) ||
+                         (nf > 0 && cv::countNonZero(dev_all & vfar) > f_max * nf))) {
+            // Stains make a bay empty only if it is otherwise very like the floor: the tyres
+            // of a car whose body is near the floor's colour are compact dark blobs too.
+            if (nn > 0) fn = std::max(fn, cv::countNonZero(dev2 & vnear) / double(nn));
+            if (nf > 0) ff = std::max(ff, cv::countNonZero(dev2 & vfar) / double(nf));
+          }
+          bool unlike = fn > opt_.occupied_fraction || ff > opt_.occupied_fraction;
+          if (unlike && sees_back) {
+            // The back band: what the bay ends at (a curb, a gutter, a verge, the foot of a
+            // wall) is unlike the floor across the whole bay from some depth on, and goes on past
+            // the back. A band that starts in the last 0.6 m (and past three quarters of the
+            // depth, too short for a parked car) with the floor clean before it is not
+            // something in the bay; the bay ends where the floor does.
+            const double sin_t = std::sin(h.theta);
+            const int v_lo = cvRound(0.1 * vis), v_hi = cvRound(depth + past_back);
+            const int nu = 24;
+            std::vector<double> row(std::max(0, v_hi - v_lo + 1), -1.0);
+            for (int v = v_lo; v <= v_hi; ++v) {
+              int n_dev = 0, n_in = 0;
+              for (int k = 0; k < nu; ++k) {
+                const double u = 0.15 + 0.7 * (k + 0.5) / nu;
+                const Vector2d q = a.px + u * h.D * eu + (v / sin_t) * s - Vector2d(box.x, box.y);
+                const int x = cvRound(q.x()), y = cvRound(q.y());
+                if (x < 0 || y < 0 || x >= box.width || y >= box.height || !rb.at<uchar>(y, x)) {
+                  continue;
+                }
+                ++n_in;
+                n_dev += dev.at<uchar>(y, x) != 0;
+              }
+              // A row mostly unseen counts as unlike the floor only for the band's search below
+              // if it is seen: rows past the image border or under the mask are not evidence.
+              if (n_in >= nu * 3 / 4) row[v - v_lo] = double(n_dev) / n_in;
+            }
+            auto mean_from = [&](int v0, int v1, double& m) {
+              double sum = 0;
+              for (int v = v0; v <= v1; ++v) {
+                if (row[v - v_lo] < 0) return false;
+                sum += row[v - v_lo];
+              }
+              m = sum / std::max(1, v1 - v0 + 1);
+              return true;
+            };
+            const int vd = std::clamp(cvRound(depth), v_lo, v_hi);
+            // The band's start: the first depth going in from which on 0.1 m of rows are
+            // mostly unlike the floor.
+            const int run = std::max(2, cvRound(0.1 * lot_ppm));
+            int vb = vd + 1;
+            for (int v = v_lo; v + run <= v_hi && v <= vd; ++v) {
+              double m = 0;
+              if (mean_from(v, v + run, m) && m >= 0.6) {
+                vb = v;
+                break;
+              }
+            }
+            while (vb < vd && row[vb - v_lo] < 0.5) ++vb;
+            if (vb <= vd) {
+              const double margin = 0.1 * lot_ppm;
+              const int v_end = cvRound(vb - margin);
+              if (vb >= 0.75 * depth && vb >= 0.8 * nominal && v_end > v_lo) {
+                // The part before the band: near and far halves as above.
+                const int v_mid = (v_lo + v_end) / 2;
+                double near = 0, far = 0;
+                const bool seen_n = mean_from(v_lo, v_mid, near),
+                           seen_f = mean_from(v_mid, v_end, far);
+                if (seen_n && seen_f && near <= opt_.occupied_fraction &&
+                    far <= opt_.occupied_fraction) {
+                  unlike = false;
+                  if (vb < depth) {
+                    depth = vb;
+                    const Vector2d bk = s * (depth / sin_t);
+                    slot.corners[2] = slot.corners[1] + bk;
+                    slot.corners[3] = slot.corners[0] + bk;
+                    slot.depth_m = depth / ppm;
+                    slot.depth_measured = true;
+                  }
+                }
+              }
+            }
+          }
+          if (unlike) occ = true;
         } else if (nfl > 20 && !occ) {
           cv::Scalar mu, sd;
           cv::meanStdDev(g, mu, sd, vfl);

@@ -128,6 +128,7 @@ struct SlotDetectorOptions {
   double occupied_edge_density = 0.10;  // fraction of strong-gradient pixels inside the bay
   double occupied_edge_ratio = 2.5;     // ... relative to the floor just outside it
   double occupied_fraction = 0.10;      // share of bay pixels unlike the floor's colour
+  double stain_max_m = 1.2;  // ... not counting compact blobs (stains) this wide at most (0: off)
   // Size of the lot relative to a full-size one (scaled_slot_options sets it).
   double lot_scale = 1.0;
 };

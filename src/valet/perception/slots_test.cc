@@ -617,6 +617,107 @@ TEST_F(SyntheticSlots, OccupiedBayIsNeverReportedEmpty) {
   EXPECT_GE(empty_others, 1);  // the free neighbours are still reported free
 }
 
+// A parallel bay without a base line whose floor ends at a gutter and a verge 2.1 m in, short
+// of the nominal 2.4 m (PS2.0 20160725-7-158, 20160816-2-22): the band across its back is not
+// something in it, so the bay is empty and ends where the floor does. A band starting at 1.2 m,
+// too soon for a car's width, or something in the bay before the band, keeps it occupied.
+TEST_F(SyntheticSlots, BandAcrossTheBackIsWhereTheBayEndsNotSomethingInIt) {
+  auto scene = [](double band_m, bool box) {
+    Scene s = floor_scene(31);
+    bay_row(s, {420, 40}, {0, 1}, {1, 0}, 1, 6.0, 2.4, 90, false);
+    const int x0 = 420 + static_cast<int>(band_m * kPpm);
+    // The curb's shadowed face, its top, then grass.
+    cv::rectangle(s.img, cv::Rect(x0, 0, 12, 600), cv::Scalar::all(35), cv::FILLED);
+    cv::rectangle(s.img, cv::Rect(x0 + 12, 0, 9, 600), cv::Scalar::all(190), cv::FILLED);
+    cv::rectangle(s.img, cv::Rect(x0 + 21, 0, 600, 600), cv::Scalar(60, 115, 70), cv::FILLED);
+    if (box) {
+      cv::rectangle(s.img, cv::Rect(420 + 60, 200, 60, 80), cv::Scalar(40, 40, 120), cv::FILLED);
+    }
+    return s;
+  };
+  const Scene s = scene(2.1, false);
+  const auto d = SlotDetector(opt()).detect(s.img, frame);
+  expect_found(s, d, "band_at_back");
+  ASSERT_EQ(d.slots.size(), 1u);
+  EXPECT_FALSE(d.slots[0].occupied);
+  EXPECT_TRUE(d.slots[0].depth_measured);
+  EXPECT_NEAR(d.slots[0].depth_m, 2.1, 0.05);
+  for (const auto& [band, box] : {std::pair{1.2, false}, std::pair{2.1, true}}) {
+    const Scene t = scene(band, box);
+    for (const auto& sl : SlotDetector(opt()).detect(t.img, frame).slots) {
+      EXPECT_TRUE(sl.occupied) << "band at " << band << " m, box " << box;
+    }
+  }
+}
+
+// A lone parallel bay 2 degrees off square whose lower separating line is read just short of
+// a faint painted entrance stub: squaring the bay to its upper end would move that end past the
+// stub (PS2.0 20160816-2-22); it stops on the stub.
+TEST_F(SyntheticSlots, ShortEndOfALoneBayStopsOnTheEntranceLineItMeets) {
+  Scene s = floor_scene(32);
+  const Vector2d top(406, 100), bottom(420, 100 + 5.8 * kPpm);
+  paint(s.img, top, top + Vector2d(2.0 * kPpm, 0));
+  paint(s.img, bottom + Vector2d(6, 0), bottom + Vector2d(2.0 * kPpm, 0));
+  // The stub is faint (in a camera seam's blur): no junction is made with it.
+  cv::line(s.img, P(bottom - Vector2d(0, 1.5 * kPpm)), P(bottom + Vector2d(0, 0.8 * kPpm)),
+           cv::Scalar::all(150), 9, cv::LINE_AA);
+  s.entrances.push_back({top, bottom});
+  expect_found(s, SlotDetector(opt()).detect(s.img, frame), "lone_stops_on_stub");
+}
+
+// Oil stains (soft dark blobs 0.35 m across) in the middle bay of a row: flat marks, so the bay
+// is empty. A car whose body is just off the floor's colour, with four dark tyres as compact as
+// the stains, is occupied; so is a stain larger than 1.2 m.
+TEST_F(SyntheticSlots, StainsLeaveABayEmptyButTyresAndLargeBlobsDoNot) {
+  const int y0 = 40 + 156;  // the middle bay: y 196..352, x 26..200
+  auto middle_empty = [&](const Scene& s) {
+    int empty = -1;
+    for (const auto& sl : SlotDetector(opt()).detect(s.img, frame).slots) {
+      const double cy = 0.5 * (sl.corners[0].y() + sl.corners[1].y());
+      if (std::abs(cy - (y0 + 78)) < 30) empty = sl.occupied ? 0 : 1;
+    }
+    return empty;
+  };
+  auto darken = [](Scene& s, const std::vector<cv::Point>& at, int r) {
+    cv::Mat m(s.img.size(), CV_32F, cv::Scalar(0));
+    for (const auto& p : at) cv::circle(m, p, r, cv::Scalar(1.0), cv::FILLED, cv::LINE_AA);
+    cv::GaussianBlur(m, m, cv::Size(0, 0), 3.0);
+    for (int y = 0; y < s.img.rows; ++y) {
+      for (int x = 0; x < s.img.cols; ++x) {
+        const float k = 1.0f - 0.6f * m.at<float>(y, x);
+        cv::Vec3b& c = s.img.at<cv::Vec3b>(y, x);
+        for (int ch = 0; ch < 3; ++ch) c[ch] = cv::saturate_cast<uchar>(c[ch] * k);
+      }
+    }
+  };
+  Scene stains = floor_scene(33);
+  bay_row(stains, {200, 40}, {0, 1}, {-1, 0}, 3, 2.6, 2.9, 90, true);
+  darken(stains, {{170, 230}, {140, 300}, {120, 240}, {165, 330}, {90, 280}, {60, 320}}, 11);
+  EXPECT_EQ(middle_empty(stains), 1);
+  SlotDetectorOptions off = opt();
+  off.stain_max_m = 0;
+  int guarded = -1;
+  for (const auto& sl : SlotDetector(off).detect(stains.img, frame).slots) {
+    const double cy = 0.5 * (sl.corners[0].y() + sl.corners[1].y());
+    if (std::abs(cy - (y0 + 78)) < 30) guarded = sl.occupied ? 1 : 0;
+  }
+  EXPECT_EQ(guarded, 1) << "the stains no longer make the bay read occupied without the rule";
+
+  Scene car = floor_scene(34);
+  bay_row(car, {200, 40}, {0, 1}, {-1, 0}, 3, 2.6, 2.9, 90, true);
+  cv::rectangle(car.img, cv::Rect(40, y0 + 28, 145, 100), cv::Scalar::all(138), cv::FILLED);
+  for (const cv::Point p : {cv::Point(50, y0 + 30), cv::Point(135, y0 + 30),
+                            cv::Point(50, y0 + 108), cv::Point(135, y0 + 108)}) {
+    cv::rectangle(car.img, cv::Rect(p.x, p.y, 40, 18), cv::Scalar::all(25), cv::FILLED);
+  }
+  EXPECT_EQ(middle_empty(car), 0);
+
+  Scene large = floor_scene(35);
+  bay_row(large, {200, 40}, {0, 1}, {-1, 0}, 3, 2.6, 2.9, 90, true);
+  darken(large, {{130, 270}}, 45);
+  EXPECT_EQ(middle_empty(large), 0);
+}
+
 TEST_F(SyntheticSlots, EmptyFloorGivesNothing) {
   Scene s = floor_scene(7);
   paint(s.img, {100, 50}, {100, 550});  // a lone lane line
