@@ -112,6 +112,7 @@ FrameGt frame_gt(const io::RecordingReader& rec, int i, const pc::AvmFrame& f,
     in_margin.push_back(edge);
     l.entrances.push_back({e0, e1});
     l.occupied.push_back(b.occupied);
+    l.occupancy_known = true;
     std::array<surround::GroundVisibility, 2> pv{surround::GroundVisibility::kVisible,
                                                  surround::GroundVisibility::kVisible};
     if (vis) {
@@ -594,6 +595,10 @@ void run_eval_slots(const EvalSlotArgs& a) {
   print_counts("", total);
   fmt::print("occupied bays reported empty: {}  empty bays reported occupied: {}\n",
              total.occupied_reported_empty, total.empty_reported_occupied);
+  if (total.occupancy_unknown > 0) {
+    fmt::print("occupancy not judged on {} matched bays: their labels do not say\n",
+               total.occupancy_unknown);
+  }
   if (have_vis) {
     fmt::print(
         "visible bays only (surround/visibility.h; {} predicted bays on hidden ones not "
@@ -613,6 +618,7 @@ void run_eval_slots(const EvalSlotArgs& a) {
                         {"point_error_rms_m", total.point_error_rms()},
                         {"occupied_reported_empty", total.occupied_reported_empty},
                         {"empty_reported_occupied", total.empty_reported_occupied},
+                        {"occupancy_unknown", total.occupancy_unknown},
                         {"per_image", per}};
     if (have_vis) {
       j["visible"] = {{"point_precision", total_vis.point_precision()},

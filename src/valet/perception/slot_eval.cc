@@ -98,6 +98,7 @@ SlotLabels labels_from_json(const nlohmann::json& j, const std::string& source) 
       }
       l.entrances.push_back(e);
       l.occupied.push_back(s.contains("occupied") && s.at("occupied").get<bool>());
+      l.occupancy_known = l.occupancy_known || s.contains("occupied");
     }
   } catch (const std::exception& e) {
     throw InputError(source + ": " + e.what());
@@ -128,6 +129,7 @@ void SlotEvalCounts::add(const SlotEvalCounts& o) {
   point_ignored += o.point_ignored;
   occupied_reported_empty += o.occupied_reported_empty;
   empty_reported_occupied += o.empty_reported_occupied;
+  occupancy_unknown += o.occupancy_unknown;
   point_err_sum += o.point_err_sum;
   point_err_sq += o.point_err_sq;
   point_offset_sum += o.point_offset_sum;
@@ -184,6 +186,10 @@ SlotEvalCounts evaluate_slots(const SlotLabels& pred, const SlotLabels& gt,
       ++c.slot_ignored;
     } else {
       ++c.slot_tp;
+    }
+    if (!gt.occupancy_known) {
+      ++c.occupancy_unknown;
+      continue;
     }
     const bool pred_occ = i < pred.occupied.size() && pred.occupied[i];
     if (gt.occupied[hit] && !pred_occ) ++c.occupied_reported_empty;

@@ -26,6 +26,9 @@ struct SlotLabels {
   std::vector<Eigen::Vector2d> points;
   std::vector<std::array<Eigen::Vector2d, 2>> entrances;
   std::vector<bool> occupied;  // per entrance; false when unknown
+  // Whether the labels say which bays are occupied (PS2.0's do not): else occupancy is not
+  // judged.
+  bool occupancy_known = false;
   // "Don't care" labels (a bay or point the image does not show, see surround/visibility.h):
   // not counted as ground truth, and a prediction matching one is counted neither right nor
   // false. Per entrance / per point; empty: none ignored.
@@ -45,6 +48,7 @@ struct SlotEvalCounts {
   // Occupancy is judged on every matched bay, ignored ones included.
   int occupied_reported_empty = 0;  // GT occupied bays matched by a prediction marked empty
   int empty_reported_occupied = 0;  // GT empty bays matched by a prediction marked occupied
+  int occupancy_unknown = 0;        // matched bays whose labels do not say (not judged)
   // Localization of the right marking points, metres (pixels over the label's px_per_m):
   // sum of distances, of squared distances, and of offsets (prediction - label, AVM axes).
   double point_err_sum = 0, point_err_sq = 0;

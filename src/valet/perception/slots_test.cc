@@ -730,6 +730,7 @@ TEST(SlotEval, Ps2RuleCountsBothEntrancePointsInEitherOrder) {
   gt.points = {{100, 100}, {100, 250}, {100, 400}};
   gt.entrances = {{gt.points[0], gt.points[1]}, {gt.points[1], gt.points[2]}};
   gt.occupied = {false, true};
+  gt.occupancy_known = true;
   pred.points = {{105, 104}, {100, 262}, {300, 300}};
   pred.entrances = {{pred.points[1], pred.points[0]}, {pred.points[1], {100, 395}}};
   pred.occupied = {false, false};
@@ -749,6 +750,29 @@ TEST(SlotEval, Ps2RuleCountsBothEntrancePointsInEitherOrder) {
   EXPECT_EQ(c2.occupied_reported_empty, 1);
 }
 
+// PS2.0's labels do not say which bays are occupied: occupancy is then not judged (it was
+// counted as "empty" before, so every occupied bay found read as a mistake).
+TEST(SlotEval, LabelsWithoutOccupancyAreNotJudgedOnIt) {
+  const auto gt =
+      labels_from_json(nlohmann::json::parse(R"({"marking_points": [[100, 100], [100, 250]],
+                                "slots": [{"points": [0, 1]}]})"),
+                       "gt.json");
+  EXPECT_FALSE(gt.occupancy_known);
+  SlotLabels pred;
+  pred.entrances = {{Vector2d(100, 100), Vector2d(100, 250)}};
+  pred.occupied = {true};
+  const auto c = evaluate_slots(pred, gt);
+  EXPECT_EQ(c.slot_tp, 1);
+  EXPECT_EQ(c.empty_reported_occupied, 0);
+  EXPECT_EQ(c.occupancy_unknown, 1);
+  const auto known =
+      labels_from_json(nlohmann::json::parse(R"({"marking_points": [[100, 100], [100, 250]],
+                                "slots": [{"points": [0, 1], "occupied": false}]})"),
+                       "gt.json");
+  EXPECT_TRUE(known.occupancy_known);
+  EXPECT_EQ(evaluate_slots(pred, known).empty_reported_occupied, 1);
+}
+
 // Ignored labels (bays the image does not show): neither ground truth nor, when a prediction
 // matches one, a false detection; the bays that count are matched first.
 TEST(SlotEval, IgnoredLabelsAreNeitherMissedNorFalse) {
@@ -757,6 +781,7 @@ TEST(SlotEval, IgnoredLabelsAreNeitherMissedNorFalse) {
   gt.entrances = {
       {gt.points[0], gt.points[1]}, {gt.points[1], gt.points[2]}, {gt.points[2], gt.points[3]}};
   gt.occupied = {false, true, false};
+  gt.occupancy_known = true;
   gt.ignored = {false, true, true};
   gt.point_ignored = {false, false, false, true};
   // The first bay, the (occupied, ignored) second one reported empty, and a bay that is none.
