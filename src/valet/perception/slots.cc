@@ -1311,17 +1311,10 @@ SlotDetection SlotDetector::detect(const cv::Mat& image, const AvmFrame& frame) 
           cv::Point2d(bay_pt(0.9, -fl).x(), bay_pt(0.9, -fl).y()),
           cv::Point2d(bay_pt(0.9, -0.25 * fl).x(), bay_pt(0.9, -0.25 * fl).y()),
           cv::Point2d(bay_pt(0.1, -0.25 * fl).x(), bay_pt(0.1, -0.25 * fl).y())};
-      // Work in the bounding box of both regions only (and of the strip just past the back of
-      // a bay the colour test sees to its back, for the back-band rule below).
+      // Work in the bounding box of both regions only.
       std::vector<cv::Point> all = inner;
       all.insert(all.end(), floor.begin(), floor.end());
-      const double past_back = 0.3 * lot_ppm;
-      const bool sees_back = depth <= vis + 0.5;
-      if (sees_back) {
-        const double e = (depth + past_back) / vis;
-        all.emplace_back(cv::Point2d(bay_pt(0.15, e).x(), bay_pt(0.15, e).y()));
-        all.emplace_back(cv::Point2d(bay_pt(0.85, e).x(), bay_pt(0.85, e).y()));
-      }
+      const bool sees_back = depth <= vis + 0.5;  // the colour test sees to the back
       const cv::Rect box = cv::boundingRect(all) & cv::Rect(0, 0, gray.cols, gray.rows);
       // The whole inner part, also where it runs past the image border: the share seen is of
       // all of it (a bay mostly outside the image is not seen, so not empty).
@@ -1377,61 +1370,6 @@ SlotDetection SlotDetector::detect(const cv::Mat& image, const AvmFrame& frame) 
               dp2[x] = dmax > thr2 ? 255 : 0;
             }
           }
-          bool stains = false;
-          cv::Mat dev_all = dev.clone();
-          if (opt_.stain_max_m > 0) {
-            // Stains: flat marks on the floor (oil, water, patching) are compact blobs, while
-            // anything standing up is smeared outward by the AVM into a long streak (a 0.5 m
-            // cone 2.5 m from a camera 1 m up: 2.5 m) and a car is larger still. Blobs at most
-            // stain_max_m across and half that squared in area, clear of the inner part's far
-            // edge (where a streak would run on out of view), are left out.
-            cv::Mat lab, stats, cent;
-            // Blobs at half the threshold: a stain's soft rim is part of it, and a tyre joins
-            // the body of a car near the floor's colour.
-            const int nl =
-                cv::connectedComponentsWithStats(dev2 & vin, lab, stats, cent, 8, CV_32S);
-            if (nl > 1) {
-              // Where a blob may be cut off: the far edge, and the edges of what is seen
-              // (image border, vehicle mask).
-              cv::Mat far_edge;
-              cv::copyMakeBorder(~rb, far_edge, 1, 1, 1, 1, cv::BORDER_CONSTANT, cv::Scalar(0));
-              if (box.x == 0) far_edge.col(0).setTo(255);
-              if (box.y == 0) far_edge.row(0).setTo(255);
-              if (box.br().x == gray.cols) far_edge.col(far_edge.cols - 1).setTo(255);
-              if (box.br().y == gray.rows) far_edge.row(far_edge.rows - 1).setTo(255);
-              cv::dilate(far_edge, far_edge, cv::Mat(), cv::Point(-1, -1), 2);
-              far_edge = far_edge(cv::Rect(1, 1, box.width, box.height)).clone();
-              cv::line(far_edge, inner[2], inner[3], cv::Scalar(255),
-                       std::max(3, cvRound(0.2 * lot_ppm)));
-              std::vector<char> stain(nl, 0);
-              const double dmax = opt_.stain_max_m * lot_ppm;
-              const double amax = 0.5 * dmax * dmax;
-              for (int l = 1; l < nl; ++l) {
-                const double w = stats.at<int>(l, cv::CC_STAT_WIDTH),
-                             hh = stats.at<int>(l, cv::CC_STAT_HEIGHT);
-                stain[l] = std::hypot(w, hh) <= dmax && stats.at<int>(l, cv::CC_STAT_AREA) <= amax;
-              }
-              for (int y = 0; y < box.height; ++y) {
-                const int* lp = lab.ptr<int>(y);
-                const uchar* fp = far_edge.ptr<uchar>(y);
-                for (int x = 0; x < box.width; ++x) {
-                  if (lp[x] > 0 && fp[x]) stain[lp[x]] = 0;
-                }
-              }
-              for (int y = 0; y < box.height; ++y) {
-                const int* lp = lab.ptr<int>(y);
-                uchar* dp = dev.ptr<uchar>(y);
-                uchar* dp2 = dev2.ptr<uchar>(y);
-                for (int x = 0; x < box.width; ++x) {
-                  if (lp[x] > 0 && stain[lp[x]]) {
-                    dp[x] = 0;
-                    dp2[x] = 0;
-                    stains = true;
-                  }
-                }
-              }
-            }
-          }
           cv::Mat near_m(box.size(), CV_8U, cv::Scalar(0));
           std::vector<cv::Point> near_q = {inner[0], inner[1], (inner[1] + inner[2]) / 2,
                                            (inner[0] + inner[3]) / 2};
@@ -1440,23 +1378,127 @@ SlotDetection SlotDetector::detect(const cv::Mat& image, const AvmFrame& frame) 
           const int nn = cv::countNonZero(vnear), nf = cv::countNonZero(vfar);
           double fn = nn > 0 ? cv::countNonZero(dev & vnear) / double(nn) : 0.0;
           double ff = nf > 0 ? cv::countNonZero(dev & vfar) / double(nf) : 0.0;
-          const double f_max = opt_.occupied_fraction;
-          if (stains && ((nn > 0 && cv::countNonZero(dev_all & vnear) > f_max * nn) ||
-                         (nf > 0 && cv::countNonZero(dev_all & vfar) > f_max * nf))) {
-            // Stains make a bay empty only if it is otherwise very like the floor: the tyres
-            // of a car whose body is near the floor's colour are compact dark blobs too.
-            if (nn > 0) fn = std::max(fn, cv::countNonZero(dev2 & vnear) / double(nn));
-            if (nf > 0) ff = std::max(ff, cv::countNonZero(dev2 & vfar) / double(nf));
-          }
           bool unlike = fn > opt_.occupied_fraction || ff > opt_.occupied_fraction;
+          // A half more than 40 % unlike the floor holds something large, not stains (and the
+          // labelling below would cost more than the rest of the bay's test).
+          if (unlike && opt_.stain_max_m > 0 && fn <= 0.4 && ff <= 0.4) {
+            bool stains = false;
+            // Stains: flat marks on the floor (oil, water, patching) are compact blobs, while
+            // anything standing up is smeared outward by the AVM into a long streak (a 0.5 m
+            // cone 2.5 m from a camera 1 m up: 2.5 m) and a car is larger still. Blobs at most
+            // stain_max_m across and half that squared in area, clear of the inner part's far
+            // edge (where a streak would run on out of view), are left out.
+            // Blobs at half the threshold: a stain's soft rim is part of it, and a tyre joins
+            // the body of a car near the floor's colour. Labelled over the inner part's bounding
+            // box by a plain flood fill: OpenCV's labelling runs threads, whose start-up costs
+            // more than this small image does.
+            const cv::Rect R = cv::boundingRect(inner) & cv::Rect(0, 0, box.width, box.height);
+            const int hw = R.width, hh = R.height;
+            std::vector<uchar> cellv(size_t(hw) * hh, 0), unseen(size_t(hw) * hh, 0);
+            for (int y = 0; y < hh; ++y) {
+              const uchar* d2 = dev2.ptr<uchar>(R.y + y) + R.x;
+              const uchar* vi = vin.ptr<uchar>(R.y + y) + R.x;
+              const uchar* rr = rb.ptr<uchar>(R.y + y) + R.x;
+              for (int x = 0; x < hw; ++x) {
+                cellv[size_t(y) * hw + x] = d2[x] && vi[x];
+                unseen[size_t(y) * hw + x] = !rr[x];
+              }
+            }
+            // Where a blob may be cut off: within 2 px of the edges of what is seen (image
+            // border, vehicle mask), or 0.1 m of the far edge.
+            const bool cut_l = box.x + R.x == 0, cut_t = box.y + R.y == 0;
+            const bool cut_r = box.x + R.br().x == gray.cols, cut_b = box.y + R.br().y == gray.rows;
+            const Vector2d f0(inner[2].x - R.x, inner[2].y - R.y),
+                f1(inner[3].x - R.x, inner[3].y - R.y);
+            const Vector2d fd = (f1 - f0).normalized();
+            const double far_tol = std::max(3.0, 0.1 * lot_ppm);
+            auto at_limit = [&](int cx, int cy) {
+              if ((cut_l && cx < 2) || (cut_t && cy < 2) || (cut_r && cx >= hw - 2) ||
+                  (cut_b && cy >= hh - 2)) {
+                return true;
+              }
+              for (int dy = -2; dy <= 2; ++dy) {
+                for (int dx = -2; dx <= 2; ++dx) {
+                  const int ux = cx + dx, uy = cy + dy;
+                  if (ux >= 0 && uy >= 0 && ux < hw && uy < hh && unseen[size_t(uy) * hw + ux]) {
+                    return true;
+                  }
+                }
+              }
+              return std::abs(cross2(fd, Vector2d(cx, cy) - f0)) < far_tol;
+            };
+            std::vector<int> lab(size_t(hw) * hh, 0), stack;
+            std::vector<char> stain(1, 0);
+            const double dmax = opt_.stain_max_m * lot_ppm;
+            const double amax = 0.5 * dmax * dmax;
+            for (int sy = 0; sy < hh; ++sy) {
+              for (int sx = 0; sx < hw; ++sx) {
+                if (!cellv[size_t(sy) * hw + sx] || lab[size_t(sy) * hw + sx]) continue;
+                const int l = static_cast<int>(stain.size());
+                int x0 = sx, x1 = sx, y0 = sy, y1 = sy, n_cells = 0;
+                bool cut = false;
+                stack.assign(1, sy * hw + sx);
+                lab[size_t(sy) * hw + sx] = l;
+                while (!stack.empty()) {
+                  const int q = stack.back();
+                  stack.pop_back();
+                  const int qx = q % hw, qy = q / hw;
+                  ++n_cells;
+                  x0 = std::min(x0, qx), x1 = std::max(x1, qx);
+                  y0 = std::min(y0, qy), y1 = std::max(y1, qy);
+                  // Only while it could still be a stain.
+                  if (!cut && n_cells <= amax && std::hypot(x1 - x0 + 1.0, y1 - y0 + 1.0) <= dmax) {
+                    cut = at_limit(qx, qy);
+                  }
+                  for (int dy = -1; dy <= 1; ++dy) {
+                    for (int dx = -1; dx <= 1; ++dx) {
+                      const int ux = qx + dx, uy = qy + dy;
+                      if (ux < 0 || uy < 0 || ux >= hw || uy >= hh) continue;
+                      const size_t k = size_t(uy) * hw + ux;
+                      if (cellv[k] && !lab[k]) {
+                        lab[k] = l;
+                        stack.push_back(uy * hw + ux);
+                      }
+                    }
+                  }
+                }
+                const double w = x1 - x0 + 1, ht = y1 - y0 + 1;
+                stain.push_back(!cut && std::hypot(w, ht) <= dmax && n_cells <= amax);
+              }
+            }
+            for (int y = 0; y < hh; ++y) {
+              const int* lp = &lab[size_t(y) * hw];
+              uchar* dp = dev.ptr<uchar>(R.y + y) + R.x;
+              uchar* dp2 = dev2.ptr<uchar>(R.y + y) + R.x;
+              for (int x = 0; x < hw; ++x) {
+                if (lp[x] > 0 && stain[lp[x]]) {
+                  dp[x] = 0;
+                  dp2[x] = 0;
+                  stains = true;
+                }
+              }
+            }
+            if (stains) {
+              // Stains make a bay empty only if it is otherwise very like the floor: the tyres
+              // of a car whose body is near the floor's colour are compact dark blobs too.
+              fn = nn > 0
+                       ? std::max(cv::countNonZero(dev & vnear), cv::countNonZero(dev2 & vnear)) /
+                             double(nn)
+                       : 0.0;
+              ff = nf > 0 ? std::max(cv::countNonZero(dev & vfar), cv::countNonZero(dev2 & vfar)) /
+                                double(nf)
+                          : 0.0;
+              unlike = fn > opt_.occupied_fraction || ff > opt_.occupied_fraction;
+            }
+          }
           if (unlike && sees_back) {
             // The back band: what the bay ends at (a curb, a gutter, a verge, the foot of a
-            // wall) is unlike the floor across the whole bay from some depth on, and goes on past
-            // the back. A band that starts in the last 0.6 m (and past three quarters of the
-            // depth, too short for a parked car) with the floor clean before it is not
-            // something in the bay; the bay ends where the floor does.
+            // wall) is unlike the floor across the whole bay from some depth on. The first such
+            // band going in, past three quarters of the depth and four fifths of the nominal
+            // one (no car fits before it), with the floor clean before it, is not something in
+            // the bay; the bay ends where the floor does.
             const double sin_t = std::sin(h.theta);
-            const int v_lo = cvRound(0.1 * vis), v_hi = cvRound(depth + past_back);
+            const int v_lo = cvRound(0.1 * vis), v_hi = cvRound(depth);
             const int nu = 24;
             std::vector<double> row(std::max(0, v_hi - v_lo + 1), -1.0);
             for (int v = v_lo; v <= v_hi; ++v) {
