@@ -920,6 +920,78 @@ struct Hypothesis {
   double theta;  // angle between entrance (i -> j) and split, rad
 };
 
+// The stains among the blobs of `blobs` inside `inside` (CV_8U, one region): the 8-connected
+// blobs at most `max_px` across their bounding box and max_px^2 / 2 in area that come within
+// 2 px of nothing unseen (`seen` 0, or an image border where `cut` = {left, top, right, bottom}
+// says the region meets one) and within `far_tol` px of nothing on the line f0-f1. Returns them
+// as a mask. A plain flood fill: OpenCV's labelling runs threads, whose start-up costs more
+// than this small image does.
+cv::Mat stain_mask(const cv::Mat& blobs, const cv::Mat& inside, const cv::Mat& seen,
+                   const std::array<bool, 4>& cut, const cv::Point2d& f0, const cv::Point2d& f1,
+                   double far_tol, double max_px) {
+  const int w = blobs.cols, h = blobs.rows;
+  cv::Mat out(h, w, CV_8U, cv::Scalar(0));
+  if (w == 0 || h == 0) return out;
+  const cv::Mat set = blobs & inside;
+  const Vector2d a(f0.x, f0.y), d = Vector2d(f1.x - f0.x, f1.y - f0.y).normalized();
+  auto at_limit = [&](int x, int y) {
+    if ((cut[0] && x < 2) || (cut[1] && y < 2) || (cut[2] && x >= w - 2) ||
+        (cut[3] && y >= h - 2)) {
+      return true;
+    }
+    for (int dy = -2; dy <= 2; ++dy) {
+      for (int dx = -2; dx <= 2; ++dx) {
+        const int u = x + dx, v = y + dy;
+        if (u >= 0 && v >= 0 && u < w && v < h && !seen.at<uchar>(v, u)) return true;
+      }
+    }
+    return std::abs(cross2(d, Vector2d(x, y) - a)) < far_tol;
+  };
+  const double max_area = 0.5 * max_px * max_px;
+  std::vector<int> lab(size_t(w) * h, 0), stack, members;
+  int next = 0;
+  for (int sy = 0; sy < h; ++sy) {
+    for (int sx = 0; sx < w; ++sx) {
+      if (!set.at<uchar>(sy, sx) || lab[size_t(sy) * w + sx]) continue;
+      ++next;
+      int x0 = sx, x1 = sx, y0 = sy, y1 = sy;
+      bool cut_off = false;
+      members.clear();
+      stack.assign(1, sy * w + sx);
+      lab[size_t(sy) * w + sx] = next;
+      while (!stack.empty()) {
+        const int q = stack.back();
+        stack.pop_back();
+        members.push_back(q);
+        const int qx = q % w, qy = q / w;
+        x0 = std::min(x0, qx), x1 = std::max(x1, qx);
+        y0 = std::min(y0, qy), y1 = std::max(y1, qy);
+        // Only while it could still be a stain.
+        if (!cut_off && members.size() <= max_area &&
+            std::hypot(x1 - x0 + 1.0, y1 - y0 + 1.0) <= max_px) {
+          cut_off = at_limit(qx, qy);
+        }
+        for (int dy = -1; dy <= 1; ++dy) {
+          for (int dx = -1; dx <= 1; ++dx) {
+            const int u = qx + dx, v = qy + dy;
+            if (u < 0 || v < 0 || u >= w || v >= h) continue;
+            const size_t k = size_t(v) * w + u;
+            if (set.at<uchar>(v, u) && !lab[k]) {
+              lab[k] = next;
+              stack.push_back(v * w + u);
+            }
+          }
+        }
+      }
+      if (!cut_off && std::hypot(x1 - x0 + 1.0, y1 - y0 + 1.0) <= max_px &&
+          members.size() <= max_area) {
+        for (int q : members) out.at<uchar>(q / w, q % w) = 255;
+      }
+    }
+  }
+  return out;
+}
+
 }  // namespace
 
 const char* slot_type_name(SlotType t) {
@@ -1387,107 +1459,29 @@ SlotDetection SlotDetector::detect(const cv::Mat& image, const AvmFrame& frame) 
             // anything standing up is smeared outward by the AVM into a long streak (a 0.5 m
             // cone 2.5 m from a camera 1 m up: 2.5 m) and a car is larger still. Blobs at most
             // stain_max_m across and half that squared in area, clear of the inner part's far
-            // edge (where a streak would run on out of view), are left out.
+            // edge (where a streak would run on out of view) and of the edges of what is seen,
+            // are left out.
             // Blobs at half the threshold: a stain's soft rim is part of it, and a tyre joins
-            // the body of a car near the floor's colour. Labelled over the inner part's bounding
-            // box by a plain flood fill: OpenCV's labelling runs threads, whose start-up costs
-            // more than this small image does.
+            // the body of a car near the floor's colour.
             const cv::Rect R = cv::boundingRect(inner) & cv::Rect(0, 0, box.width, box.height);
-            const int hw = R.width, hh = R.height;
-            std::vector<uchar> cellv(size_t(hw) * hh, 0), unseen(size_t(hw) * hh, 0);
-            for (int y = 0; y < hh; ++y) {
-              const uchar* d2 = dev2.ptr<uchar>(R.y + y) + R.x;
-              const uchar* vi = vin.ptr<uchar>(R.y + y) + R.x;
-              const uchar* rr = rb.ptr<uchar>(R.y + y) + R.x;
-              for (int x = 0; x < hw; ++x) {
-                cellv[size_t(y) * hw + x] = d2[x] && vi[x];
-                unseen[size_t(y) * hw + x] = !rr[x];
-              }
-            }
-            // Where a blob may be cut off: within 2 px of the edges of what is seen (image
-            // border, vehicle mask), or 0.1 m of the far edge.
-            const bool cut_l = box.x + R.x == 0, cut_t = box.y + R.y == 0;
-            const bool cut_r = box.x + R.br().x == gray.cols, cut_b = box.y + R.br().y == gray.rows;
-            const Vector2d f0(inner[2].x - R.x, inner[2].y - R.y),
-                f1(inner[3].x - R.x, inner[3].y - R.y);
-            const Vector2d fd = (f1 - f0).normalized();
-            const double far_tol = std::max(3.0, 0.1 * lot_ppm);
-            auto at_limit = [&](int cx, int cy) {
-              if ((cut_l && cx < 2) || (cut_t && cy < 2) || (cut_r && cx >= hw - 2) ||
-                  (cut_b && cy >= hh - 2)) {
-                return true;
-              }
-              for (int dy = -2; dy <= 2; ++dy) {
-                for (int dx = -2; dx <= 2; ++dx) {
-                  const int ux = cx + dx, uy = cy + dy;
-                  if (ux >= 0 && uy >= 0 && ux < hw && uy < hh && unseen[size_t(uy) * hw + ux]) {
-                    return true;
-                  }
-                }
-              }
-              return std::abs(cross2(fd, Vector2d(cx, cy) - f0)) < far_tol;
-            };
-            std::vector<int> lab(size_t(hw) * hh, 0), stack;
-            std::vector<char> stain(1, 0);
-            const double dmax = opt_.stain_max_m * lot_ppm;
-            const double amax = 0.5 * dmax * dmax;
-            for (int sy = 0; sy < hh; ++sy) {
-              for (int sx = 0; sx < hw; ++sx) {
-                if (!cellv[size_t(sy) * hw + sx] || lab[size_t(sy) * hw + sx]) continue;
-                const int l = static_cast<int>(stain.size());
-                int x0 = sx, x1 = sx, y0 = sy, y1 = sy, n_cells = 0;
-                bool cut = false;
-                stack.assign(1, sy * hw + sx);
-                lab[size_t(sy) * hw + sx] = l;
-                while (!stack.empty()) {
-                  const int q = stack.back();
-                  stack.pop_back();
-                  const int qx = q % hw, qy = q / hw;
-                  ++n_cells;
-                  x0 = std::min(x0, qx), x1 = std::max(x1, qx);
-                  y0 = std::min(y0, qy), y1 = std::max(y1, qy);
-                  // Only while it could still be a stain.
-                  if (!cut && n_cells <= amax && std::hypot(x1 - x0 + 1.0, y1 - y0 + 1.0) <= dmax) {
-                    cut = at_limit(qx, qy);
-                  }
-                  for (int dy = -1; dy <= 1; ++dy) {
-                    for (int dx = -1; dx <= 1; ++dx) {
-                      const int ux = qx + dx, uy = qy + dy;
-                      if (ux < 0 || uy < 0 || ux >= hw || uy >= hh) continue;
-                      const size_t k = size_t(uy) * hw + ux;
-                      if (cellv[k] && !lab[k]) {
-                        lab[k] = l;
-                        stack.push_back(uy * hw + ux);
-                      }
-                    }
-                  }
-                }
-                const double w = x1 - x0 + 1, ht = y1 - y0 + 1;
-                stain.push_back(!cut && std::hypot(w, ht) <= dmax && n_cells <= amax);
-              }
-            }
-            for (int y = 0; y < hh; ++y) {
-              const int* lp = &lab[size_t(y) * hw];
-              uchar* dp = dev.ptr<uchar>(R.y + y) + R.x;
-              uchar* dp2 = dev2.ptr<uchar>(R.y + y) + R.x;
-              for (int x = 0; x < hw; ++x) {
-                if (lp[x] > 0 && stain[lp[x]]) {
-                  dp[x] = 0;
-                  dp2[x] = 0;
-                  stains = true;
-                }
-              }
+            const cv::Rect seen_r(box.x + R.x, box.y + R.y, R.width, R.height);
+            const cv::Mat blob =
+                stain_mask(dev2(R), vin(R), rb(R),
+                           {seen_r.x == 0, seen_r.y == 0, seen_r.br().x == gray.cols,
+                            seen_r.br().y == gray.rows},
+                           cv::Point2d(inner[2] - R.tl()), cv::Point2d(inner[3] - R.tl()),
+                           std::max(3.0, 0.1 * lot_ppm), opt_.stain_max_m * lot_ppm);
+            if (cv::countNonZero(blob) > 0) {
+              dev(R).setTo(0, blob);
+              dev2(R).setTo(0, blob);
+              stains = true;
             }
             if (stains) {
               // Stains make a bay empty only if it is otherwise very like the floor: the tyres
               // of a car whose body is near the floor's colour are compact dark blobs too.
-              fn = nn > 0
-                       ? std::max(cv::countNonZero(dev & vnear), cv::countNonZero(dev2 & vnear)) /
-                             double(nn)
-                       : 0.0;
-              ff = nf > 0 ? std::max(cv::countNonZero(dev & vfar), cv::countNonZero(dev2 & vfar)) /
-                                double(nf)
-                          : 0.0;
+              // (dev2 holds dev.)
+              fn = nn > 0 ? cv::countNonZero(dev2 & vnear) / double(nn) : 0.0;
+              ff = nf > 0 ? cv::countNonZero(dev2 & vfar) / double(nf) : 0.0;
               unlike = fn > opt_.occupied_fraction || ff > opt_.occupied_fraction;
             }
           }
