@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 
 #include <filesystem>
+#include <fstream>
 
 #include <opencv2/imgcodecs.hpp>
 
@@ -49,6 +50,57 @@ TEST(Ps2Dev, PrecisionRecallFloor) {
   EXPECT_GE(total.point_recall(), PS2_POINT_RECALL_FLOOR);
   EXPECT_GE(total.slot_precision(), PS2_SLOT_PRECISION_FLOOR);
   EXPECT_GE(total.slot_recall(), PS2_SLOT_RECALL_FLOOR);
+}
+
+// Occupancy on the real images, against the project's own by-eye labels
+// (data/ps2-dev-occupancy.json; PS2.0's do not say it): a bay found that holds a car (or the own
+// car) is never reported empty, and of the empty bays found at least 6 are reported empty
+// (measured 2026-12-15, thirteenth session: 2 occupied found, both occupied; 7 of the 9 empty
+// found reported empty, 4 at the session's start).
+TEST(Ps2Dev, OccupancyAgainstTheProjectsByEyeLabels) {
+  const std::filesystem::path dir = std::string(VALET_SHARED_DIR) + "/data/ps2-dev";
+  if (!std::filesystem::exists(dir)) GTEST_SKIP() << dir << " not present";
+  std::ifstream in(std::string(VALET_SOURCE_DIR) + "/data/ps2-dev-occupancy.json");
+  ASSERT_TRUE(in);
+  const auto labels = nlohmann::json::parse(in);
+  const SlotDetector det;
+  int occupied_found = 0, occupied_reported_empty = 0, empty_found = 0, empty_reported_empty = 0;
+  std::string image;
+  SlotDetection d;
+  for (const auto& b : labels.at("bays")) {
+    if (b.at("image").get<std::string>() != image) {
+      image = b.at("image").get<std::string>();
+      const cv::Mat img = cv::imread((dir / (image + ".jpg")).string());
+      ASSERT_FALSE(img.empty()) << image;
+      AvmFrame f;
+      f.width = img.cols;
+      f.height = img.rows;
+      d = det.detect(img, f);
+    }
+    const Eigen::Vector2d p(b.at("entrance")[0][0].get<double>(),
+                            b.at("entrance")[0][1].get<double>());
+    const Eigen::Vector2d q(b.at("entrance")[1][0].get<double>(),
+                            b.at("entrance")[1][1].get<double>());
+    for (const Slot& s : d.slots) {
+      const bool same = (s.corners[0] - p).norm() <= 10 && (s.corners[1] - q).norm() <= 10;
+      const bool swapped = (s.corners[0] - q).norm() <= 10 && (s.corners[1] - p).norm() <= 10;
+      if (!same && !swapped) continue;
+      if (b.at("occupied").get<bool>()) {
+        ++occupied_found;
+        occupied_reported_empty += !s.occupied;
+      } else {
+        ++empty_found;
+        empty_reported_empty += !s.occupied;
+      }
+      break;
+    }
+  }
+  RecordProperty("occupied_found", occupied_found);
+  RecordProperty("empty_found_reported_empty", empty_reported_empty);
+  EXPECT_GE(occupied_found, 1);
+  EXPECT_EQ(occupied_reported_empty, 0);
+  EXPECT_GE(empty_found, 8);
+  EXPECT_GE(empty_reported_empty, 6);
 }
 
 }  // namespace
