@@ -93,6 +93,7 @@ FrameGt frame_gt(const io::RecordingReader& rec, int i, const pc::AvmFrame& f,
   FrameGt out;
   pc::SlotLabels& l = out.all;
   l.px_per_m = f.px_per_m;
+  l.occupancy_known = true;  // the world says which bays hold a car
   const auto& world = *rec.world();
   const geometry::SE3 T_wv = rec.trajectory().at(i).pose;
   const geometry::SE3 T_vw = T_wv.inverse();
@@ -112,7 +113,6 @@ FrameGt frame_gt(const io::RecordingReader& rec, int i, const pc::AvmFrame& f,
     in_margin.push_back(edge);
     l.entrances.push_back({e0, e1});
     l.occupied.push_back(b.occupied);
-    l.occupancy_known = true;
     std::array<surround::GroundVisibility, 2> pv{surround::GroundVisibility::kVisible,
                                                  surround::GroundVisibility::kVisible};
     if (vis) {

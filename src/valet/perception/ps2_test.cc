@@ -5,6 +5,7 @@
 
 #include <filesystem>
 #include <fstream>
+#include <map>
 
 #include <opencv2/imgcodecs.hpp>
 
@@ -63,37 +64,33 @@ TEST(Ps2Dev, OccupancyAgainstTheProjectsByEyeLabels) {
   std::ifstream in(std::string(VALET_SOURCE_DIR) + "/data/ps2-dev-occupancy.json");
   ASSERT_TRUE(in);
   const auto labels = nlohmann::json::parse(in);
+  // The by-eye labels per image, occupied and empty bays apart, for the PS2.0 rule of
+  // evaluate_slots: its matches then count the bays found of each kind.
+  std::map<std::string, std::array<SlotLabels, 2>> by_image;  // [0]: empty, [1]: occupied
+  for (const auto& b : labels.at("bays")) {
+    const bool occupied = b.at("occupied").get<bool>();
+    SlotLabels& l = by_image[b.at("image").get<std::string>()][occupied ? 1 : 0];
+    const auto& e = b.at("entrance");
+    l.entrances.push_back({Eigen::Vector2d(e[0][0].get<double>(), e[0][1].get<double>()),
+                           Eigen::Vector2d(e[1][0].get<double>(), e[1][1].get<double>())});
+    l.occupied.push_back(occupied);
+    l.occupancy_known = true;
+  }
   const SlotDetector det;
   int occupied_found = 0, occupied_reported_empty = 0, empty_found = 0, empty_reported_empty = 0;
-  std::string image;
-  SlotDetection d;
-  for (const auto& b : labels.at("bays")) {
-    if (b.at("image").get<std::string>() != image) {
-      image = b.at("image").get<std::string>();
-      const cv::Mat img = cv::imread((dir / (image + ".jpg")).string());
-      ASSERT_FALSE(img.empty()) << image;
-      AvmFrame f;
-      f.width = img.cols;
-      f.height = img.rows;
-      d = det.detect(img, f);
-    }
-    const Eigen::Vector2d p(b.at("entrance")[0][0].get<double>(),
-                            b.at("entrance")[0][1].get<double>());
-    const Eigen::Vector2d q(b.at("entrance")[1][0].get<double>(),
-                            b.at("entrance")[1][1].get<double>());
-    for (const Slot& s : d.slots) {
-      const bool same = (s.corners[0] - p).norm() <= 10 && (s.corners[1] - q).norm() <= 10;
-      const bool swapped = (s.corners[0] - q).norm() <= 10 && (s.corners[1] - p).norm() <= 10;
-      if (!same && !swapped) continue;
-      if (b.at("occupied").get<bool>()) {
-        ++occupied_found;
-        occupied_reported_empty += !s.occupied;
-      } else {
-        ++empty_found;
-        empty_reported_empty += !s.occupied;
-      }
-      break;
-    }
+  for (const auto& [image, gt] : by_image) {
+    const cv::Mat img = cv::imread((dir / (image + ".jpg")).string());
+    ASSERT_FALSE(img.empty()) << image;
+    AvmFrame f;
+    f.width = img.cols;
+    f.height = img.rows;
+    const SlotLabels pred = labels_from_json(slots_to_json(det.detect(img, f), f), "pred");
+    const SlotEvalCounts empty = evaluate_slots(pred, gt[0]),
+                         occupied = evaluate_slots(pred, gt[1]);
+    empty_found += empty.slot_tp;
+    empty_reported_empty += empty.slot_tp - empty.empty_reported_occupied;
+    occupied_found += occupied.slot_tp;
+    occupied_reported_empty += occupied.occupied_reported_empty;
   }
   RecordProperty("occupied_found", occupied_found);
   RecordProperty("empty_found_reported_empty", empty_reported_empty);

@@ -948,17 +948,19 @@ cv::Mat stain_mask(const cv::Mat& blobs, const cv::Mat& inside, const cv::Mat& s
     return std::abs(cross2(d, Vector2d(x, y) - a)) < far_tol;
   };
   const double max_area = 0.5 * max_px * max_px;
-  std::vector<int> lab(size_t(w) * h, 0), stack, members;
-  int next = 0;
+  std::vector<uchar> visited(size_t(w) * h, 0);
+  std::vector<int> stack, members;
   for (int sy = 0; sy < h; ++sy) {
     for (int sx = 0; sx < w; ++sx) {
-      if (!set.at<uchar>(sy, sx) || lab[size_t(sy) * w + sx]) continue;
-      ++next;
+      if (!set.at<uchar>(sy, sx) || visited[size_t(sy) * w + sx]) continue;
       int x0 = sx, x1 = sx, y0 = sy, y1 = sy;
+      auto small = [&] {
+        return members.size() <= max_area && std::hypot(x1 - x0 + 1.0, y1 - y0 + 1.0) <= max_px;
+      };
       bool cut_off = false;
       members.clear();
       stack.assign(1, sy * w + sx);
-      lab[size_t(sy) * w + sx] = next;
+      visited[size_t(sy) * w + sx] = 1;
       while (!stack.empty()) {
         const int q = stack.back();
         stack.pop_back();
@@ -966,25 +968,20 @@ cv::Mat stain_mask(const cv::Mat& blobs, const cv::Mat& inside, const cv::Mat& s
         const int qx = q % w, qy = q / w;
         x0 = std::min(x0, qx), x1 = std::max(x1, qx);
         y0 = std::min(y0, qy), y1 = std::max(y1, qy);
-        // Only while it could still be a stain.
-        if (!cut_off && members.size() <= max_area &&
-            std::hypot(x1 - x0 + 1.0, y1 - y0 + 1.0) <= max_px) {
-          cut_off = at_limit(qx, qy);
-        }
+        if (!cut_off && small()) cut_off = at_limit(qx, qy);  // only while it may be a stain
         for (int dy = -1; dy <= 1; ++dy) {
           for (int dx = -1; dx <= 1; ++dx) {
             const int u = qx + dx, v = qy + dy;
             if (u < 0 || v < 0 || u >= w || v >= h) continue;
             const size_t k = size_t(v) * w + u;
-            if (set.at<uchar>(v, u) && !lab[k]) {
-              lab[k] = next;
+            if (set.at<uchar>(v, u) && !visited[k]) {
+              visited[k] = 1;
               stack.push_back(v * w + u);
             }
           }
         }
       }
-      if (!cut_off && std::hypot(x1 - x0 + 1.0, y1 - y0 + 1.0) <= max_px &&
-          members.size() <= max_area) {
+      if (!cut_off && small()) {
         for (int q : members) out.at<uchar>(q / w, q % w) = 255;
       }
     }
@@ -1454,7 +1451,6 @@ SlotDetection SlotDetector::detect(const cv::Mat& image, const AvmFrame& frame) 
           // A half more than 40 % unlike the floor holds something large, not stains (and the
           // labelling below would cost more than the rest of the bay's test).
           if (unlike && opt_.stain_max_m > 0 && fn <= 0.4 && ff <= 0.4) {
-            bool stains = false;
             // Stains: flat marks on the floor (oil, water, patching) are compact blobs, while
             // anything standing up is smeared outward by the AVM into a long streak (a 0.5 m
             // cone 2.5 m from a camera 1 m up: 2.5 m) and a car is larger still. Blobs at most
@@ -1474,9 +1470,6 @@ SlotDetection SlotDetector::detect(const cv::Mat& image, const AvmFrame& frame) 
             if (cv::countNonZero(blob) > 0) {
               dev(R).setTo(0, blob);
               dev2(R).setTo(0, blob);
-              stains = true;
-            }
-            if (stains) {
               // Stains make a bay empty only if it is otherwise very like the floor: the tyres
               // of a car whose body is near the floor's colour are compact dark blobs too.
               // (dev2 holds dev.)
@@ -1507,8 +1500,8 @@ SlotDetection SlotDetector::detect(const cv::Mat& image, const AvmFrame& frame) 
                 ++n_in;
                 n_dev += dev.at<uchar>(y, x) != 0;
               }
-              // A row mostly unseen counts as unlike the floor only for the band's search below
-              // if it is seen: rows past the image border or under the mask are not evidence.
+              // Rows mostly unseen (past the image border, under the mask) are no evidence:
+              // they stay -1.
               if (n_in >= nu * 3 / 4) row[v - v_lo] = double(n_dev) / n_in;
             }
             auto mean_from = [&](int v0, int v1, double& m) {
@@ -1520,20 +1513,19 @@ SlotDetection SlotDetector::detect(const cv::Mat& image, const AvmFrame& frame) 
               m = sum / std::max(1, v1 - v0 + 1);
               return true;
             };
-            const int vd = std::clamp(cvRound(depth), v_lo, v_hi);
             // The band's start: the first depth going in from which on 0.1 m of rows are
-            // mostly unlike the floor.
+            // mostly unlike the floor (none: past the back).
             const int run = std::max(2, cvRound(0.1 * lot_ppm));
-            int vb = vd + 1;
-            for (int v = v_lo; v + run <= v_hi && v <= vd; ++v) {
+            int vb = v_hi + 1;
+            for (int v = v_lo; v + run <= v_hi; ++v) {
               double m = 0;
               if (mean_from(v, v + run, m) && m >= 0.6) {
                 vb = v;
                 break;
               }
             }
-            while (vb < vd && row[vb - v_lo] < 0.5) ++vb;
-            if (vb <= vd) {
+            while (vb < v_hi && row[vb - v_lo] < 0.5) ++vb;
+            if (vb <= v_hi) {
               const double margin = 0.1 * lot_ppm;
               const int v_end = cvRound(vb - margin);
               if (vb >= 0.75 * depth && vb >= 0.8 * nominal && v_end > v_lo) {
