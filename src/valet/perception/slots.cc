@@ -1593,69 +1593,71 @@ SlotDetection SlotDetector::detect(const cv::Mat& image, const AvmFrame& frame) 
       }
       return slots[x].score > slots[y].score;
     });
+    // Bays found to be two (below) leave the selection, and it is made again without them:
+    // their halves, which overlapped them, may then be kept.
+    std::vector<char> doubled(slots.size(), 0);
     std::vector<int> keep;
-    for (int k : order) {
-      bool clash = false;
-      const auto qk = quad(slots[k]);
-      const double ak = cv::contourArea(qk);
-      for (int q : keep) {
-        const auto qq = quad(slots[q]);
-        std::vector<cv::Point2f> inter;
-        const double ai = cv::intersectConvexConvex(qk, qq, inter, true);
-        const double au = ak + cv::contourArea(qq) - ai;
-        if (au > 0 && ai / au > 0.3) clash = true;
-        // A bay cannot contain another's entrance point strictly inside its entrance.
-        const Vector2d c = 0.5 * (slots[k].corners[0] + slots[k].corners[1]);
-        const Vector2d cq = 0.5 * (slots[q].corners[0] + slots[q].corners[1]);
-        if ((c - cq).norm() < 0.4 * (slots[q].corners[1] - slots[q].corners[0]).norm())
-          clash = true;
-        // A marking point lies on one entrance line: bays sharing one have their entrances in
-        // line (neighbours in a row), not across each other.
-        const auto [su, sw] = shared_corner(slots[k], slots[q], px.tol);
-        if (su >= 0 && !entrances_in_line(slots[k], slots[q]) &&
-            !(opt_.align_rows && short_shared_end(slots[k], su, slots[q], sw, 1.0 * lot_ppm))) {
-          clash = true;
+    for (;;) {
+      keep.clear();
+      for (int k : order) {
+        if (doubled[k]) continue;
+        bool clash = false;
+        const auto qk = quad(slots[k]);
+        const double ak = cv::contourArea(qk);
+        for (int q : keep) {
+          const auto qq = quad(slots[q]);
+          std::vector<cv::Point2f> inter;
+          const double ai = cv::intersectConvexConvex(qk, qq, inter, true);
+          const double au = ak + cv::contourArea(qq) - ai;
+          if (au > 0 && ai / au > 0.3) clash = true;
+          // A bay cannot contain another's entrance point strictly inside its entrance.
+          const Vector2d c = 0.5 * (slots[k].corners[0] + slots[k].corners[1]);
+          const Vector2d cq = 0.5 * (slots[q].corners[0] + slots[q].corners[1]);
+          if ((c - cq).norm() < 0.4 * (slots[q].corners[1] - slots[q].corners[0]).norm())
+            clash = true;
+          // A marking point lies on one entrance line: bays sharing one have their entrances
+          // in line (neighbours in a row), not across each other.
+          const auto [su, sw] = shared_corner(slots[k], slots[q], px.tol);
+          if (su >= 0 && !entrances_in_line(slots[k], slots[q]) &&
+              !(opt_.align_rows && short_shared_end(slots[k], su, slots[q], sw, 1.0 * lot_ppm))) {
+            clash = true;
+          }
         }
+        if (!clash) keep.push_back(k);
       }
-      if (!clash) keep.push_back(k);
-      if (log) {
-        det.hypotheses.push_back({slots[k].corners[0], slots[k].corners[1], slots[k].type,
-                                  slots[k].score, slots[k].template_name,
-                                  clash ? "overlap" : "kept"});
-      }
-    }
-    // The bays of a row are of one width: a bay about twice as wide as a kept neighbour that
-    // shares an entrance point with it, entrance in line, is two bays whose middle separating
-    // line a parked car hides (its template match cannot tell: the hidden pixels do not count;
-    // with short lines under the car the pair may even read as a parallel bay).
-    {
-      std::vector<char> wide(keep.size(), 0);
+      // The bays of a row are of one width: a bay about twice as wide as a kept neighbour that
+      // shares an entrance point with it, entrance in line, is two bays whose middle separating
+      // line a parked car hides (its template match cannot tell: the hidden pixels do not
+      // count; with short lines under the car the pair may even read as a parallel bay).
+      bool any = false;
       for (size_t u = 0; u < keep.size(); ++u) {
         const Slot& w = slots[keep[u]];
         const Vector2d ew = w.corners[1] - w.corners[0];
-        for (size_t q = 0; q < keep.size() && !wide[u]; ++q) {
+        for (size_t q = 0; q < keep.size(); ++q) {
           const Slot& n = slots[keep[q]];
           if (q == u) continue;
           const Vector2d en = n.corners[1] - n.corners[0];
           const double ratio = ew.norm() / std::max(1e-9, en.norm());
           if (ratio < 1.7 || ratio > 2.3) continue;
-          wide[u] = entrances_in_line(w, n) && shared_corner(w, n, px.tol)[0] >= 0;
-        }
-      }
-      std::vector<int> rest;
-      for (size_t u = 0; u < keep.size(); ++u) {
-        if (!wide[u]) {
-          rest.push_back(keep[u]);
-          continue;
-        }
-        for (auto& hl : det.hypotheses) {
-          if (hl.outcome == "kept" && (hl.a - slots[keep[u]].corners[0]).norm() < 1e-9 &&
-              (hl.b - slots[keep[u]].corners[1]).norm() < 1e-9) {
-            hl.outcome = "double";
+          if (entrances_in_line(w, n) && shared_corner(w, n, px.tol)[0] >= 0) {
+            doubled[keep[u]] = 1;
+            any = true;
+            break;
           }
         }
       }
-      keep = std::move(rest);
+      if (!any) break;
+    }
+    if (log) {
+      std::vector<char> kept(slots.size(), 0);
+      for (int k : keep) kept[k] = 1;
+      for (int k : order) {
+        det.hypotheses.push_back({slots[k].corners[0], slots[k].corners[1], slots[k].type,
+                                  slots[k].score, slots[k].template_name,
+                                  doubled[k] ? "double"
+                                  : kept[k]  ? "kept"
+                                             : "overlap"});
+      }
     }
     return keep;
   };

@@ -241,6 +241,35 @@ TEST_F(SyntheticSlots, BayTwiceTheRowsWidthIsNotReported) {
   EXPECT_TRUE(wide_hypothesis) << "the test no longer builds the case it guards";
 }
 
+// A row of three 2.2 m bays on a painted entrance line whose third separating line is worn to
+// patches: at first the row's last two bays read as one parallel bay (4.4 m along the
+// entrance, lines 2.6 m deep), nearest the vehicle, so taken before them. Row completion then
+// finds the worn line, the wide bay is dropped as two bays, and the selection made again keeps
+// its two halves, which it had overlapped.
+TEST_F(SyntheticSlots, BaysHiddenByAWideReadingAreKeptOnceItIsDropped) {
+  Scene s = floor_scene(29);
+  const double sp = 2.2 * kPpm, depth = 2.6 * kPpm;
+  paint(s.img, {420, 10}, {420, 40 + 3 * sp + 30});
+  for (int i = 0; i < 4; ++i) {
+    const Vector2d p(420, 40 + i * sp);
+    if (i == 2) {
+      for (int x = 0; x + 8 <= depth; x += 16) {
+        cv::rectangle(s.img,
+                      cv::Rect(static_cast<int>(p.x()) + x, static_cast<int>(p.y()) - 4, 8, 9),
+                      cv::Scalar::all(215), cv::FILLED);
+      }
+    } else {
+      paint(s.img, p, p + Vector2d(depth, 0));
+    }
+    if (i < 3) s.entrances.push_back({p, p + Vector2d(0, sp)});
+  }
+  const auto d = SlotDetector(opt()).detect(s.img, frame);
+  expect_found(s, d, "wide_dropped");
+  bool wide = false;
+  for (const auto& h : d.hypotheses) wide = wide || h.outcome == "double";
+  EXPECT_TRUE(wide) << "the test no longer builds the case it guards";
+}
+
 // Four separating lines of a row of three bays without an entrance line (as the simulator
 // paints them), the third drawn by `third`; row completion must find all three bays, and
 // without it only the first is found.
