@@ -490,6 +490,95 @@ double paint_share(const cv::Mat& gray, const cv::Mat& roi, const Vector2d& p, c
   return k.seen >= 0.7 * k.all ? k.paint / double(k.seen) : 0.0;
 }
 
+// L corners whose separating line shows only as a stub: a painted entrance line that ends
+// with a short piece of paint square to it, on one side only, where no junction was found
+// (the separating line cut short by an AVM seam or hidden beyond it, too short to fit). The
+// stub is read on the image across the line's end (paint_share over `stub_px`, past the entrance
+// line's own paint), from a line width inside the fitted end to half a width past it (the fit
+// ends on the stub's edge or centre, or short of it: the filters lose a line's points where
+// another meets it); the other side and the line's continuation past its end
+// must be floor, the stub's paint no other fitted line's, and a junction on the same entrance
+// line (or one in line with it), a bay's width or length away, must have its separating line
+// going the stub's way: a corner of a row, not a line end beside some mark or floor texture. The
+// point is the centre of the corner; it pairs and is confirmed like any junction.
+std::vector<MarkingPoint> corner_points(const std::vector<LineSegment>& segs,
+                                        const std::vector<MarkingPoint>& pts, const cv::Mat& gray,
+                                        const cv::Mat& roi, const Px& px, double stub_px) {
+  std::vector<MarkingPoint> out;
+  for (int q = 0; q < static_cast<int>(segs.size()); ++q) {
+    const LineSegment& e = segs[q];
+    if (e.length < 1.5 * px.tol) continue;
+    const double w = std::max(2.0, e.width), hw = 0.5 * w;
+    const double c0 = std::max(5.0, 0.5 * e.contrast);
+    const Vector2d n = e.normal();
+    for (int end = 0; end < 2; ++end) {
+      const Vector2d p = end == 0 ? e.p0 : e.p1;
+      const Vector2d out_dir = end == 0 ? Vector2d(-e.dir) : e.dir;
+      bool known = false;
+      for (const MarkingPoint& m : pts) known = known || (m.px - p).norm() < px.tol;
+      if (known) continue;
+      // The line itself stops: floor past its end.
+      if (paint_share(gray, roi, p + out_dir * (w + 2.0), p + out_dir * (w + 2.0 + stub_px), w,
+                      c0) > 0.3) {
+        continue;
+      }
+      double best = 0;
+      Vector2d best_c = p, best_side = n;
+      for (double t = -w; t <= hw; t += 1.0) {
+        const Vector2d c = p + out_dir * t;
+        for (const double side : {1.0, -1.0}) {
+          const Vector2d d = side * n;
+          const double share =
+              paint_share(gray, roi, c + d * (hw + 2.0), c + d * (hw + 2.0 + stub_px), w, c0);
+          if (share > best) {
+            best = share;
+            best_c = c;
+            best_side = d;
+          }
+        }
+      }
+      if (best < 0.8) continue;
+      // The stub's paint is no other fitted line's (a line beside this one's end).
+      bool other = false;
+      for (int k = 0; k < static_cast<int>(segs.size()) && !other; ++k) {
+        if (k == q) continue;
+        const LineSegment& o = segs[k];
+        for (const double f : {0.5, 1.0}) {
+          const Vector2d x = best_c + best_side * (hw + 2.0 + f * stub_px);
+          const double t = o.along(x);
+          other = other || (t > -2.0 && t < o.length + 2.0 &&
+                            std::abs(o.offset(x)) < 0.5 * std::max(2.0, o.width) + 2.0);
+        }
+      }
+      if (other) continue;
+      // A corner of a row: a junction of the same entrance line (this one, or one in line with
+      // it) has its separating line going the same way.
+      bool row = false;
+      for (const MarkingPoint& m : pts) {
+        if (m.split < 0 || m.entrance < 0 || !m.has_entrance_line) continue;
+        const LineSegment& me = segs[m.entrance];
+        const double d = (m.px - best_c).norm();
+        row = row || (std::abs(me.dir.dot(e.dir)) > std::cos(4.0 * M_PI / 180.0) &&
+                      std::abs(me.offset(p)) < 0.5 * px.tol && m.split_dir.dot(best_side) > 0.9 &&
+                      d > 0.8 * px.min_w && d < px.max_par);
+      }
+      if (!row) continue;
+      if (paint_share(gray, roi, best_c - best_side * (hw + 2.0),
+                      best_c - best_side * (hw + 2.0 + stub_px), w, c0) > 0.3) {
+        continue;  // paint on both sides: a crossing, not a corner
+      }
+      MarkingPoint m;
+      m.px = best_c;
+      m.split_dir = best_side;
+      m.entrance_dir = e.dir;
+      m.split = -1;
+      m.entrance = q;
+      out.push_back(m);
+    }
+  }
+  return out;
+}
+
 // Row completion: the separating line next to a confirmed bay, looked for on the image where
 // the row's regularity puts it. `c` is the predicted entrance point (one bay on from a kept
 // bay's point, along its entrance `eu`), `s` the bay's split direction (into the bay), `W` its
@@ -1126,6 +1215,10 @@ SlotDetection SlotDetector::detect(const cv::Mat& image, const AvmFrame& frame) 
   {
     auto crossed = crossing_points(pts, segs, px, opt_.min_split_angle_deg);
     pts.insert(pts.end(), crossed.begin(), crossed.end());
+  }
+  if (opt_.corner_stub_m > 0) {
+    auto corners = corner_points(segs, pts, gray, roi, px, opt_.corner_stub_m * lot_ppm);
+    pts.insert(pts.end(), corners.begin(), corners.end());
   }
 
   // Slot hypotheses: neighbouring marking points whose split lines run the same way.

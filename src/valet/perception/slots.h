@@ -114,6 +114,9 @@ struct SlotDetectorOptions {
   bool use_templates = true;
   // Row completion: look on the image for the separating line one bay on from a kept bay.
   bool complete_rows = true;
+  // L corners of a row whose separating line shows only as a stub this long (past the
+  // entrance line's paint) at a painted entrance line's end (0: off).
+  double corner_stub_m = 0.25;
   // Row alignment: an entrance point off the line the rest of its row lies on is moved onto it.
   bool align_rows = true;
   // A lone perpendicular or parallel bay (no neighbour sharing a point): an end short of the

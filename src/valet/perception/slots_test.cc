@@ -270,6 +270,23 @@ TEST_F(SyntheticSlots, BaysHiddenByAWideReadingAreKeptOnceItIsDropped) {
   EXPECT_TRUE(wide) << "the test no longer builds the case it guards";
 }
 
+// A parallel bay whose far end is an L corner with only 0.38 m of its separating line showing
+// (cut short by an AVM seam: too short to fit), its near end a T junction: the stub read at
+// the entrance line's end makes the corner's point. Without the rule, no bay.
+TEST_F(SyntheticSlots, CornerWithOnlyAStubOfItsSeparatingLine) {
+  Scene s = floor_scene(31);
+  const double len = 5.5 * kPpm, depth = 2.4 * kPpm;
+  const Vector2d l(420, 40), t(420, 40 + len);
+  paint(s.img, l, t + Vector2d(0, 50));
+  paint(s.img, t, t + Vector2d(depth, 0));
+  paint(s.img, l, l + Vector2d(0.38 * kPpm, 0));
+  s.entrances.push_back({l, t});
+  SlotDetectorOptions o = opt();
+  expect_found(s, SlotDetector(o).detect(s.img, frame), "corner_stub");
+  o.corner_stub_m = 0;
+  EXPECT_TRUE(SlotDetector(o).detect(s.img, frame).slots.empty());
+}
+
 // Four separating lines of a row of three bays without an entrance line (as the simulator
 // paints them), the third drawn by `third`; row completion must find all three bays, and
 // without it only the first is found.
