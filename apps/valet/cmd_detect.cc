@@ -21,6 +21,7 @@
 #include "valet/common/progress.h"
 #include "valet/io/recording.h"
 #include "valet/perception/arrows.h"
+#include "valet/perception/perturb.h"
 #include "valet/perception/scale_line.h"
 #include "valet/perception/slot_eval.h"
 #include "valet/perception/slot_tracker.h"
@@ -796,6 +797,83 @@ void register_detect(CLI::App& app) {
   });
 }
 
+struct RobustnessArgs {
+  std::string images, gt, json, templates;
+  double ppm = 60.0;
+  uint64_t seed = 1;
+};
+
+// `valet eval slots-robustness`: the PS2.0 figures on each image and on perturbed copies of it
+// (turned, mirrored, photometric changes), with the labels moved along.
+void run_eval_robustness(const RobustnessArgs& a) {
+  if (!fs::is_directory(a.images)) throw InputError(a.images + ": not a directory");
+  const std::string gt_dir = a.gt.empty() ? a.images : a.gt;
+  if (!fs::is_directory(gt_dir)) throw InputError(gt_dir + ": not a directory");
+  if (a.ppm <= 0) throw InputError("--px-per-m: must be positive");
+  std::vector<fs::path> files;
+  for (const auto& e : fs::directory_iterator(a.images)) {
+    const std::string ext = e.path().extension().string();
+    if (ext == ".jpg" || ext == ".jpeg" || ext == ".png") files.push_back(e.path());
+  }
+  std::sort(files.begin(), files.end());
+  if (files.empty()) throw InputError(a.images + ": no .jpg or .png images");
+  std::vector<pc::LabelledImage> images;
+  for (const auto& f : files) {
+    const fs::path label = fs::path(gt_dir) / (f.stem().string() + ".json");
+    if (!fs::exists(label)) throw InputError(label.string() + ": no labels for " + f.string());
+    images.push_back({f.stem().string(), read_image(f.string()), pc::read_slot_labels(label)});
+    if (images.back().image.size() != images.front().image.size()) {
+      throw InputError(f.string() + ": not the size of " + files.front().string());
+    }
+  }
+  pc::SlotDetectorOptions opt;
+  const pc::TemplateDatabase db = load_templates(a.templates);
+  const pc::SlotDetector det(opt, &db);
+  const auto perts = pc::standard_perturbations();
+  const auto rows = pc::evaluate_robustness(images, det, a.ppm, perts, a.seed);
+  fmt::print("{} images, each as it is and in {} perturbed copies (seed {})\n", images.size(),
+             rows.size() - 1, a.seed);
+  fmt::print("{:<14} {:>24} {:>24}\n", "", "slots precision", "slots recall");
+  pc::SlotEvalCounts perturbed;
+  std::vector<int> found(images.size(), 0), labelled(images.size(), 0);
+  nlohmann::json jrows = nlohmann::json::array();
+  for (const auto& r : rows) {
+    const auto& c = r.counts;
+    fmt::print("{:<14} {:>8.4f} ({:>4}/{:<4})      {:>8.4f} ({:>4}/{:<4})\n", r.perturbation.name(),
+               c.slot_precision(), c.slot_tp, c.slot_pred, c.slot_recall(), c.slot_tp, c.slot_gt);
+    jrows.push_back({{"perturbation", r.perturbation.name()},
+                     {"points", {c.point_tp, c.point_pred, c.point_gt}},
+                     {"slots", {c.slot_tp, c.slot_pred, c.slot_gt}},
+                     {"slots_found", r.slots_found}});
+    if (r.perturbation.kind == pc::Perturbation::Kind::kNone) continue;
+    perturbed.add(c);
+    for (size_t i = 0; i < images.size(); ++i) {
+      found[i] += r.slots_found[i];
+      labelled[i] += static_cast<int>(
+          pc::perturb_labels(images[i].labels, r.perturbation, images[i].image.size())
+              .entrances.size());
+    }
+  }
+  print_counts("perturbed copies, ", perturbed);
+  std::string per;
+  for (size_t i = 0; i < images.size(); ++i) {
+    per += fmt::format("{}{} {}/{}", i ? ", " : "", images[i].name, found[i], labelled[i]);
+  }
+  fmt::print("labelled bays found in the perturbed copies, per image: {}\n", per);
+  if (!a.json.empty()) {
+    nlohmann::json j = {{"images", images.size()},
+                        {"seed", a.seed},
+                        {"versions", jrows},
+                        {"perturbed",
+                         {{"slot_precision", perturbed.slot_precision()},
+                          {"slot_recall", perturbed.slot_recall()},
+                          {"point_precision", perturbed.point_precision()},
+                          {"point_recall", perturbed.point_recall()},
+                          {"slots", {perturbed.slot_tp, perturbed.slot_pred, perturbed.slot_gt}}}}};
+    write_json(a.json, j);
+  }
+}
+
 void register_eval_slots(CLI::App& app) {
   CLI::App* eval = ensure_eval(app);
   auto ea = std::make_shared<EvalSlotArgs>();
@@ -810,6 +888,19 @@ void register_eval_slots(CLI::App& app) {
                     "with a simulated recording: the scenario it was rendered from; adds the "
                     "figures over visible bays and why bays were missed");
   slots->callback([ea]() { run_eval_slots(*ea); });
+
+  auto ra = std::make_shared<RobustnessArgs>();
+  CLI::App* rob = eval->add_subcommand(
+      "slots-robustness",
+      "slot detection on labelled images and on perturbed copies of them (turned, mirrored, "
+      "brighter, darker, noisier, blurred, compressed)");
+  rob->add_option("--images", ra->images, "folder of AVM images (.jpg, .png)")->required();
+  rob->add_option("--gt", ra->gt, "folder of their labels <name>.json (default: --images)");
+  rob->add_option("--px-per-m", ra->ppm, "AVM resolution, pixels per metre")->capture_default_str();
+  rob->add_option("--seed", ra->seed, "seed of the noise")->capture_default_str();
+  rob->add_option("--json", ra->json, "write the figures as JSON");
+  rob->add_option("--templates", ra->templates, "template database folder (default: built-in)");
+  rob->callback([ra]() { run_eval_robustness(*ra); });
 
   auto ar = std::make_shared<EvalArrowArgs>();
   CLI::App* arrows = eval->add_subcommand("arrows", "confirmed arrow commands vs ground truth");

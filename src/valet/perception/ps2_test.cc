@@ -9,6 +9,7 @@
 
 #include <opencv2/imgcodecs.hpp>
 
+#include "valet/perception/perturb.h"
 #include "valet/perception/slot_eval.h"
 #include "valet/perception/slots.h"
 
@@ -16,10 +17,11 @@ namespace valet::perception {
 namespace {
 
 // Measured and floors (measured minus about one image's worth), updated with the method.
-// Measured 2026-12-14 (twelfth session): points 1.00 (19/19) / 0.79 (19/24), slots 1.00 (11/11)
-// / 0.79 (11/14) (ninth session: slots 1.00 / 0.71; second session: 1.00 / 0.71, 1.00 / 0.64).
-constexpr double PS2_POINT_PRECISION_FLOOR = 0.90, PS2_POINT_RECALL_FLOOR = 0.70;
-constexpr double PS2_SLOT_PRECISION_FLOOR = 0.90, PS2_SLOT_RECALL_FLOOR = 0.71;
+// Measured 2026-12-15 (fourteenth session): points 1.00 (21/21) / 0.88 (21/24), slots 1.00
+// (12/12) / 0.86 (12/14) (twelfth session: points 1.00 (19/19) / 0.79 (19/24), slots 1.00 /
+// 0.79; ninth: slots 1.00 / 0.71; second: 1.00 / 0.64).
+constexpr double PS2_POINT_PRECISION_FLOOR = 0.90, PS2_POINT_RECALL_FLOOR = 0.80;
+constexpr double PS2_SLOT_PRECISION_FLOOR = 0.90, PS2_SLOT_RECALL_FLOOR = 0.78;
 
 TEST(Ps2Dev, PrecisionRecallFloor) {
   const std::filesystem::path dir = std::string(VALET_SHARED_DIR) + "/data/ps2-dev";
@@ -98,6 +100,38 @@ TEST(Ps2Dev, OccupancyAgainstTheProjectsByEyeLabels) {
   EXPECT_EQ(occupied_reported_empty, 0);
   EXPECT_GE(empty_found, 8);
   EXPECT_GE(empty_reported_empty, 6);
+}
+
+// The same images turned (5 to 45 degrees), mirrored, and changed in brightness, gamma,
+// noise, blur, contrast and compression (standard_perturbations, the figures of `valet eval
+// slots-robustness`): over the 18 perturbed copies of each, precision and recall must hold
+// above floors. Measured 2026-12-15 (fourteenth session): slots 0.980 (191/195) / 0.758
+// (191/252); the session's start build 0.978 (177/181) / 0.702.
+constexpr double PS2_PERTURBED_PRECISION_FLOOR = 0.95, PS2_PERTURBED_RECALL_FLOOR = 0.70;
+
+TEST(Ps2Dev, FiguresHoldOnPerturbedCopies) {
+  const std::filesystem::path dir = std::string(VALET_SHARED_DIR) + "/data/ps2-dev";
+  if (!std::filesystem::exists(dir)) GTEST_SKIP() << dir << " not present";
+  std::vector<LabelledImage> images;
+  for (const auto& e : std::filesystem::directory_iterator(dir)) {
+    if (e.path().extension() != ".jpg") continue;
+    auto json_path = e.path();
+    json_path.replace_extension(".json");
+    images.push_back(
+        {e.path().stem().string(), cv::imread(e.path().string()), read_slot_labels(json_path)});
+    ASSERT_FALSE(images.back().image.empty()) << e.path();
+  }
+  ASSERT_EQ(images.size(), 10u);
+  const auto rows = evaluate_robustness(images, SlotDetector(), 60.0, standard_perturbations(), 1);
+  ASSERT_EQ(rows.size(), 19u);
+  SlotEvalCounts perturbed;
+  for (size_t k = 1; k < rows.size(); ++k) perturbed.add(rows[k].counts);
+  RecordProperty("perturbed_slot_precision", std::to_string(perturbed.slot_precision()));
+  RecordProperty("perturbed_slot_recall", std::to_string(perturbed.slot_recall()));
+  EXPECT_GE(perturbed.slot_precision(), PS2_PERTURBED_PRECISION_FLOOR);
+  EXPECT_GE(perturbed.slot_recall(), PS2_PERTURBED_RECALL_FLOOR);
+  // The unperturbed row is the plain figure of PrecisionRecallFloor.
+  EXPECT_GE(rows[0].counts.slot_recall(), PS2_SLOT_RECALL_FLOOR);
 }
 
 }  // namespace
