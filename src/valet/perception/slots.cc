@@ -517,6 +517,21 @@ std::vector<MarkingPoint> corner_points(const std::vector<LineSegment>& segs,
       bool known = false;
       for (const MarkingPoint& m : pts) known = known || (m.px - p).norm() < px.tol;
       if (known) continue;
+      // A corner of a row: a junction on the same entrance line (this one, or one in line with
+      // it), a bay's width or length away, has its separating line going the stub's way. Read
+      // first: it leaves few ends to look at on the image.
+      bool side_ok[2] = {false, false};  // +n, -n
+      for (const MarkingPoint& m : pts) {
+        if (m.split < 0 || m.entrance < 0 || !m.has_entrance_line) continue;
+        const LineSegment& me = segs[m.entrance];
+        const double d = (m.px - p).norm();
+        if (std::abs(me.dir.dot(e.dir)) > std::cos(4.0 * M_PI / 180.0) &&
+            std::abs(me.offset(p)) < 0.5 * px.tol && d > 0.8 * px.min_w && d < px.max_par) {
+          side_ok[0] = side_ok[0] || m.split_dir.dot(n) > 0.9;
+          side_ok[1] = side_ok[1] || m.split_dir.dot(n) < -0.9;
+        }
+      }
+      if (!side_ok[0] && !side_ok[1]) continue;
       // The line itself stops: floor past its end.
       if (paint_share(gray, roi, p + out_dir * (w + 2.0), p + out_dir * (w + 2.0 + stub_px), w,
                       c0) > 0.3) {
@@ -526,8 +541,9 @@ std::vector<MarkingPoint> corner_points(const std::vector<LineSegment>& segs,
       Vector2d best_c = p, best_side = n;
       for (double t = -w; t <= hw; t += 1.0) {
         const Vector2d c = p + out_dir * t;
-        for (const double side : {1.0, -1.0}) {
-          const Vector2d d = side * n;
+        for (int k = 0; k < 2; ++k) {
+          if (!side_ok[k]) continue;
+          const Vector2d d = k == 0 ? n : Vector2d(-n);
           const double share =
               paint_share(gray, roi, c + d * (hw + 2.0), c + d * (hw + 2.0 + stub_px), w, c0);
           if (share > best) {
@@ -551,18 +567,6 @@ std::vector<MarkingPoint> corner_points(const std::vector<LineSegment>& segs,
         }
       }
       if (other) continue;
-      // A corner of a row: a junction of the same entrance line (this one, or one in line with
-      // it) has its separating line going the same way.
-      bool row = false;
-      for (const MarkingPoint& m : pts) {
-        if (m.split < 0 || m.entrance < 0 || !m.has_entrance_line) continue;
-        const LineSegment& me = segs[m.entrance];
-        const double d = (m.px - best_c).norm();
-        row = row || (std::abs(me.dir.dot(e.dir)) > std::cos(4.0 * M_PI / 180.0) &&
-                      std::abs(me.offset(p)) < 0.5 * px.tol && m.split_dir.dot(best_side) > 0.9 &&
-                      d > 0.8 * px.min_w && d < px.max_par);
-      }
-      if (!row) continue;
       if (paint_share(gray, roi, best_c - best_side * (hw + 2.0),
                       best_c - best_side * (hw + 2.0 + stub_px), w, c0) > 0.3) {
         continue;  // paint on both sides: a crossing, not a corner
