@@ -2,6 +2,7 @@
 // AVM images, recordings and their ground truth (docs/perception.md).
 #include <fmt/core.h>
 
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
@@ -798,7 +799,7 @@ void register_detect(CLI::App& app) {
 }
 
 struct RobustnessArgs {
-  std::string images, gt, json, templates;
+  std::string images, gt, json, templates, draw;
   double ppm = 60.0;
   uint64_t seed = 1;
 };
@@ -830,7 +831,21 @@ void run_eval_robustness(const RobustnessArgs& a) {
   const pc::TemplateDatabase db = load_templates(a.templates);
   const pc::SlotDetector det(opt, &db);
   const auto perts = pc::standard_perturbations();
-  const auto rows = pc::evaluate_robustness(images, det, a.ppm, perts, a.seed);
+  pc::RobustnessVisitor draw;
+  if (!a.draw.empty()) {
+    // One folder per version, named after it ("rotate +15" -> rotate_+15).
+    draw = [&](const pc::Perturbation& p, const pc::LabelledImage& li, const cv::Mat& img,
+               const pc::SlotDetection& d) {
+      std::string dir = p.name();
+      std::replace(dir.begin(), dir.end(), ' ', '_');
+      const fs::path out = fs::path(a.draw) / dir / (li.name + ".png");
+      fs::create_directories(out.parent_path());
+      if (!cv::imwrite(out.string(), pc::draw_slots(img, d))) {
+        throw InputError(out.string() + ": cannot write image");
+      }
+    };
+  }
+  const auto rows = pc::evaluate_robustness(images, det, a.ppm, perts, a.seed, draw);
   fmt::print("{} images, each as it is and in {} perturbed copies (seed {})\n", images.size(),
              rows.size() - 1, a.seed);
   fmt::print("{:<14} {:>24} {:>24}\n", "", "slots precision", "slots recall");
@@ -899,6 +914,8 @@ void register_eval_slots(CLI::App& app) {
   rob->add_option("--px-per-m", ra->ppm, "AVM resolution, pixels per metre")->capture_default_str();
   rob->add_option("--seed", ra->seed, "seed of the noise")->capture_default_str();
   rob->add_option("--json", ra->json, "write the figures as JSON");
+  rob->add_option("--draw", ra->draw,
+                  "folder: each perturbed image with its detections, <version>/<name>.png");
   rob->add_option("--templates", ra->templates, "template database folder (default: built-in)");
   rob->callback([ra]() { run_eval_robustness(*ra); });
 

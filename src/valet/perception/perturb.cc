@@ -167,7 +167,7 @@ SlotLabels perturb_labels(const SlotLabels& labels, const Perturbation& p, cv::S
 std::vector<RobustnessRow> evaluate_robustness(const std::vector<LabelledImage>& images,
                                                const SlotDetector& det, double px_per_m,
                                                const std::vector<Perturbation>& perturbations,
-                                               uint64_t seed) {
+                                               uint64_t seed, const RobustnessVisitor& visit) {
   std::vector<RobustnessRow> rows;
   for (size_t k = 0; k < perturbations.size(); ++k) {
     RobustnessRow row;
@@ -180,6 +180,7 @@ std::vector<RobustnessRow> evaluate_robustness(const std::vector<LabelledImage>&
       f.height = img.rows;
       f.px_per_m = px_per_m;
       const SlotDetection d = det.detect(img, f);
+      if (visit) visit(row.perturbation, li, img, d);
       const SlotEvalCounts c =
           evaluate_slots(labels_from_json(slots_to_json(d, f), li.name),
                          perturb_labels(li.labels, row.perturbation, img.size()));

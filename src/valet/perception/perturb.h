@@ -5,6 +5,7 @@
 // their own; a method fitted to them loses bays under small changes that a sound one keeps.
 #include <Eigen/Core>
 #include <cstdint>
+#include <functional>
 #include <string>
 #include <vector>
 
@@ -54,11 +55,15 @@ struct RobustnessRow {
   std::vector<int> slots_found;  // per image, labelled bays found
 };
 
+// Called with each perturbed image and what was detected on it (for drawing).
+using RobustnessVisitor = std::function<void(const Perturbation&, const LabelledImage&,
+                                             const cv::Mat& perturbed, const SlotDetection&)>;
+
 // Runs `det` on every image under every perturbation (seeded per image and perturbation) and
 // evaluates with the PS2.0 rule.
 std::vector<RobustnessRow> evaluate_robustness(const std::vector<LabelledImage>& images,
                                                const SlotDetector& det, double px_per_m,
                                                const std::vector<Perturbation>& perturbations,
-                                               uint64_t seed);
+                                               uint64_t seed, const RobustnessVisitor& visit = {});
 
 }  // namespace valet::perception
