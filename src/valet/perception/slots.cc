@@ -1082,6 +1082,209 @@ cv::Mat stain_mask(const cv::Mat& blobs, const cv::Mat& inside, const cv::Mat& s
   return out;
 }
 
+// The occupancy test of one bay: strong-gradient density and deviation from the floor's colour
+// inside the bay against the aisle just outside it. Anything not clearly empty, including bays
+// the cameras cannot see (vehicle mask, image border), is occupied. `back`: the depth (px) of
+// a back band short of the bay's depth, where the bay ends.
+struct BayShape {
+  Vector2d a, eu, s;  // entrance point, unit along the entrance and along the split lines
+  double D, theta, depth, nominal;  // entrance length, angle, depth and nominal depth (px)
+};
+struct Occupancy {
+  bool occupied = true;
+  std::optional<double> back;
+};
+Occupancy judge_occupancy(const cv::Mat& image, const cv::Mat& gray, const cv::Mat& roi,
+                          const BayShape& bay, const SlotDetectorOptions& opt, double lot_ppm) {
+  const double vis = std::min(bay.depth, 3.0 * lot_ppm);
+  auto bay_pt = [&](double u, double v) {
+    return bay.a + u * bay.D * bay.eu + v * bay.s * vis / std::sin(bay.theta);
+  };
+  std::vector<cv::Point> inner = {cv::Point2d(bay_pt(0.15, 0.1).x(), bay_pt(0.15, 0.1).y()),
+                                  cv::Point2d(bay_pt(0.85, 0.1).x(), bay_pt(0.85, 0.1).y()),
+                                  cv::Point2d(bay_pt(0.85, 0.95).x(), bay_pt(0.85, 0.95).y()),
+                                  cv::Point2d(bay_pt(0.15, 0.95).x(), bay_pt(0.15, 0.95).y())};
+  const double fl = 0.6 * lot_ppm / vis;
+  std::vector<cv::Point> floor = {
+      cv::Point2d(bay_pt(0.1, -fl).x(), bay_pt(0.1, -fl).y()),
+      cv::Point2d(bay_pt(0.9, -fl).x(), bay_pt(0.9, -fl).y()),
+      cv::Point2d(bay_pt(0.9, -0.25 * fl).x(), bay_pt(0.9, -0.25 * fl).y()),
+      cv::Point2d(bay_pt(0.1, -0.25 * fl).x(), bay_pt(0.1, -0.25 * fl).y())};
+  // Work in the bounding box of both regions only.
+  std::vector<cv::Point> all = inner;
+  all.insert(all.end(), floor.begin(), floor.end());
+  const bool sees_back = bay.depth <= vis + 0.5;  // the colour test sees to the back
+  const cv::Rect box = cv::boundingRect(all) & cv::Rect(0, 0, gray.cols, gray.rows);
+  // The whole inner part, also where it runs past the image border: the share seen is of
+  // all of it (a bay mostly outside the image is not seen, so not empty).
+  const double inner_area = std::abs(cv::contourArea(inner));
+  bool occ = true;
+  std::optional<double> back;
+  if (box.area() > 0) {
+    for (auto& p : inner) p -= box.tl();
+    for (auto& p : floor) p -= box.tl();
+    cv::Mat m_in(box.size(), CV_8U, cv::Scalar(0)), m_fl(box.size(), CV_8U, cv::Scalar(0));
+    cv::fillConvexPoly(m_in, inner, cv::Scalar(255));
+    cv::fillConvexPoly(m_fl, floor, cv::Scalar(255));
+    const cv::Mat g = gray(box), rb = roi(box);
+    // Gradient magnitude of this box only (cheaper than the whole image).
+    cv::Mat gx, gy, ax, ay, gr;
+    cv::Sobel(g, gx, CV_16S, 1, 0);
+    cv::Sobel(g, gy, CV_16S, 0, 1);
+    cv::convertScaleAbs(gx, ax);
+    cv::convertScaleAbs(gy, ay);
+    cv::addWeighted(ax, 0.5, ay, 0.5, 0, gr);
+    const double area = std::max({1.0, inner_area, double(cv::countNonZero(m_in))});
+    const cv::Mat vin = m_in & rb;
+    const cv::Mat vfl = m_fl & rb;
+    const int nin = cv::countNonZero(vin);
+    const double seen = nin / area;
+    const int strong = 60;
+    const double dens_in = cv::countNonZero((gr > strong) & vin) / std::max(1.0, 1.0 * nin);
+    const int nfl = cv::countNonZero(vfl);
+    const double dens_fl =
+        nfl > 0 ? cv::countNonZero((gr > strong) & vfl) / static_cast<double>(nfl) : 0.0;
+    occ = seen < 0.75 ||
+          dens_in > std::max(opt.occupied_edge_density, opt.occupied_edge_ratio * dens_fl);
+    if (nfl > 20 && !occ && image.channels() == 3) {
+      // Pixels whose colour is far from the floor's (any channel): a car body, its shadow or
+      // an obstacle. Counted separately in the near and the far half of the bay, since a
+      // parked car often leaves the entrance part free.
+      const cv::Mat col = image(box);
+      cv::Scalar mu, sd;
+      cv::meanStdDev(col, mu, sd, vfl);
+      double sdmax = 0;
+      for (int ch = 0; ch < 3; ++ch) sdmax = std::max(sdmax, sd[ch]);
+      const double thr = std::max(30.0, 2.5 * sdmax);
+      // dev: unlike the floor; dev2: at half the threshold (for the stain rule below).
+      const double thr2 = std::max(15.0, 0.5 * thr);
+      cv::Mat dev(box.size(), CV_8U, cv::Scalar(0)), dev2(box.size(), CV_8U, cv::Scalar(0));
+      for (int y = 0; y < box.height; ++y) {
+        const cv::Vec3b* cp = col.ptr<cv::Vec3b>(y);
+        unsigned char* dp = dev.ptr<unsigned char>(y);
+        unsigned char* dp2 = dev2.ptr<unsigned char>(y);
+        for (int x = 0; x < box.width; ++x) {
+          double dmax = 0;
+          for (int ch = 0; ch < 3; ++ch) dmax = std::max(dmax, std::abs(cp[x][ch] - mu[ch]));
+          dp[x] = dmax > thr ? 255 : 0;
+          dp2[x] = dmax > thr2 ? 255 : 0;
+        }
+      }
+      cv::Mat near_m(box.size(), CV_8U, cv::Scalar(0));
+      std::vector<cv::Point> near_q = {inner[0], inner[1], (inner[1] + inner[2]) / 2,
+                                       (inner[0] + inner[3]) / 2};
+      cv::fillConvexPoly(near_m, near_q, cv::Scalar(255));
+      const cv::Mat vnear = vin & near_m, vfar = vin & ~near_m;
+      const int nn = cv::countNonZero(vnear), nf = cv::countNonZero(vfar);
+      double fn = nn > 0 ? cv::countNonZero(dev & vnear) / double(nn) : 0.0;
+      double ff = nf > 0 ? cv::countNonZero(dev & vfar) / double(nf) : 0.0;
+      bool unlike = fn > opt.occupied_fraction || ff > opt.occupied_fraction;
+      // A half more than 40 % unlike the floor holds something large, not stains (and the
+      // labelling below would cost more than the rest of the bay's test).
+      if (unlike && opt.stain_max_m > 0 && fn <= 0.4 && ff <= 0.4) {
+        // Stains: flat marks on the floor (oil, water, patching) are compact blobs, while
+        // anything standing up is smeared outward by the AVM into a long streak (a 0.5 m
+        // cone 2.5 m from a camera 1 m up: 2.5 m) and a car is larger still. Blobs at most
+        // stain_max_m across and half that squared in area, clear of the inner part's far
+        // edge (where a streak would run on out of view) and of the edges of what is seen,
+        // are left out.
+        // Blobs at half the threshold: a stain's soft rim is part of it, and a tyre joins
+        // the body of a car near the floor's colour.
+        const cv::Rect R = cv::boundingRect(inner) & cv::Rect(0, 0, box.width, box.height);
+        const cv::Rect seen_r(box.x + R.x, box.y + R.y, R.width, R.height);
+        const cv::Mat blob = stain_mask(
+            dev2(R), vin(R), rb(R),
+            {seen_r.x == 0, seen_r.y == 0, seen_r.br().x == gray.cols, seen_r.br().y == gray.rows},
+            cv::Point2d(inner[2] - R.tl()), cv::Point2d(inner[3] - R.tl()),
+            std::max(3.0, 0.1 * lot_ppm), opt.stain_max_m * lot_ppm);
+        if (cv::countNonZero(blob) > 0) {
+          dev(R).setTo(0, blob);
+          dev2(R).setTo(0, blob);
+          // Stains make a bay empty only if it is otherwise very like the floor: the tyres
+          // of a car whose body is near the floor's colour are compact dark blobs too.
+          // (dev2 holds dev.)
+          fn = nn > 0 ? cv::countNonZero(dev2 & vnear) / double(nn) : 0.0;
+          ff = nf > 0 ? cv::countNonZero(dev2 & vfar) / double(nf) : 0.0;
+          unlike = fn > opt.occupied_fraction || ff > opt.occupied_fraction;
+        }
+      }
+      if (unlike && sees_back) {
+        // The back band: what the bay ends at (a curb, a gutter, a verge, the foot of a
+        // wall) is unlike the floor across the whole bay from some depth on. The first such
+        // band going in, past three quarters of the depth and four fifths of the nominal
+        // one (no car fits before it), with the floor clean before it, is not something in
+        // the bay; the bay ends where the floor does.
+        const double sin_t = std::sin(bay.theta);
+        const int v_lo = cvRound(0.1 * vis), v_hi = cvRound(bay.depth);
+        const int nu = 24;
+        std::vector<double> row(std::max(0, v_hi - v_lo + 1), -1.0);
+        for (int v = v_lo; v <= v_hi; ++v) {
+          int n_dev = 0, n_in = 0;
+          for (int k = 0; k < nu; ++k) {
+            const double u = 0.15 + 0.7 * (k + 0.5) / nu;
+            const Vector2d q =
+                bay.a + u * bay.D * bay.eu + (v / sin_t) * bay.s - Vector2d(box.x, box.y);
+            const int x = cvRound(q.x()), y = cvRound(q.y());
+            if (x < 0 || y < 0 || x >= box.width || y >= box.height || !rb.at<uchar>(y, x)) {
+              continue;
+            }
+            ++n_in;
+            n_dev += dev.at<uchar>(y, x) != 0;
+          }
+          // Rows mostly unseen (past the image border, under the mask) are no evidence:
+          // they stay -1.
+          if (n_in >= nu * 3 / 4) row[v - v_lo] = double(n_dev) / n_in;
+        }
+        auto mean_from = [&](int v0, int v1, double& m) {
+          double sum = 0;
+          for (int v = v0; v <= v1; ++v) {
+            if (row[v - v_lo] < 0) return false;
+            sum += row[v - v_lo];
+          }
+          m = sum / std::max(1, v1 - v0 + 1);
+          return true;
+        };
+        // The band's start: the first depth going in from which on 0.1 m of rows are
+        // mostly unlike the floor (none: past the back).
+        const int run = std::max(2, cvRound(0.1 * lot_ppm));
+        int vb = v_hi + 1;
+        for (int v = v_lo; v + run <= v_hi; ++v) {
+          double m = 0;
+          if (mean_from(v, v + run, m) && m >= 0.6) {
+            vb = v;
+            break;
+          }
+        }
+        while (vb < v_hi && row[vb - v_lo] < 0.5) ++vb;
+        if (vb <= v_hi) {
+          const double margin = 0.1 * lot_ppm;
+          const int v_end = cvRound(vb - margin);
+          if (vb >= 0.75 * bay.depth && vb >= 0.8 * bay.nominal && v_end > v_lo) {
+            // The part before the band: near and far halves as above.
+            const int v_mid = (v_lo + v_end) / 2;
+            double near = 0, far = 0;
+            const bool seen_n = mean_from(v_lo, v_mid, near), seen_f = mean_from(v_mid, v_end, far);
+            if (seen_n && seen_f && near <= opt.occupied_fraction && far <= opt.occupied_fraction) {
+              unlike = false;
+              if (vb < bay.depth) back = vb;
+            }
+          }
+        }
+      }
+      if (unlike) occ = true;
+    } else if (nfl > 20 && !occ) {
+      cv::Scalar mu, sd;
+      cv::meanStdDev(g, mu, sd, vfl);
+      cv::Mat diff;
+      cv::absdiff(g, cv::Scalar(mu[0]), diff);
+      const double thr = std::max(35.0, 3.0 * sd[0]);
+      const double frac = cv::countNonZero((diff > thr) & vin) / std::max(1.0, 1.0 * nin);
+      if (frac > opt.occupied_fraction) occ = true;
+    }
+  }
+  return {occ, back};
+}
+
 }  // namespace
 
 const char* slot_type_name(SlotType t) {
@@ -1459,205 +1662,19 @@ SlotDetection SlotDetector::detect(const cv::Mat& image, const AvmFrame& frame) 
       slot.score = 1.0;
     }
 
-    // Occupancy: strong-gradient density and deviation from the floor inside the bay vs the
-    // aisle just outside it. Anything not clearly empty, including bays the cameras cannot see
-    // (vehicle mask, image border), is reported occupied.
+    // Occupancy (judge_occupancy); a back band short of the depth is where the bay ends.
     {
-      const double vis = std::min(depth, 3.0 * lot_ppm);
-      auto bay_pt = [&](double u, double v) {
-        return a.px + u * h.D * eu + v * s * vis / std::sin(h.theta);
-      };
-      std::vector<cv::Point> inner = {cv::Point2d(bay_pt(0.15, 0.1).x(), bay_pt(0.15, 0.1).y()),
-                                      cv::Point2d(bay_pt(0.85, 0.1).x(), bay_pt(0.85, 0.1).y()),
-                                      cv::Point2d(bay_pt(0.85, 0.95).x(), bay_pt(0.85, 0.95).y()),
-                                      cv::Point2d(bay_pt(0.15, 0.95).x(), bay_pt(0.15, 0.95).y())};
-      const double fl = 0.6 * lot_ppm / vis;
-      std::vector<cv::Point> floor = {
-          cv::Point2d(bay_pt(0.1, -fl).x(), bay_pt(0.1, -fl).y()),
-          cv::Point2d(bay_pt(0.9, -fl).x(), bay_pt(0.9, -fl).y()),
-          cv::Point2d(bay_pt(0.9, -0.25 * fl).x(), bay_pt(0.9, -0.25 * fl).y()),
-          cv::Point2d(bay_pt(0.1, -0.25 * fl).x(), bay_pt(0.1, -0.25 * fl).y())};
-      // Work in the bounding box of both regions only.
-      std::vector<cv::Point> all = inner;
-      all.insert(all.end(), floor.begin(), floor.end());
-      const bool sees_back = depth <= vis + 0.5;  // the colour test sees to the back
-      const cv::Rect box = cv::boundingRect(all) & cv::Rect(0, 0, gray.cols, gray.rows);
-      // The whole inner part, also where it runs past the image border: the share seen is of
-      // all of it (a bay mostly outside the image is not seen, so not empty).
-      const double inner_area = std::abs(cv::contourArea(inner));
-      bool occ = true;
-      if (box.area() > 0) {
-        for (auto& p : inner) p -= box.tl();
-        for (auto& p : floor) p -= box.tl();
-        cv::Mat m_in(box.size(), CV_8U, cv::Scalar(0)), m_fl(box.size(), CV_8U, cv::Scalar(0));
-        cv::fillConvexPoly(m_in, inner, cv::Scalar(255));
-        cv::fillConvexPoly(m_fl, floor, cv::Scalar(255));
-        const cv::Mat g = gray(box), rb = roi(box);
-        // Gradient magnitude of this box only (cheaper than the whole image).
-        cv::Mat gx, gy, ax, ay, gr;
-        cv::Sobel(g, gx, CV_16S, 1, 0);
-        cv::Sobel(g, gy, CV_16S, 0, 1);
-        cv::convertScaleAbs(gx, ax);
-        cv::convertScaleAbs(gy, ay);
-        cv::addWeighted(ax, 0.5, ay, 0.5, 0, gr);
-        const double area = std::max({1.0, inner_area, double(cv::countNonZero(m_in))});
-        const cv::Mat vin = m_in & rb;
-        const cv::Mat vfl = m_fl & rb;
-        const int nin = cv::countNonZero(vin);
-        const double seen = nin / area;
-        const int strong = 60;
-        const double dens_in = cv::countNonZero((gr > strong) & vin) / std::max(1.0, 1.0 * nin);
-        const int nfl = cv::countNonZero(vfl);
-        const double dens_fl =
-            nfl > 0 ? cv::countNonZero((gr > strong) & vfl) / static_cast<double>(nfl) : 0.0;
-        occ = seen < 0.75 ||
-              dens_in > std::max(opt_.occupied_edge_density, opt_.occupied_edge_ratio * dens_fl);
-        if (nfl > 20 && !occ && image.channels() == 3) {
-          // Pixels whose colour is far from the floor's (any channel): a car body, its shadow or
-          // an obstacle. Counted separately in the near and the far half of the bay, since a
-          // parked car often leaves the entrance part free.
-          const cv::Mat col = image(box);
-          cv::Scalar mu, sd;
-          cv::meanStdDev(col, mu, sd, vfl);
-          double sdmax = 0;
-          for (int ch = 0; ch < 3; ++ch) sdmax = std::max(sdmax, sd[ch]);
-          const double thr = std::max(30.0, 2.5 * sdmax);
-          // dev: unlike the floor; dev2: at half the threshold (for the stain rule below).
-          const double thr2 = std::max(15.0, 0.5 * thr);
-          cv::Mat dev(box.size(), CV_8U, cv::Scalar(0)), dev2(box.size(), CV_8U, cv::Scalar(0));
-          for (int y = 0; y < box.height; ++y) {
-            const cv::Vec3b* cp = col.ptr<cv::Vec3b>(y);
-            unsigned char* dp = dev.ptr<unsigned char>(y);
-            unsigned char* dp2 = dev2.ptr<unsigned char>(y);
-            for (int x = 0; x < box.width; ++x) {
-              double dmax = 0;
-              for (int ch = 0; ch < 3; ++ch) dmax = std::max(dmax, std::abs(cp[x][ch] - mu[ch]));
-              dp[x] = dmax > thr ? 255 : 0;
-              dp2[x] = dmax > thr2 ? 255 : 0;
-            }
-          }
-          cv::Mat near_m(box.size(), CV_8U, cv::Scalar(0));
-          std::vector<cv::Point> near_q = {inner[0], inner[1], (inner[1] + inner[2]) / 2,
-                                           (inner[0] + inner[3]) / 2};
-          cv::fillConvexPoly(near_m, near_q, cv::Scalar(255));
-          const cv::Mat vnear = vin & near_m, vfar = vin & ~near_m;
-          const int nn = cv::countNonZero(vnear), nf = cv::countNonZero(vfar);
-          double fn = nn > 0 ? cv::countNonZero(dev & vnear) / double(nn) : 0.0;
-          double ff = nf > 0 ? cv::countNonZero(dev & vfar) / double(nf) : 0.0;
-          bool unlike = fn > opt_.occupied_fraction || ff > opt_.occupied_fraction;
-          // A half more than 40 % unlike the floor holds something large, not stains (and the
-          // labelling below would cost more than the rest of the bay's test).
-          if (unlike && opt_.stain_max_m > 0 && fn <= 0.4 && ff <= 0.4) {
-            // Stains: flat marks on the floor (oil, water, patching) are compact blobs, while
-            // anything standing up is smeared outward by the AVM into a long streak (a 0.5 m
-            // cone 2.5 m from a camera 1 m up: 2.5 m) and a car is larger still. Blobs at most
-            // stain_max_m across and half that squared in area, clear of the inner part's far
-            // edge (where a streak would run on out of view) and of the edges of what is seen,
-            // are left out.
-            // Blobs at half the threshold: a stain's soft rim is part of it, and a tyre joins
-            // the body of a car near the floor's colour.
-            const cv::Rect R = cv::boundingRect(inner) & cv::Rect(0, 0, box.width, box.height);
-            const cv::Rect seen_r(box.x + R.x, box.y + R.y, R.width, R.height);
-            const cv::Mat blob =
-                stain_mask(dev2(R), vin(R), rb(R),
-                           {seen_r.x == 0, seen_r.y == 0, seen_r.br().x == gray.cols,
-                            seen_r.br().y == gray.rows},
-                           cv::Point2d(inner[2] - R.tl()), cv::Point2d(inner[3] - R.tl()),
-                           std::max(3.0, 0.1 * lot_ppm), opt_.stain_max_m * lot_ppm);
-            if (cv::countNonZero(blob) > 0) {
-              dev(R).setTo(0, blob);
-              dev2(R).setTo(0, blob);
-              // Stains make a bay empty only if it is otherwise very like the floor: the tyres
-              // of a car whose body is near the floor's colour are compact dark blobs too.
-              // (dev2 holds dev.)
-              fn = nn > 0 ? cv::countNonZero(dev2 & vnear) / double(nn) : 0.0;
-              ff = nf > 0 ? cv::countNonZero(dev2 & vfar) / double(nf) : 0.0;
-              unlike = fn > opt_.occupied_fraction || ff > opt_.occupied_fraction;
-            }
-          }
-          if (unlike && sees_back) {
-            // The back band: what the bay ends at (a curb, a gutter, a verge, the foot of a
-            // wall) is unlike the floor across the whole bay from some depth on. The first such
-            // band going in, past three quarters of the depth and four fifths of the nominal
-            // one (no car fits before it), with the floor clean before it, is not something in
-            // the bay; the bay ends where the floor does.
-            const double sin_t = std::sin(h.theta);
-            const int v_lo = cvRound(0.1 * vis), v_hi = cvRound(depth);
-            const int nu = 24;
-            std::vector<double> row(std::max(0, v_hi - v_lo + 1), -1.0);
-            for (int v = v_lo; v <= v_hi; ++v) {
-              int n_dev = 0, n_in = 0;
-              for (int k = 0; k < nu; ++k) {
-                const double u = 0.15 + 0.7 * (k + 0.5) / nu;
-                const Vector2d q = a.px + u * h.D * eu + (v / sin_t) * s - Vector2d(box.x, box.y);
-                const int x = cvRound(q.x()), y = cvRound(q.y());
-                if (x < 0 || y < 0 || x >= box.width || y >= box.height || !rb.at<uchar>(y, x)) {
-                  continue;
-                }
-                ++n_in;
-                n_dev += dev.at<uchar>(y, x) != 0;
-              }
-              // Rows mostly unseen (past the image border, under the mask) are no evidence:
-              // they stay -1.
-              if (n_in >= nu * 3 / 4) row[v - v_lo] = double(n_dev) / n_in;
-            }
-            auto mean_from = [&](int v0, int v1, double& m) {
-              double sum = 0;
-              for (int v = v0; v <= v1; ++v) {
-                if (row[v - v_lo] < 0) return false;
-                sum += row[v - v_lo];
-              }
-              m = sum / std::max(1, v1 - v0 + 1);
-              return true;
-            };
-            // The band's start: the first depth going in from which on 0.1 m of rows are
-            // mostly unlike the floor (none: past the back).
-            const int run = std::max(2, cvRound(0.1 * lot_ppm));
-            int vb = v_hi + 1;
-            for (int v = v_lo; v + run <= v_hi; ++v) {
-              double m = 0;
-              if (mean_from(v, v + run, m) && m >= 0.6) {
-                vb = v;
-                break;
-              }
-            }
-            while (vb < v_hi && row[vb - v_lo] < 0.5) ++vb;
-            if (vb <= v_hi) {
-              const double margin = 0.1 * lot_ppm;
-              const int v_end = cvRound(vb - margin);
-              if (vb >= 0.75 * depth && vb >= 0.8 * nominal && v_end > v_lo) {
-                // The part before the band: near and far halves as above.
-                const int v_mid = (v_lo + v_end) / 2;
-                double near = 0, far = 0;
-                const bool seen_n = mean_from(v_lo, v_mid, near),
-                           seen_f = mean_from(v_mid, v_end, far);
-                if (seen_n && seen_f && near <= opt_.occupied_fraction &&
-                    far <= opt_.occupied_fraction) {
-                  unlike = false;
-                  if (vb < depth) {
-                    depth = vb;
-                    const Vector2d bk = s * (depth / sin_t);
-                    slot.corners[2] = slot.corners[1] + bk;
-                    slot.corners[3] = slot.corners[0] + bk;
-                    slot.depth_m = depth / ppm;
-                    slot.depth_measured = true;
-                  }
-                }
-              }
-            }
-          }
-          if (unlike) occ = true;
-        } else if (nfl > 20 && !occ) {
-          cv::Scalar mu, sd;
-          cv::meanStdDev(g, mu, sd, vfl);
-          cv::Mat diff;
-          cv::absdiff(g, cv::Scalar(mu[0]), diff);
-          const double thr = std::max(35.0, 3.0 * sd[0]);
-          const double frac = cv::countNonZero((diff > thr) & vin) / std::max(1.0, 1.0 * nin);
-          if (frac > opt_.occupied_fraction) occ = true;
-        }
+      const Occupancy occ = judge_occupancy(
+          image, gray, roi, {a.px, eu, s, h.D, h.theta, depth, nominal}, opt_, lot_ppm);
+      if (occ.back) {
+        depth = *occ.back;
+        const Vector2d bk = s * (depth / std::sin(h.theta));
+        slot.corners[2] = slot.corners[1] + bk;
+        slot.corners[3] = slot.corners[0] + bk;
+        slot.depth_m = depth / ppm;
+        slot.depth_measured = true;
       }
-      slot.occupied = occ;
+      slot.occupied = occ.occupied;
     }
     slots.push_back(slot);
     slot_pts.push_back({h.i, h.j});
