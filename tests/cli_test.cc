@@ -276,6 +276,46 @@ TEST(Cli, OdometryFollowsARenderedDrive) {
   std::filesystem::remove_all(dir);
 }
 
+// `eval slots-robustness` on two PS2.0 images: 19 versions, each image drawn in each, the
+// perturbed totals the sum of the copies' rows; an image without labels is one error line
+// naming the missing file, exit code 2.
+TEST(Cli, EvalSlotsRobustnessOverPerturbedCopies) {
+  const std::filesystem::path ps2 = std::string(VALET_SHARED_DIR) + "/data/ps2-dev";
+  if (!std::filesystem::exists(ps2)) GTEST_SKIP() << ps2 << " not present";
+  const auto tmp =
+      std::filesystem::temp_directory_path() / ("valet_cli_rob_" + std::to_string(::getpid()));
+  std::filesystem::remove_all(tmp);
+  std::filesystem::create_directories(tmp / "in");
+  for (const char* n : {"20160725-5-652", "20160816-2-22"}) {
+    for (const char* ext : {".jpg", ".json"}) {
+      std::filesystem::copy_file(ps2 / (std::string(n) + ext), tmp / "in" / (std::string(n) + ext));
+    }
+  }
+  const std::string json = (tmp / "rob.json").string(), draw = (tmp / "draw").string();
+  const RunResult r = run("--quiet eval slots-robustness --images " + (tmp / "in").string() +
+                          " --json " + json + " --draw " + draw);
+  ASSERT_EQ(r.code, 0) << r.err;
+  EXPECT_NE(r.out.find("perturbed copies, slots:"), std::string::npos) << r.out;
+  const auto j = nlohmann::json::parse(slurp(json));
+  ASSERT_EQ(j["versions"].size(), 19u);
+  int tp = 0, pred = 0;
+  for (size_t k = 1; k < j["versions"].size(); ++k) {
+    tp += j["versions"][k]["slots"][0].get<int>();
+    pred += j["versions"][k]["slots"][1].get<int>();
+    EXPECT_EQ(j["versions"][k]["slots_found"].size(), 2u);
+  }
+  EXPECT_EQ(j["perturbed"]["slots"][0].get<int>(), tp);
+  EXPECT_EQ(j["perturbed"]["slots"][1].get<int>(), pred);
+  EXPECT_TRUE(
+      std::filesystem::exists(std::filesystem::path(draw) / "rotate_+15" / "20160816-2-22.png"));
+  std::filesystem::remove(tmp / "in" / "20160816-2-22.json");
+  const RunResult bad = run("eval slots-robustness --images " + (tmp / "in").string());
+  EXPECT_EQ(bad.code, 2);
+  EXPECT_NE(bad.err.find("20160816-2-22.json"), std::string::npos) << bad.err;
+  EXPECT_EQ(std::count(bad.err.begin(), bad.err.end(), '\n'), 1) << bad.err;
+  std::filesystem::remove_all(tmp);
+}
+
 // `eval slots --scenario`: on a short simulated recording the figures over visible bays come
 // with the all-bays ones and the causes of misses; a scenario whose bays are not the
 // recording's gets one error line naming it and exit code 2.

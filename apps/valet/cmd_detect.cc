@@ -831,21 +831,22 @@ void run_eval_robustness(const RobustnessArgs& a) {
   const pc::TemplateDatabase db = load_templates(a.templates);
   const pc::SlotDetector det(opt, &db);
   const auto perts = pc::standard_perturbations();
-  pc::RobustnessVisitor draw;
-  if (!a.draw.empty()) {
+  Progress prog("slots-robustness", images.size() * perts.size());
+  const pc::RobustnessVisitor visit = [&](const pc::Perturbation& p, const pc::LabelledImage& li,
+                                          const cv::Mat& img, const pc::SlotDetection& d) {
+    prog.tick();
+    if (a.draw.empty()) return;
     // One folder per version, named after it ("rotate +15" -> rotate_+15).
-    draw = [&](const pc::Perturbation& p, const pc::LabelledImage& li, const cv::Mat& img,
-               const pc::SlotDetection& d) {
-      std::string dir = p.name();
-      std::replace(dir.begin(), dir.end(), ' ', '_');
-      const fs::path out = fs::path(a.draw) / dir / (li.name + ".png");
-      fs::create_directories(out.parent_path());
-      if (!cv::imwrite(out.string(), pc::draw_slots(img, d))) {
-        throw InputError(out.string() + ": cannot write image");
-      }
-    };
-  }
-  const auto rows = pc::evaluate_robustness(images, det, a.ppm, perts, a.seed, draw);
+    std::string dir = p.name();
+    std::replace(dir.begin(), dir.end(), ' ', '_');
+    const fs::path out = fs::path(a.draw) / dir / (li.name + ".png");
+    fs::create_directories(out.parent_path());
+    if (!cv::imwrite(out.string(), pc::draw_slots(img, d))) {
+      throw InputError(out.string() + ": cannot write image");
+    }
+  };
+  const auto rows = pc::evaluate_robustness(images, det, a.ppm, perts, a.seed, visit);
+  prog.done();
   fmt::print("{} images, each as it is and in {} perturbed copies (seed {})\n", images.size(),
              rows.size() - 1, a.seed);
   fmt::print("{:<14} {:>24} {:>24}\n", "", "slots precision", "slots recall");
