@@ -45,7 +45,7 @@ endif
 # scenario parsers, the ground-truth files (world.json, TUM), frames.csv, the serial protocol,
 # and the binary LUT and map files.
 FUZZ_SECONDS ?= 30
-FUZZ_TARGETS = fuzz_rig fuzz_scenario fuzz_ground_truth fuzz_recording fuzz_protocol fuzz_binary_files
+FUZZ_TARGETS = fuzz_rig fuzz_scenario fuzz_ground_truth fuzz_recording fuzz_protocol fuzz_binary_files fuzz_slot_labels
 fuzz: deps
 	@CC=clang CXX=clang++ cmake -S . -B build-fuzz -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo -DVALET_FUZZ=ON -DVALET_BENCH=OFF >/dev/null
 	@cmake --build build-fuzz -j $(JOBS) --target $(FUZZ_TARGETS)
