@@ -86,7 +86,7 @@ SlotLabels labels_from_json(const nlohmann::json& j, const std::string& source) 
     for (const auto& s : j.at("slots")) {
       std::array<Eigen::Vector2d, 2> e;
       if (s.contains("entrance")) {
-        e = {read_pt(s.at("entrance")[0]), read_pt(s.at("entrance")[1])};
+        e = {read_pt(s.at("entrance").at(0)), read_pt(s.at("entrance").at(1))};
       } else {
         const auto& ids = s.at("points");
         const int a = ids.at(0).get<int>(), b = ids.at(1).get<int>();

@@ -13,6 +13,7 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include "valet/common/error.h"
 #include "valet/perception/slot_eval.h"
 #include "valet/perception/slots.h"
 #include "valet/perception/templates.h"
@@ -817,6 +818,24 @@ TEST(SlotEval, LabelsWithoutOccupancyAreNotJudgedOnIt) {
                        "gt.json");
   EXPECT_TRUE(known.occupancy_known);
   EXPECT_EQ(evaluate_slots(pred, known).empty_reported_occupied, 1);
+}
+
+// Malformed slots are one error naming the file, never a read past the data (fuzz_slot_labels
+// found an entrance of one point read as two).
+TEST(SlotEval, MalformedSlotsAreAnErrorNamingTheFile) {
+  for (const char* text :
+       {R"({"marking_points": [], "slots": [{"entrance": [[300, 198]]}]})",
+        R"({"marking_points": [], "slots": [{"entrance": [[300, 198], [300]]}]})",
+        R"({"marking_points": [[1, 2]], "slots": [{"points": [0]}]})",
+        R"({"marking_points": [[1, 2]], "slots": [{"points": [0, 3]}]})",
+        R"({"marking_points": [["a", 2]], "slots": []})"}) {
+    try {
+      labels_from_json(nlohmann::json::parse(text), "bad.json");
+      ADD_FAILURE() << "accepted: " << text;
+    } catch (const InputError& e) {
+      EXPECT_NE(std::string(e.what()).find("bad.json"), std::string::npos) << e.what();
+    }
+  }
 }
 
 // Ignored labels (bays the image does not show): neither ground truth nor, when a prediction
