@@ -865,9 +865,7 @@ void run_eval_robustness(const RobustnessArgs& a) {
     perturbed.add(c);
     for (size_t i = 0; i < images.size(); ++i) {
       found[i] += r.slots_found[i];
-      labelled[i] += static_cast<int>(
-          pc::perturb_labels(images[i].labels, r.perturbation, images[i].image.size())
-              .entrances.size());
+      labelled[i] += r.slots_labelled[i];
     }
   }
   print_counts("perturbed copies, ", perturbed);

@@ -181,11 +181,11 @@ std::vector<RobustnessRow> evaluate_robustness(const std::vector<LabelledImage>&
       f.px_per_m = px_per_m;
       const SlotDetection d = det.detect(img, f);
       if (visit) visit(row.perturbation, li, img, d);
-      const SlotEvalCounts c =
-          evaluate_slots(labels_from_json(slots_to_json(d, f), li.name),
-                         perturb_labels(li.labels, row.perturbation, img.size()));
+      const SlotLabels gt = perturb_labels(li.labels, row.perturbation, img.size());
+      const SlotEvalCounts c = evaluate_slots(labels_from_json(slots_to_json(d, f), li.name), gt);
       row.counts.add(c);
       row.slots_found.push_back(c.slot_tp);
+      row.slots_labelled.push_back(static_cast<int>(gt.entrances.size()));
     }
     rows.push_back(std::move(row));
   }

@@ -52,7 +52,8 @@ struct LabelledImage {
 struct RobustnessRow {
   Perturbation perturbation;
   SlotEvalCounts counts;
-  std::vector<int> slots_found;  // per image, labelled bays found
+  std::vector<int> slots_found;     // per image, labelled bays found
+  std::vector<int> slots_labelled;  // per image, labelled bays in the perturbed copy
 };
 
 // Called with each perturbed image and what was detected on it (for drawing).

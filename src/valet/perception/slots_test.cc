@@ -52,6 +52,22 @@ void paint(cv::Mat& img, const Vector2d& a, const Vector2d& b, double width_m = 
            cv::LINE_AA);
 }
 
+// A line worn to patches along +x from p: 8 px of paint every 16 px, fewer points each than a
+// line needs to chain.
+void paint_worn(cv::Mat& img, const Vector2d& p, double len) {
+  for (int x = 0; x + 8 <= len; x += 16) {
+    cv::rectangle(img, cv::Rect(static_cast<int>(p.x()) + x, static_cast<int>(p.y()) - 4, 8, 9),
+                  cv::Scalar::all(215), cv::FILLED);
+  }
+}
+
+bool has_outcome(const SlotDetection& d, const std::string& outcome) {
+  for (const auto& h : d.hypotheses) {
+    if (h.outcome == outcome) return true;
+  }
+  return false;
+}
+
 // A row of `n` bays along the entrance line from `start` in direction `along` (unit); split
 // lines leave the entrance at `angle_deg` on the side `into` (unit, perpendicular to along).
 void bay_row(Scene& s, Vector2d start, Vector2d along, Vector2d into, int n, double spacing_m,
@@ -237,9 +253,7 @@ TEST_F(SyntheticSlots, BayTwiceTheRowsWidthIsNotReported) {
                 cv::FILLED);
   const auto d = SlotDetector(opt()).detect(s.img, frame);
   expect_found(s, d, "double_width");
-  bool wide_hypothesis = false;
-  for (const auto& h : d.hypotheses) wide_hypothesis = wide_hypothesis || h.outcome == "double";
-  EXPECT_TRUE(wide_hypothesis) << "the test no longer builds the case it guards";
+  EXPECT_TRUE(has_outcome(d, "double")) << "the test no longer builds the case it guards";
 }
 
 // A row of three 2.2 m bays on a painted entrance line whose third separating line is worn to
@@ -254,11 +268,7 @@ TEST_F(SyntheticSlots, BaysHiddenByAWideReadingAreKeptOnceItIsDropped) {
   for (int i = 0; i < 4; ++i) {
     const Vector2d p(420, 40 + i * sp);
     if (i == 2) {
-      for (int x = 0; x + 8 <= depth; x += 16) {
-        cv::rectangle(s.img,
-                      cv::Rect(static_cast<int>(p.x()) + x, static_cast<int>(p.y()) - 4, 8, 9),
-                      cv::Scalar::all(215), cv::FILLED);
-      }
+      paint_worn(s.img, p, depth);
     } else {
       paint(s.img, p, p + Vector2d(depth, 0));
     }
@@ -266,9 +276,7 @@ TEST_F(SyntheticSlots, BaysHiddenByAWideReadingAreKeptOnceItIsDropped) {
   }
   const auto d = SlotDetector(opt()).detect(s.img, frame);
   expect_found(s, d, "wide_dropped");
-  bool wide = false;
-  for (const auto& h : d.hypotheses) wide = wide || h.outcome == "double";
-  EXPECT_TRUE(wide) << "the test no longer builds the case it guards";
+  EXPECT_TRUE(has_outcome(d, "double")) << "the test no longer builds the case it guards";
 }
 
 // A parallel bay whose far end is an L corner with only 0.38 m of its separating line showing
@@ -318,15 +326,7 @@ class RowCompletion : public SyntheticSlots {
 // last line there is only floor, and no bay.
 TEST_F(RowCompletion, WornLineFoundAlongItsRow) {
   check(
-      18,
-      [](cv::Mat& img, const Vector2d& p, double depth) {
-        // Patches 8 px long every 16 px: fewer points each than a line needs.
-        for (int x = 0; x + 8 <= depth; x += 16) {
-          cv::rectangle(img,
-                        cv::Rect(static_cast<int>(p.x()) + x, static_cast<int>(p.y()) - 4, 8, 9),
-                        cv::Scalar::all(215), cv::FILLED);
-        }
-      },
+      18, [](cv::Mat& img, const Vector2d& p, double depth) { paint_worn(img, p, depth); },
       "worn_row");
 }
 
