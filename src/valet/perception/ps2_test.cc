@@ -105,9 +105,9 @@ TEST(Ps2Dev, OccupancyAgainstTheProjectsByEyeLabels) {
 // The same images turned (5 to 45 degrees), mirrored, and changed in brightness, gamma,
 // noise, blur, contrast and compression (standard_perturbations, the figures of `valet eval
 // slots-robustness`): over the 18 perturbed copies of each, precision and recall must hold
-// above floors. Measured 2026-12-15 (fourteenth session): slots 0.980 (191/195) / 0.758
-// (191/252); the session's start build 0.978 (177/181) / 0.702.
-constexpr double PS2_PERTURBED_PRECISION_FLOOR = 0.95, PS2_PERTURBED_RECALL_FLOOR = 0.70;
+// above floors. Measured 2026-12-15: slots 0.980 (195/199) / 0.774 (195/252) with the stub
+// templates; 0.980 (191/195) / 0.758 without; the fourteenth session's start 0.978 / 0.702.
+constexpr double PS2_PERTURBED_PRECISION_FLOOR = 0.95, PS2_PERTURBED_RECALL_FLOOR = 0.75;
 
 TEST(Ps2Dev, FiguresHoldOnPerturbedCopies) {
   const std::filesystem::path dir = std::string(VALET_SHARED_DIR) + "/data/ps2-dev";

@@ -906,6 +906,28 @@ TEST(Templates, NccPrefersTheMatchingShape) {
   EXPECT_LT(masked_ncc(a, mask, b), 0.8);
 }
 
+TEST(Templates, ShortSeparatingMarksMatchTheStubTemplates) {
+  // T marks: an entrance line and 0.8 m of each separating line, nothing deeper.
+  const TemplateDatabase db = TemplateDatabase::generate();
+  TemplateSpec marks;
+  marks.family = "perpendicular";
+  marks.base_line = false;
+  marks.split_m = 0.8;
+  const cv::Mat target = render_template(marks);
+  const cv::Mat mask(target.size(), CV_8U, cv::Scalar(255));
+  const auto m = db.best_match(target, mask, {"perpendicular", "angled"}, 90, 15);
+  ASSERT_GE(m.index, 0);
+  EXPECT_EQ(db.templates()[m.index].spec.split_m, kStubM);
+  EXPECT_GT(m.score, 0.85);
+  double best_full = -1;
+  for (const auto& t : db.templates()) {
+    if (t.spec.split_m == 0 && t.spec.family == "perpendicular") {
+      best_full = std::max(best_full, masked_ncc(target, mask, t.image));
+    }
+  }
+  EXPECT_LT(best_full, m.score - 0.2);
+}
+
 TEST(Templates, BestMatchScoresAsMaskedNcc) {
   // best_match computes the target's statistics once; its score must be masked_ncc's.
   const TemplateDatabase db = TemplateDatabase::generate();

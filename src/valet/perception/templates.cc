@@ -15,8 +15,10 @@
 
 namespace valet::perception {
 std::string TemplateSpec::name() const {
-  return fmt::format("{}_a{:03.0f}_w{:03.0f}_e{}_b{}", family, angle_deg, line_width_m * 100,
-                     entrance, base_line ? 1 : 0);
+  std::string n = fmt::format("{}_a{:03.0f}_w{:03.0f}_e{}_b{}", family, angle_deg,
+                              line_width_m * 100, entrance, base_line ? 1 : 0);
+  if (split_m > 0) n += fmt::format("_s{:03.0f}", split_m * 100);
+  return n;
 }
 
 cv::Mat render_template(const TemplateSpec& s) {
@@ -24,8 +26,9 @@ cv::Mat render_template(const TemplateSpec& s) {
   const double W = s.width_m, D = s.depth_m;
   const double shift = D / std::tan(s.angle_deg * M_PI / 180.0);
   std::vector<std::pair<cv::Point2d, cv::Point2d>> segs;
-  segs.push_back({{0, 0}, {shift, D}});
-  segs.push_back({{W, 0}, {W + shift, D}});
+  const double f = s.split_m > 0 ? std::min(1.0, s.split_m / D) : 1.0;
+  segs.push_back({{0, 0}, {f * shift, f * D}});
+  segs.push_back({{W, 0}, {W + f * shift, f * D}});
   const double ext = kMargin * W + 1.0;
   if (s.entrance == "T") segs.push_back({{-ext, 0}, {W + ext, 0}});
   if (s.entrance == "L") segs.push_back({{0, 0}, {W, 0}});
@@ -118,6 +121,15 @@ TemplateDatabase TemplateDatabase::generate() {
   add_family("perpendicular", 2.5, 5.0, {90});
   add_family("parallel", 6.0, 2.4, {90});
   add_family("angled", 2.8, 5.0, {40, 50, 60, 70, 80, 100, 110, 120, 130, 140});
+  // Separating lines painted as short marks off the entrance line (T or L marks), or hidden
+  // past their first metre by the cars parked beside: no base line to see.
+  const size_t full = db.templates_.size();
+  for (size_t i = 0; i < full; ++i) {
+    TemplateSpec s = db.templates_[i].spec;
+    if (s.base_line || s.entrance == "none") continue;
+    s.split_m = kStubM;
+    db.templates_.push_back({s, render_template(s)});
+  }
   return db;
 }
 
@@ -138,7 +150,8 @@ void TemplateDatabase::save(const std::filesystem::path& dir) const {
                      {"angle_deg", t.spec.angle_deg},
                      {"line_width_m", t.spec.line_width_m},
                      {"entrance", t.spec.entrance},
-                     {"base_line", t.spec.base_line}});
+                     {"base_line", t.spec.base_line},
+                     {"split_m", t.spec.split_m}});
   }
   nlohmann::json doc = {{"patch", kPatch}, {"margin", kMargin}, {"templates", index}};
   std::ofstream out(dir / "index.json");
@@ -166,6 +179,10 @@ TemplateDatabase TemplateDatabase::load(const std::filesystem::path& dir) {
       t.spec.line_width_m = e.at("line_width_m").get<double>();
       t.spec.entrance = e.at("entrance").get<std::string>();
       t.spec.base_line = e.at("base_line").get<bool>();
+      t.spec.split_m = e.value("split_m", 0.0);
+      if (!(t.spec.split_m >= 0)) {
+        throw InputError(index_path.string() + ": split_m must be 0 (full depth) or positive");
+      }
       const auto file = dir / e.at("file").get<std::string>();
       const cv::Mat u8 = cv::imread(file.string(), cv::IMREAD_GRAYSCALE);
       if (u8.empty() || u8.rows != kPatch || u8.cols != kPatch) {

@@ -17,6 +17,8 @@ namespace valet::perception {
 
 constexpr int kPatch = 32;
 constexpr double kMargin = 0.2;
+// Length of the separating lines of the "stub" templates (T and L marks), m.
+constexpr double kStubM = 1.0;
 
 struct TemplateSpec {
   std::string family;       // perpendicular | parallel | angled
@@ -26,6 +28,7 @@ struct TemplateSpec {
   double line_width_m = 0.15;
   std::string entrance = "T";  // T (line runs on past the bay), L (ends at the bay), none
   bool base_line = true;
+  double split_m = 0;  // separating lines drawn this long from the entrance (0: full depth)
   std::string name() const;
 };
 
