@@ -1645,14 +1645,15 @@ SlotDetection SlotDetector::detect(const cv::Mat& image, const AvmFrame& frame) 
       } else {
         fam = {"perpendicular", "angled"};
       }
-      const auto m = db.best_match(pf, pmask, fam, slot.angle_deg, 15.0);
-      slot.score = std::max(0.0, m.score);
-      if (m.index >= 0) slot.template_name = db.templates()[m.index].spec.name();
       // Bays without any entrance line rest on two lines alone: ask for a clearer match. Two
       // junctions on a painted entrance line are strong evidence by themselves: a weaker match
       // will do (separating lines painted as short stubs match full-depth templates poorly).
       const bool weak = !(a.has_entrance_line || a.hidden_junction) ||
                         !(b.has_entrance_line || b.hidden_junction);
+      // Stub templates are marks on an entrance line: only two junctions on one can match them.
+      const auto m = db.best_match(pf, pmask, fam, slot.angle_deg, 15.0, !weak);
+      slot.score = std::max(0.0, m.score);
+      if (m.index >= 0) slot.template_name = db.templates()[m.index].spec.name();
       const bool loose = a.relaxed || b.relaxed;
       if (slot.score < opt_.min_score + (loose ? 0.3 : weak ? 0.15 : -0.15)) {
         det.hypotheses.push_back({a.px, b.px, h.type, slot.score, slot.template_name, "score"});

@@ -926,6 +926,11 @@ TEST(Templates, ShortSeparatingMarksMatchTheStubTemplates) {
     }
   }
   EXPECT_LT(best_full, m.score - 0.2);
+  // Without stubs (a bay not resting on two junctions of an entrance line): the full ones only.
+  const auto full = db.best_match(target, mask, {"perpendicular", "angled"}, 90, 15, false);
+  ASSERT_GE(full.index, 0);
+  EXPECT_EQ(db.templates()[full.index].spec.split_m, 0.0);
+  EXPECT_LT(full.score, m.score - 0.2);
 }
 
 TEST(Templates, BestMatchScoresAsMaskedNcc) {

@@ -200,7 +200,8 @@ TemplateDatabase TemplateDatabase::load(const std::filesystem::path& dir) {
 
 TemplateDatabase::Match TemplateDatabase::best_match(const cv::Mat& target, const cv::Mat& mask,
                                                      const std::vector<std::string>& families,
-                                                     double angle_deg, double angle_tol_deg) const {
+                                                     double angle_deg, double angle_tol_deg,
+                                                     bool stubs) const {
   Match best;
   // The target's masked statistics do not depend on the template: computed once, so each
   // template costs one pass (the same value as masked_ncc).
@@ -230,6 +231,7 @@ TemplateDatabase::Match TemplateDatabase::best_match(const cv::Mat& target, cons
     const auto& s = templates_[i].spec;
     if (std::find(families.begin(), families.end(), s.family) == families.end()) continue;
     if (std::abs(s.angle_deg - angle_deg) > angle_tol_deg) continue;
+    if (!stubs && s.split_m > 0) continue;
     CV_Assert(templates_[i].image.isContinuous() && templates_[i].image.total() == size_t(np));
     const float* b = templates_[i].image.ptr<float>();
     // sum(ac * (b - mb)) = sum(ac * b) since ac sums to zero; var(b) over the mask.

@@ -60,10 +60,11 @@ class TemplateDatabase {
     double score = -1;
     int index = -1;
   };
-  // Best template among those of the given families whose angle is within angle_tol_deg.
+  // Best template among those of the given families whose angle is within angle_tol_deg;
+  // without `stubs`, the stub templates (split_m > 0) are left out.
   Match best_match(const cv::Mat& target, const cv::Mat& mask,
-                   const std::vector<std::string>& families, double angle_deg,
-                   double angle_tol_deg) const;
+                   const std::vector<std::string>& families, double angle_deg, double angle_tol_deg,
+                   bool stubs = true) const;
 
  private:
   std::vector<SlotTemplate> templates_;
