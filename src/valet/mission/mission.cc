@@ -99,6 +99,10 @@ struct Mission::Impl {
   motion::PlanResult plan;
   int replans = 0, attempts = 0;
   bool looked_inside = false;  // the second look from inside this attempt's bay was made
+  bool look_at_goal = false;   // ... made short of the goal: one more at the goal
+  bool stopped_short = false;  // the first path in ended short of the goal for that look
+  // Whether the look from inside is due at this settle.
+  bool look_due() const { return !looked_inside || (look_at_goal && replans > 0); }
   double phase_since = 0;
 
   // Summon.
@@ -166,7 +170,7 @@ std::optional<SE2> Mission::ground_from_mission() const {
 bool Mission::wants_all_cameras() const {
   if (state_ == State::kPark) {
     // The second look from inside the bay, in the first settle.
-    return impl_->park_phase == Impl::ParkPhase::kSettle && !impl_->looked_inside &&
+    return impl_->park_phase == Impl::ParkPhase::kSettle && impl_->look_due() &&
            bay_source_ != nullptr;
   }
   return state_ == State::kFollow && impl_->frames_in_follow % std::max(1, cfg_.look_every) == 0;
@@ -429,7 +433,7 @@ void Mission::tick(double t, const std::map<std::string, cv::Mat>* cameras, int 
             m.park_phase = Impl::ParkPhase::kStop;
             m.phase_since = t;
             m.replans = 0;
-            m.looked_inside = false;
+            m.looked_inside = m.look_at_goal = m.stopped_short = false;
             ++m.attempts;
             transition(State::kPark,
                        fmt::format("empty {} bay confirmed after {} looks, centre ({:.2f}, {:.2f})",
@@ -491,7 +495,17 @@ void Mission::tick(double t, const std::map<std::string, cv::Mat>* cameras, int 
             break;
           }
           m.plan = plan;
-          m.tracker = std::make_unique<motion::PathTracker>(g_, plan.path);
+          motion::Path path = plan.path;
+          if (m.replans == 0 && bay_source_ && cfg_.look_short > 0) {
+            // Stop short for the first look; the correction from there drives the rest.
+            motion::PathSegment& last = path.segments.back();
+            const double cut = last.length() - cfg_.look_short * g_.length;
+            if (last.length() > 2.0 * cfg_.look_short * g_.length) {
+              while (last.points.size() > 2 && last.points.back().s > cut) last.points.pop_back();
+              m.look_at_goal = m.stopped_short = true;
+            }
+          }
+          m.tracker = std::make_unique<motion::PathTracker>(g_, path);
           m.park_phase = Impl::ParkPhase::kTrack;
           spdlog::info("mission: parking path {:.2f} m ({}, {} gear changes)", plan.path.length(),
                        plan.method, plan.path.gear_changes());
@@ -508,13 +522,14 @@ void Mission::tick(double t, const std::map<std::string, cv::Mat>* cameras, int 
         case Impl::ParkPhase::kSettle: {
           brake();
           if (!standing() || t - m.phase_since < 0.5 || !frame_pose) break;
-          if (!m.looked_inside && bay_source_) {
+          if (m.look_due() && bay_source_) {
             // From inside, the cameras may see the back the aisle view did not reach (the car
             // hides the bay's own entrance line, not its back): the goal moves with it.
             const bool all = cameras && cameras->size() >= 2;
             // Wait a little for a frame with every camera; a camera link that sends the front
             // one alone gets no second look.
             if (!all && t - m.phase_since < 2.0) break;
+            if (m.looked_inside) m.look_at_goal = false;  // this is the look at the goal
             m.looked_inside = true;
             SlotSighting in_car;
             in_car.type = bay.type;
@@ -522,7 +537,7 @@ void Mission::tick(double t, const std::map<std::string, cv::Mat>* cameras, int 
             for (int i = 0; i < 4; ++i) in_car.corners[i] = inv * bay.corners[i];
             if (const auto depth = all ? bay_source_->back_depth(*cameras, in_car) : std::nullopt) {
               ChosenBay& c = tried_.back();
-              c.aisle_depth = bay.depth();
+              if (!c.back_seen) c.aisle_depth = bay.depth();
               c.back_seen = true;
               c.bay = motion::with_back_at(bay, *depth);
               m.plan.goal = motion::bay_goal(g_, bay, m.plan.reversed_in);
@@ -535,7 +550,7 @@ void Mission::tick(double t, const std::map<std::string, cv::Mat>* cameras, int 
           const double off = (pose_.translation() - m.plan.goal.translation()).norm();
           const double dth = std::abs(geometry::wrap_angle(pose_.theta() - m.plan.goal.theta()));
           const double tol = motion::correction_tolerance(g_, m.plan.goal, bay);
-          if (m.replans < 2 && (off > tol || dth > 0.75 * M_PI / 180)) {
+          if (m.replans < (m.stopped_short ? 3 : 2) && (off > tol || dth > 0.75 * M_PI / 180)) {
             ++m.replans;
             m.park_phase = Impl::ParkPhase::kPlan;
             break;

@@ -135,6 +135,10 @@ struct MissionConfig {
   double summon_time_limit = 300;   // s
   double stop_speed = 0.01;         // m/s: standing
   bool reverse_in = true;           // the paper reverses into the bay
+  // The look from inside the bay at its back is made first this many vehicle lengths before the
+  // end of the last stretch in (a back the goal's footprint would cover is still in view), then
+  // again at the goal (nearer, it overrides); 0: at the goal only.
+  double look_short = 0.25;
   // After the keyframes, dock onto the pick-up pose with a planned path when off by more than
   // these (beyond the paper, whose figures are the keyframes' alone).
   bool dock = true;

@@ -339,7 +339,7 @@ TEST(Mission, SecondLookFromInsideTheBayMovesItsBack) {
     }
   });
   ASSERT_EQ(r.mission->state(), State::kDone) << r.mission->failure();
-  EXPECT_EQ(r.bays->inside_looks, 1);
+  EXPECT_EQ(r.bays->inside_looks, 2);  // short of the goal, then at it
   ASSERT_EQ(r.mission->bays_tried().size(), 1u);
   const ChosenBay& c = r.mission->bays_tried()[0];
   EXPECT_TRUE(c.back_seen);
@@ -349,6 +349,15 @@ TEST(Mission, SecondLookFromInsideTheBayMovesItsBack) {
   const camera::Rig rig = rideon();
   EXPECT_GE(motion::bay_margin(rig.vehicle, *parked_truth, lot.bays[2]),
             motion::required_margin(rig.vehicle, lot.bays[2]));
+
+  // Looking at the goal only: one look.
+  MissionConfig at_goal;
+  at_goal.look_short = 0;
+  MissionRun r1 = make_run(lot, at_goal, true, 20, {0, 0}, /*aisle_depth=*/2.8);
+  drive(r1, 600);
+  ASSERT_EQ(r1.mission->state(), State::kDone) << r1.mission->failure();
+  EXPECT_EQ(r1.bays->inside_looks, 1);
+  EXPECT_NEAR(r1.mission->bays_tried()[0].bay.depth(), 2.0, 0.05);
 }
 
 TEST(Mission, FailsWithAReasonWhenTheLoopNeverCloses) {

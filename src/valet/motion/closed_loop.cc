@@ -150,10 +150,8 @@ ParkResult park(const camera::VehicleGeometry& g, const Backend& backend, const 
       res.failure = "planning: " + plan.failure;
     } else {
       res.path_length = plan.path.length();
-      ok = track(plan.path);
-      if (!ok) res.failure = "tracking timed out";
       SE2 goal = plan.goal;
-      if (ok && opt.look_again) {
+      auto look = [&] {
         run.settle();
         if (const auto seen = opt.look_again(run.state().pose);
             seen && same_bay(bay, *seen, g.length)) {
@@ -161,8 +159,33 @@ ParkResult park(const camera::VehicleGeometry& g, const Backend& backend, const 
           res.looked_again = true;
           res.required_margin = required_margin(g, res.bay);
           goal = bay_goal(g, res.bay, plan.reversed_in);
+          return true;
         }
+        return false;
+      };
+      PlannerConfig fix = opt.planner;
+      fix.safety_margin = -1.0;  // the car is already between its neighbours
+      fix.allow_forward_in = !plan.reversed_in;
+      fix.allow_reverse_in = plan.reversed_in;
+      // A first look short of the goal: a back line the goal is too deep for would be under
+      // the car's blind footprint by the time it stands there.
+      Path first = plan.path;
+      PathSegment& last = first.segments.back();
+      const double short_m = opt.look_short * g.length;
+      const bool early = opt.look_again && short_m > 0 && last.length() > 2.0 * short_m;
+      if (early) {
+        const double cut = last.length() - short_m;
+        while (last.points.size() > 2 && last.points.back().s > cut) last.points.pop_back();
       }
+      ok = track(first);
+      if (ok && early) {
+        look();
+        const PlanResult rest = plan_parking(g, run.state().pose, res.bay, obstacles, fix);
+        ok = rest.ok && track(rest.path);
+      }
+      if (!ok) res.failure = "tracking timed out";
+      // The look from the goal: nearer the back, it overrides the first when it sees one.
+      if (ok && opt.look_again) look();
       // Short segments (parallel bays) leave tracking errors no time to decay: re-plan from
       // where the car stands, up to twice, while it is off by more than a quarter of the slack.
       const double tol = correction_tolerance(g, goal, res.bay);
@@ -172,10 +195,6 @@ ParkResult park(const camera::VehicleGeometry& g, const Backend& backend, const 
         const double off = (here.translation() - goal.translation()).norm();
         const double dth = std::abs(geometry::wrap_angle(here.theta() - goal.theta()));
         if (off <= tol && dth <= 0.5 * opt.max_heading_error) break;
-        PlannerConfig fix = opt.planner;
-        fix.safety_margin = -1.0;  // the car is already between its neighbours
-        fix.allow_forward_in = !plan.reversed_in;
-        fix.allow_reverse_in = plan.reversed_in;
         const PlanResult again = plan_parking(g, here, res.bay, obstacles, fix);
         if (!again.ok) break;
         ok = track(again.path);

@@ -46,6 +46,10 @@ struct ParkOptions {
   // length along it) gives the bay planned for its depth: the car is corrected onto that bay,
   // and judged on it.
   std::function<std::optional<Bay>(const SE2& pose)> look_again;
+  // With look_again: a first look this many vehicle lengths before the end of the last stretch
+  // into the bay, where a back the car would cover at the goal is still in view, then one at
+  // the goal (nearer the back, it overrides the first when it sees one); 0: at the goal only.
+  double look_short = 0.25;
 };
 
 struct ParkResult {

@@ -379,6 +379,7 @@ TEST(Park, SecondLookFromInsideTheBayGivesItsDepth) {
     return std::make_pair(r, bay_margin(g, car.state().pose, painted));
   };
   ParkOptions o;
+  o.look_short = 0;  // at the goal only (EarlyLookSeesABackTheGoalWouldCover: before it too)
   const auto [blind, blind_margin] = run(o);
   ASSERT_TRUE(blind.completed) << blind.failure;
   EXPECT_FALSE(blind.looked_again);
@@ -408,6 +409,53 @@ TEST(Park, SecondLookFromInsideTheBayGivesItsDepth) {
   const auto [other, other_margin] = run(o);
   EXPECT_FALSE(other.looked_again);
   EXPECT_NEAR(other_margin, blind_margin, 0.02);
+}
+
+// The bay planned for is deeper than the painted one: at the goal the car's rear stands 0.1 m
+// from the painted back, where the cameras cannot see it (the blind region under and just
+// behind the car, 0.3 m here). A first look short of the goal still sees it.
+TEST(Park, EarlyLookSeesABackTheGoalWouldCover) {
+  const auto g = passenger();
+  ParkCase pc = generate_case(g, BayType::kPerpendicular, 1000003ULL);
+  const Bay painted = pc.bay;
+  Bay planned = painted;
+  const Eigen::Vector2d ax = painted.axis();
+  const double extra = painted.depth() - g.length - 0.2;
+  ASSERT_GT(extra, 0.2);
+  planned.corners[2] += extra * ax;
+  planned.corners[3] += extra * ax;
+  int looks = 0, seen_looks = 0;
+  ParkOptions o;
+  o.look_again = [&](const SE2& pose) -> std::optional<Bay> {
+    ++looks;
+    // The car backs in: its rear is rear_overhang behind the axle, against the heading.
+    const Eigen::Vector2d back(-std::cos(pose.theta()), -std::sin(pose.theta()));
+    const double behind = back.dot(painted.back_mid() - pose.translation()) - g.rear_overhang;
+    if (behind < 0.3) return std::nullopt;
+    ++seen_looks;
+    return painted;
+  };
+  auto run = [&](double look_short) {
+    looks = seen_looks = 0;
+    o.look_short = look_short;
+    KinematicVehicle car(g, pc.start);
+    Backend b{&car, [&car](double dt) { car.step(dt); }};
+    const ParkResult r = park(g, b, planned, pc.obstacles, o);
+    return std::make_pair(r, bay_margin(g, car.state().pose, painted));
+  };
+  const auto [late, late_margin] = run(0.0);
+  ASSERT_TRUE(late.completed) << late.failure;
+  EXPECT_EQ(looks, 1);
+  EXPECT_EQ(seen_looks, 0);
+  EXPECT_FALSE(late.looked_again);
+  EXPECT_LT(late_margin, required_margin(g, painted));
+  const auto [early, early_margin] = run(0.25);
+  ASSERT_TRUE(early.completed) << early.failure;
+  EXPECT_EQ(looks, 2);       // short of the goal, and at it
+  EXPECT_EQ(seen_looks, 2);  // the corrected goal leaves the back in view
+  EXPECT_TRUE(early.looked_again);
+  EXPECT_GE(early_margin, required_margin(g, painted));
+  EXPECT_TRUE(early.success) << early.failure;
 }
 
 // A bay that leaves its parked car less room than the planning margin (a kerb just behind it)
