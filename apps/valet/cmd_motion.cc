@@ -376,16 +376,25 @@ struct CameraBayFinder {
   // From inside the bay planned for: its back where the cameras see it (from the aisle they
   // may not), read on the lines the detector finds around the known entrance and axis. nullopt
   // when no back is seen: the nominal depth says nothing new.
+  // Each look starts from what the one before read (a back seen short of the goal stays when
+  // the look at the goal, nearer, reads the axis alone).
   std::optional<Bay> look_inside(const SE2& pose, const Bay& planned) {
     see(pose);
+    const Bay from = inside ? *inside : planned;
     std::array<Eigen::Vector2d, 4> in_car;
-    for (int i = 0; i < 4; ++i) in_car[i] = pose.inverse() * planned.corners[i];
-    const auto type = perception::slot_type_from_name(motion::bay_type_name(planned.type));
-    const auto depth = detector->measure_back(last_image, avm.frame, last, in_car,
-                                              type.value_or(perception::SlotType::kPerpendicular));
-    if (!depth) return std::nullopt;
-    return motion::with_back_at(planned, *depth);
+    for (int i = 0; i < 4; ++i) in_car[i] = pose.inverse() * from.corners[i];
+    const auto type = perception::slot_type_from_name(motion::bay_type_name(from.type));
+    const auto t = type.value_or(perception::SlotType::kPerpendicular);
+    const auto depth = detector->measure_back(last_image, avm.frame, last, in_car, t);
+    const auto axis = detector->measure_axis(avm.frame, last, in_car, t);
+    if (!depth && !axis) return inside;
+    Bay b = from;
+    if (axis) b = motion::with_axis(b, pose.rotation() * *axis);
+    if (depth) b = motion::with_back_at(b, *depth);
+    inside = b;
+    return b;
   }
+  std::optional<Bay> inside;  // the last look from inside's reading
 
   // One look; the bay once confirmed.
   std::optional<Bay> look(const SE2& pose) {

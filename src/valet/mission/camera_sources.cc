@@ -243,12 +243,14 @@ std::vector<SlotSighting> AvmBaySource::look(const std::map<std::string, cv::Mat
   return out;
 }
 
-std::optional<double> AvmBaySource::back_depth(const std::map<std::string, cv::Mat>& cameras,
-                                               const SlotSighting& bay) {
+BaySource::InsideLook AvmBaySource::look_inside(const std::map<std::string, cv::Mat>& cameras,
+                                                const SlotSighting& bay) {
   const cv::Mat image = avm(cameras);
-  const auto type = perception::slot_type_from_name(motion::bay_type_name(bay.type));
-  return detector_->measure_back(image, frame_, detector_->detect(image, frame_), bay.corners,
-                                 type.value_or(perception::SlotType::kPerpendicular));
+  const auto type = perception::slot_type_from_name(motion::bay_type_name(bay.type))
+                        .value_or(perception::SlotType::kPerpendicular);
+  const perception::SlotDetection det = detector_->detect(image, frame_);
+  return {detector_->measure_back(image, frame_, det, bay.corners, type),
+          detector_->measure_axis(frame_, det, bay.corners, type)};
 }
 
 }  // namespace valet::mission

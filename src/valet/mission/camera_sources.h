@@ -91,8 +91,8 @@ class AvmBaySource final : public BaySource {
  public:
   explicit AvmBaySource(const camera::Rig& rig);
   std::vector<SlotSighting> look(const std::map<std::string, cv::Mat>& cameras) override;
-  std::optional<double> back_depth(const std::map<std::string, cv::Mat>& cameras,
-                                   const SlotSighting& bay) override;
+  InsideLook look_inside(const std::map<std::string, cv::Mat>& cameras,
+                         const SlotSighting& bay) override;
   int looks() const { return looks_; }
 
  private:

@@ -535,14 +535,25 @@ void Mission::tick(double t, const std::map<std::string, cv::Mat>* cameras, int 
             in_car.type = bay.type;
             const SE2 inv = pose_.inverse();
             for (int i = 0; i < 4; ++i) in_car.corners[i] = inv * bay.corners[i];
-            if (const auto depth = all ? bay_source_->back_depth(*cameras, in_car) : std::nullopt) {
-              ChosenBay& c = tried_.back();
+            const BaySource::InsideLook seen =
+                all ? bay_source_->look_inside(*cameras, in_car) : BaySource::InsideLook{};
+            ChosenBay& c = tried_.back();
+            if (seen.axis) {
+              const Eigen::Vector2d ax = pose_.rotation() * *seen.axis;
+              const double turn = std::acos(std::clamp(ax.dot(bay.axis()), -1.0, 1.0));
+              c.bay = motion::with_axis(bay, ax);
+              spdlog::info("mission: from inside, the bay's axis turned {:.2f} deg",
+                           turn * 180.0 / M_PI);
+            }
+            if (seen.depth) {
               if (!c.back_seen) c.aisle_depth = bay.depth();
               c.back_seen = true;
-              c.bay = motion::with_back_at(bay, *depth);
-              m.plan.goal = motion::bay_goal(g_, bay, m.plan.reversed_in);
+              c.bay = motion::with_back_at(bay, *seen.depth);
               spdlog::info("mission: from inside, the bay's back at {:.2f} m (was {:.2f} m)",
                            bay.depth(), c.aisle_depth);
+            }
+            if (seen.axis || seen.depth) {
+              m.plan.goal = motion::bay_goal(g_, bay, m.plan.reversed_in);
             }
           }
           // Up to two corrections from inside the bay while the estimate is off by more than a

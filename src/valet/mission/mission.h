@@ -106,14 +106,19 @@ class BaySource {
   virtual ~BaySource() = default;
   // The four cameras by name (the AVM is made from them).
   virtual std::vector<SlotSighting> look(const std::map<std::string, cv::Mat>& cameras) = 0;
-  // A second look from inside `bay` (vehicle frame), once the car stands in it: the bay's depth
-  // across its entrance line (m) where the cameras see its back, which from the aisle they may
-  // not; nullopt when they do not (the depth stays as it was).
-  virtual std::optional<double> back_depth(const std::map<std::string, cv::Mat>& cameras,
-                                           const SlotSighting& bay) {
+  // A look from inside `bay` (vehicle frame), once the car stands in it: the bay's depth across
+  // its entrance line (m) where the cameras see its back, which from the aisle they may not,
+  // and the direction its row's lines run in beside the car (vehicle frame, into the bay), which
+  // the aisle saw obliquely; each nullopt when not seen (it stays as it was).
+  struct InsideLook {
+    std::optional<double> depth;
+    std::optional<Eigen::Vector2d> axis;
+  };
+  virtual InsideLook look_inside(const std::map<std::string, cv::Mat>& cameras,
+                                 const SlotSighting& bay) {
     (void)cameras;
     (void)bay;
-    return std::nullopt;
+    return {};
   }
 };
 

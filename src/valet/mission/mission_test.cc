@@ -164,7 +164,9 @@ class FakeBays final : public BaySource {
     ++looks;
     for (const auto& b : bays_) {
       if ((b.center() - car_->pose().translation()).norm() > 3.0) continue;
-      const Bay seen = aisle_depth_ > 0 ? motion::with_back_at(b, aisle_depth_) : b;
+      Bay seen = aisle_depth_ > 0 ? motion::with_back_at(b, aisle_depth_) : b;
+      if (aisle_turn != 0)
+        seen = motion::with_axis(seen, Eigen::Rotation2Dd(aisle_turn) * b.axis());
       SlotSighting s;
       for (int i = 0; i < 4; ++i) s.corners[i] = car_->pose().inverse() * seen.corners[i];
       s.type = b.type;
@@ -173,21 +175,25 @@ class FakeBays final : public BaySource {
     }
     return out;
   }
-  std::optional<double> back_depth(const std::map<std::string, cv::Mat>& cameras,
-                                   const SlotSighting& bay) override {
-    if (cameras.size() < 4) throw std::runtime_error("back_depth without every camera");
+  InsideLook look_inside(const std::map<std::string, cv::Mat>& cameras,
+                         const SlotSighting& bay) override {
+    if (cameras.size() < 4) throw std::runtime_error("look_inside without every camera");
     ++inside_looks;
     const Eigen::Vector2d mid = car_->pose() * (0.5 * (bay.corners[0] + bay.corners[1]));
     for (const auto& b : bays_) {
       // The bay asked about, with the car (its rear axle) in it.
       if ((b.entrance_mid() - mid).norm() < 0.25 &&
           (b.center() - car_->pose().translation()).norm() < 1.0) {
-        return b.depth();
+        InsideLook in;
+        if (aisle_depth_ > 0) in.depth = b.depth();
+        if (aisle_turn != 0) in.axis = car_->pose().rotation().transpose() * b.axis();
+        return in;
       }
     }
-    return std::nullopt;
+    return {};
   }
   int looks = 0, inside_looks = 0;
+  double aisle_turn = 0;  // rad: the looks from the aisle see the bays' axes turned by this
 
  private:
   const motion::KinematicVehicle* car_;
@@ -358,6 +364,31 @@ TEST(Mission, SecondLookFromInsideTheBayMovesItsBack) {
   ASSERT_EQ(r1.mission->state(), State::kDone) << r1.mission->failure();
   EXPECT_EQ(r1.bays->inside_looks, 1);
   EXPECT_NEAR(r1.mission->bays_tried()[0].bay.depth(), 2.0, 0.05);
+}
+
+// The looks from the aisle see the bay's axis 3 degrees off; from inside, its lines give the
+// true one, and the car parks square in the bay.
+TEST(Mission, LookFromInsideTurnsTheBayToItsLines) {
+  const Lot lot;
+  const camera::Rig rig = rideon();
+  auto parked_heading_error = [&](double turn_deg, motion::Bay* tried) {
+    MissionRun r = make_run(lot, MissionConfig{}, true, 20, {0, 0});
+    r.bays->aisle_turn = turn_deg * M_PI / 180.0;
+    std::optional<SE2> parked;
+    drive(r, 600, [&](State before) {
+      if (r.mission->state() == State::kParked && before != State::kParked) parked = r.car->pose();
+    });
+    EXPECT_EQ(r.mission->state(), State::kDone) << r.mission->failure();
+    if (!parked || r.mission->bays_tried().empty()) return 1e9;
+    *tried = r.mission->bays_tried()[0].bay;
+    const Eigen::Vector2d h(std::cos(parked->theta()), std::sin(parked->theta()));
+    return std::acos(std::min(1.0, std::abs(h.dot(lot.bays[2].axis())))) * 180.0 / M_PI;
+  };
+  motion::Bay tried;
+  EXPECT_LT(parked_heading_error(3.0, &tried), 0.75);
+  // Turned on the mission's pose estimate (its noise a few hundredths of a degree).
+  EXPECT_LT(std::acos(std::min(1.0, tried.axis().dot(lot.bays[2].axis()))), 0.2 * M_PI / 180.0);
+  EXPECT_LT(parked_heading_error(0.0, &tried), 0.75);
 }
 
 TEST(Mission, FailsWithAReasonWhenTheLoopNeverCloses) {

@@ -74,10 +74,10 @@ bool same_bay(const Bay& a, const Bay& b, double car_length) {
          std::abs(ax.dot(d)) <= 0.5 * car_length;
 }
 
-// a with the depth b gives it: b's corners renumbered to match a's (entrance first, the same
-// side first; read from inside a bay may come the other way round), a's back moved along its
-// axis to b's. The rest stays a's: seen from the aisle, in several looks, its entrance and axis
-// are as good; its back is what the aisle view may not reach.
+// a with the axis and depth b gives it: b's corners renumbered to match a's (entrance first,
+// the same side first; read from inside a bay may come the other way round), a turned about its
+// entrance's middle to b's axis and its back moved along it to b's. The entrance stays a's:
+// from inside, the car covers it.
 Bay with_depth_of(const Bay& a, const Bay& b) {
   static constexpr int kOrders[4][4] = {{0, 1, 2, 3}, {1, 0, 3, 2}, {2, 3, 0, 1}, {3, 2, 1, 0}};
   Bay best = b;
@@ -94,9 +94,9 @@ Bay with_depth_of(const Bay& a, const Bay& b) {
       best = c;
     }
   }
-  const Eigen::Vector2d ax = a.axis();
-  const double deeper = ax.dot(best.back_mid() - a.back_mid());
-  Bay out = a;
+  Bay out = with_axis(a, best.axis());
+  const Eigen::Vector2d ax = out.axis();
+  const double deeper = ax.dot(best.back_mid() - out.back_mid());
   out.corners[2] += deeper * ax;
   out.corners[3] += deeper * ax;
   return out;

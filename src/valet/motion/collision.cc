@@ -212,6 +212,16 @@ Bay with_back_at(const Bay& bay, double depth) {
   return out;
 }
 
+Bay with_axis(const Bay& bay, const Eigen::Vector2d& axis) {
+  const Eigen::Vector2d from = bay.axis(), to = axis.normalized();
+  const double turn = std::atan2(from.x() * to.y() - from.y() * to.x(), from.dot(to));
+  const Eigen::Rotation2Dd r(turn);
+  const Eigen::Vector2d m = bay.entrance_mid();
+  Bay out = bay;
+  for (auto& c : out.corners) c = m + r * (c - m);
+  return out;
+}
+
 SE2 bay_goal(const camera::VehicleGeometry& g, const Bay& bay, bool reversed_in) {
   Eigen::Vector2d dir;
   if (bay.type == BayType::kParallel) {

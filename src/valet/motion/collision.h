@@ -72,6 +72,10 @@ struct Bay {
 // the back corners moved along the bay's axis: the entrance and axis stay as they were.
 Bay with_back_at(const Bay& bay, double depth);
 
+// The bay turned rigidly about its entrance's middle so that its axis runs along `axis` (a
+// direction into the bay; its length does not matter).
+Bay with_axis(const Bay& bay, const Eigen::Vector2d& axis);
+
 // Rear-axle pose that centres the footprint in the bay: facing out of the bay (reversed in)
 // when `reversed_in`, else facing in. Parallel bays: heading along the entrance side, `reversed_in`
 // picks which way.

@@ -458,6 +458,35 @@ TEST(Park, EarlyLookSeesABackTheGoalWouldCover) {
   EXPECT_TRUE(early.success) << early.failure;
 }
 
+// The bay planned for has its axis 3 degrees off the painted one (the looks from the aisle saw
+// it obliquely); the look from inside gives the painted axis, and the car ends square in it.
+TEST(Park, LookFromInsideTurnsTheBayToTheAxisSeen) {
+  const auto g = passenger();
+  ParkCase pc = generate_case(g, BayType::kPerpendicular, 1000003ULL);
+  const Bay painted = pc.bay;
+  const Eigen::Rotation2Dd off(3.0 * M_PI / 180.0);
+  const Bay planned = with_axis(painted, off * painted.axis());
+  EXPECT_NEAR(std::acos(planned.axis().dot(painted.axis())), 3.0 * M_PI / 180.0, 1e-9);
+  EXPECT_LT((planned.entrance_mid() - painted.entrance_mid()).norm(), 1e-9);
+  auto run = [&](bool look) {
+    ParkOptions o;
+    if (look) o.look_again = [&](const SE2&) -> std::optional<Bay> { return painted; };
+    KinematicVehicle car(g, pc.start);
+    Backend b{&car, [&car](double dt) { car.step(dt); }};
+    const ParkResult r = park(g, b, planned, pc.obstacles, o);
+    const Eigen::Vector2d h(std::cos(car.state().pose.theta()), std::sin(car.state().pose.theta()));
+    return std::make_pair(r, std::acos(std::min(1.0, std::abs(h.dot(painted.axis())))));
+  };
+  const auto [blind, blind_off] = run(false);
+  ASSERT_TRUE(blind.completed) << blind.failure;
+  EXPECT_GT(blind_off, 2.0 * M_PI / 180.0);
+  const auto [seen, seen_off] = run(true);
+  ASSERT_TRUE(seen.completed) << seen.failure;
+  EXPECT_TRUE(seen.looked_again);
+  EXPECT_LT(seen_off, 0.75 * M_PI / 180.0);
+  EXPECT_LT(std::acos(std::min(1.0, seen.bay.axis().dot(painted.axis()))), 1e-6);
+}
+
 // A bay that leaves its parked car less room than the planning margin (a kerb just behind it)
 // is still planned for: the margin shrinks to what the goal leaves.
 TEST(Planner, BayTighterThanTheMarginIsPlannedWithTheRoomItLeaves) {

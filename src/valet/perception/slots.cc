@@ -2167,6 +2167,51 @@ std::optional<double> SlotDetector::measure_back(const cv::Mat& image, const Avm
   return measure_back(image, frame, det, a, b, axis, type);
 }
 
+std::optional<Vector2d> SlotDetector::measure_axis(const AvmFrame& frame, const SlotDetection& det,
+                                                   const std::array<Vector2d, 4>& corners_m,
+                                                   SlotType type) const {
+  const Vector2d into = 0.5 * (corners_m[2] + corners_m[3]) - 0.5 * (corners_m[0] + corners_m[1]);
+  if (into.norm() < 1e-9) return std::nullopt;
+  const double ppm = frame.px_per_m;
+  const Vector2d a = frame.to_pixel(corners_m[0]), b = frame.to_pixel(corners_m[1]);
+  const Vector2d axis = (frame.to_pixel(corners_m[0] + into.normalized()) - a).normalized();
+  const double D = (b - a).norm();
+  if (D < 1.0) return std::nullopt;
+  const Vector2d eu = (b - a) / D;
+  Vector2d n(-eu.y(), eu.x());
+  if (n.dot(axis) < 0) n = -n;
+  if (n.dot(axis) < 0.3) return std::nullopt;
+  const double nominal =
+      (type == SlotType::kParallel ? opt_.parallel_depth_m : opt_.perpendicular_depth_m) * ppm;
+  const double tol = opt_.junction_tolerance_m * ppm;
+  // Signed angle from the axis to each line of the row (crossing the entrance line near a
+  // whole number of bay widths from a: this bay's 0 and 1, the neighbours' -1 and 2).
+  std::vector<std::pair<double, double>> angles;  // angle (rad), length
+  for (const auto& sg : det.lines) {
+    if (sg.length < 0.4 * nominal) continue;
+    const Vector2d d = sg.dir.dot(axis) >= 0 ? sg.dir : Vector2d(-sg.dir);
+    if (d.dot(axis) < std::cos(6.0 * M_PI / 180.0)) continue;
+    const Vector2d q = sg.p0 - d * (n.dot(sg.p0 - a) / n.dot(d));
+    const double k = eu.dot(q - a) / D, kr = std::round(k);
+    if (kr < -1 || kr > 2 || std::abs(k - kr) * D > 2.0 * tol) continue;
+    angles.emplace_back(std::atan2(axis.x() * d.y() - axis.y() * d.x(), axis.dot(d)), sg.length);
+  }
+  if (angles.size() < 2) return std::nullopt;
+  double sw = 0, sa = 0;
+  for (const auto& [t, w] : angles) {
+    sw += w;
+    sa += w * t;
+  }
+  const double mean = sa / sw;
+  double var = 0;
+  for (const auto& [t, w] : angles) var += w * (t - mean) * (t - mean);
+  if (std::sqrt(var / sw) > 0.75 * M_PI / 180.0) return std::nullopt;
+  const Vector2d dir_px(std::cos(mean) * axis.x() - std::sin(mean) * axis.y(),
+                        std::sin(mean) * axis.x() + std::cos(mean) * axis.y());
+  const Vector2d dir_m = frame.to_vehicle(a + dir_px * ppm) - frame.to_vehicle(a);
+  return dir_m.normalized();
+}
+
 cv::Mat draw_slots(const cv::Mat& image, const SlotDetection& det) {
   cv::Mat out;
   if (image.channels() == 1) {

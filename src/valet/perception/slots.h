@@ -164,6 +164,15 @@ class SlotDetector {
                                      const SlotDetection& det,
                                      const std::array<Eigen::Vector2d, 4>& corners_m,
                                      SlotType type) const;
+  // From inside the same bay (vehicle frame, as above): the direction its row's separating
+  // lines run in, read on `det` — the bay's own two, beside the car, and its neighbours' — as
+  // a unit vector in the vehicle frame pointing into the bay. The looks from the aisle see the
+  // bay obliquely and from afar; beside it, its lines' direction is good to a fraction of a
+  // degree. Long lines only (0.4 of the nominal depth), within 6 degrees of the bay's axis;
+  // nullopt unless two or more agree (length-weighted spread within 0.75 degrees).
+  std::optional<Eigen::Vector2d> measure_axis(const AvmFrame& frame, const SlotDetection& det,
+                                              const std::array<Eigen::Vector2d, 4>& corners_m,
+                                              SlotType type) const;
 
  private:
   SlotDetectorOptions opt_;

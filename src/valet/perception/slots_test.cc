@@ -643,6 +643,39 @@ TEST_F(SyntheticSlots, BackOfAKnownBayReadFromInside) {
   }
 }
 
+// From inside a bay whose axis the looks from the aisle had 3 degrees off: its row's lines give
+// the axis. A bay planned 8 degrees off is beyond the 6 degrees read; a lone line is not enough.
+TEST_F(SyntheticSlots, AxisOfAKnownBayReadFromItsRowsLines) {
+  const double tilt = 3.0 * M_PI / 180.0;
+  const Vector2d along(std::cos(tilt), std::sin(tilt)), into(-std::sin(tilt), std::cos(tilt));
+  Scene s = floor_scene(31);
+  bay_row(s, {75, 170}, along, into, 3, 2.5, 4.5, 90, false);
+  const SlotDetector det(opt());
+  const auto d = det.detect(s.img, frame);
+  // The middle bay as planned: entrance points right, axis straight down the image.
+  const Vector2d a = Vector2d(75, 170) + 2.5 * kPpm * along, b = a + 2.5 * kPpm * along;
+  auto planned = [&](double off_deg) {
+    const double t = off_deg * M_PI / 180.0 + tilt;
+    const Vector2d ax(-std::sin(t), std::cos(t));
+    std::array<Vector2d, 4> c;
+    const Vector2d px[4] = {a, b, b + 4.5 * kPpm * ax, a + 4.5 * kPpm * ax};
+    for (int i = 0; i < 4; ++i) c[i] = frame.to_vehicle(px[i]);
+    return c;
+  };
+  const Vector2d truth_m = frame.to_vehicle(a + into) - frame.to_vehicle(a);
+  for (const double off : {-3.0, 0.0, 3.0}) {
+    const auto axis = det.measure_axis(frame, d, planned(off), SlotType::kPerpendicular);
+    ASSERT_TRUE(axis.has_value()) << off;
+    const double err = std::acos(std::clamp(axis->dot(truth_m.normalized()), -1.0, 1.0));
+    EXPECT_LT(err * 180.0 / M_PI, 0.3) << off;
+  }
+  EXPECT_FALSE(det.measure_axis(frame, d, planned(8.0), SlotType::kPerpendicular));
+  Scene lone = floor_scene(31);
+  paint(lone.img, a, a + 4.5 * kPpm * into);
+  const auto dl = det.detect(lone.img, frame);
+  EXPECT_FALSE(det.measure_axis(frame, dl, planned(3.0), SlotType::kPerpendicular));
+}
+
 TEST_F(SyntheticSlots, OccupiedBayIsNeverReportedEmpty) {
   Scene s = floor_scene(6);
   bay_row(s, {200, 40}, {0, 1}, {-1, 0}, 3, 2.6, 2.9, 90, true);
