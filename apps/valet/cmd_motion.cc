@@ -374,10 +374,10 @@ struct CameraBayFinder {
   }
 
   // From inside the bay planned for: its back where the cameras see it (from the aisle they
-  // may not), read on the lines the detector finds around the known entrance and axis. nullopt
-  // when no back is seen: the nominal depth says nothing new.
-  // Each look starts from what the one before read (a back seen short of the goal stays when
-  // the look at the goal, nearer, reads the axis alone).
+  // may not), and its row's axis from the lines beside the car, read on the detection around
+  // the known entrance and axis; the planned bay with what was seen changed. Each look starts
+  // from what the one before read (a back seen short of the goal stays when the look at the
+  // goal reads the axis alone); nullopt while nothing was seen.
   std::optional<Bay> look_inside(const SE2& pose, const Bay& planned) {
     see(pose);
     const Bay from = inside ? *inside : planned;

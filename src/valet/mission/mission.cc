@@ -169,7 +169,7 @@ std::optional<SE2> Mission::ground_from_mission() const {
 
 bool Mission::wants_all_cameras() const {
   if (state_ == State::kPark) {
-    // The second look from inside the bay, in the first settle.
+    // The looks from inside the bay: in the first settle, and at the goal after stopping short.
     return impl_->park_phase == Impl::ParkPhase::kSettle && impl_->look_due() &&
            bay_source_ != nullptr;
   }

@@ -159,9 +159,7 @@ ParkResult park(const camera::VehicleGeometry& g, const Backend& backend, const 
           res.looked_again = true;
           res.required_margin = required_margin(g, res.bay);
           goal = bay_goal(g, res.bay, plan.reversed_in);
-          return true;
         }
-        return false;
       };
       PlannerConfig fix = opt.planner;
       fix.safety_margin = -1.0;  // the car is already between its neighbours
@@ -181,9 +179,10 @@ ParkResult park(const camera::VehicleGeometry& g, const Backend& backend, const 
       if (ok && early) {
         look();
         const PlanResult rest = plan_parking(g, run.state().pose, res.bay, obstacles, fix);
+        if (!rest.ok) res.failure = "planning the rest of the way in: " + rest.failure;
         ok = rest.ok && track(rest.path);
       }
-      if (!ok) res.failure = "tracking timed out";
+      if (!ok && res.failure.empty()) res.failure = "tracking timed out";
       // The look from the goal: nearer the back, it overrides the first when it sees one.
       if (ok && opt.look_again) look();
       // Short segments (parallel bays) leave tracking errors no time to decay: re-plan from
