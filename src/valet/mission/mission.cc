@@ -7,6 +7,7 @@
 #include <cmath>
 #include <deque>
 #include <limits>
+#include <tuple>
 
 #include "valet/motion/closed_loop.h"
 #include "valet/motion/kinematic_vehicle.h"
@@ -101,6 +102,7 @@ struct Mission::Impl {
   bool looked_inside = false;  // the second look from inside this attempt's bay was made
   bool look_at_goal = false;   // ... made short of the goal: one more at the goal
   bool stopped_short = false;  // the first path in ended short of the goal for that look
+  motion::Path rest_of_plan;   // ... and what it left: driven if no plan from there is found
   // Whether the look from inside is due at this settle.
   bool look_due() const { return !looked_inside || (look_at_goal && replans > 0); }
   double phase_since = 0;
@@ -434,6 +436,7 @@ void Mission::tick(double t, const std::map<std::string, cv::Mat>* cameras, int 
             m.phase_since = t;
             m.replans = 0;
             m.looked_inside = m.look_at_goal = m.stopped_short = false;
+            m.rest_of_plan = {};
             ++m.attempts;
             transition(State::kPark,
                        fmt::format("empty {} bay confirmed after {} looks, centre ({:.2f}, {:.2f})",
@@ -478,6 +481,14 @@ void Mission::tick(double t, const std::map<std::string, cv::Mat>* cameras, int 
           const motion::PlanResult plan =
               motion::plan_parking(g_, pose_, bay, m.obstacles(&bay), pc);
           if (!plan.ok) {
+            if (m.replans == 1 && m.stopped_short && !m.rest_of_plan.empty()) {
+              // Short of the goal for the first look and no plan from there: the rest of the
+              // first path (onto the goal planned from the aisle).
+              m.tracker = std::make_unique<motion::PathTracker>(g_, m.rest_of_plan);
+              m.rest_of_plan = {};
+              m.park_phase = Impl::ParkPhase::kTrack;
+              break;
+            }
             if (m.replans > 0) {
               parked_pose_ = pose_;
               transition(State::kParked, "in the bay (no correction possible)");
@@ -496,14 +507,12 @@ void Mission::tick(double t, const std::map<std::string, cv::Mat>* cameras, int 
           }
           m.plan = plan;
           motion::Path path = plan.path;
-          if (m.replans == 0 && bay_source_ && cfg_.look_short > 0) {
+          if (m.replans == 0 && bay_source_ && cfg_.look_short > 0 &&
+              path.segments.back().length() > 2.0 * cfg_.look_short * g_.length) {
             // Stop short for the first look; the correction from there drives the rest.
-            motion::PathSegment& last = path.segments.back();
-            const double cut = last.length() - cfg_.look_short * g_.length;
-            if (last.length() > 2.0 * cfg_.look_short * g_.length) {
-              while (last.points.size() > 2 && last.points.back().s > cut) last.points.pop_back();
-              m.look_at_goal = m.stopped_short = true;
-            }
+            std::tie(path, m.rest_of_plan) =
+                motion::split_last_segment(plan.path, cfg_.look_short * g_.length);
+            m.look_at_goal = m.stopped_short = true;
           }
           m.tracker = std::make_unique<motion::PathTracker>(g_, path);
           m.park_phase = Impl::ParkPhase::kTrack;

@@ -167,20 +167,22 @@ ParkResult park(const camera::VehicleGeometry& g, const Backend& backend, const 
       fix.allow_reverse_in = plan.reversed_in;
       // A first look short of the goal: a back line the goal is too deep for would be under
       // the car's blind footprint by the time it stands there.
-      Path first = plan.path;
-      PathSegment& last = first.segments.back();
+      Path first = plan.path, rest_of_plan;
       const double short_m = opt.look_short * g.length;
-      const bool early = opt.look_again && short_m > 0 && last.length() > 2.0 * short_m;
+      const bool early =
+          opt.look_again && short_m > 0 && first.segments.back().length() > 2.0 * short_m;
       if (early) {
-        const double cut = last.length() - short_m;
-        while (last.points.size() > 2 && last.points.back().s > cut) last.points.pop_back();
+        const auto [head, tail] = split_last_segment(plan.path, short_m);
+        first = head;
+        rest_of_plan = tail;
       }
       ok = track(first);
       if (ok && early) {
         look();
+        // Planned afresh onto the goal the look gives; where no plan is found, the rest of the
+        // first path takes the car in (onto the goal planned from the aisle).
         const PlanResult rest = plan_parking(g, run.state().pose, res.bay, obstacles, fix);
-        if (!rest.ok) res.failure = "planning the rest of the way in: " + rest.failure;
-        ok = rest.ok && track(rest.path);
+        ok = track(rest.ok ? rest.path : rest_of_plan);
       }
       if (!ok && res.failure.empty()) res.failure = "tracking timed out";
       // The look from the goal: nearer the back, it overrides the first when it sees one.

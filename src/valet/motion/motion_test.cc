@@ -349,6 +349,34 @@ TEST(Evaluation, PlannerParksEveryBayTypeOnASmallSample) {
   }
 }
 
+TEST(Path, SplitLastSegmentKeepsThePathWhole) {
+  Path p;
+  PathSegment a, b;
+  a.direction = Direction::kForward;
+  b.direction = Direction::kReverse;
+  const SE2 start(1.0, 2.0, 0.3);
+  for (int i = 0; i <= 50; ++i) a.points.push_back({arc_step(start, 0.02 * i, 0.0), 0.0, 0.02 * i});
+  const SE2 mid = a.points.back().pose;
+  for (int i = 0; i <= 150; ++i) {
+    b.points.push_back({arc_step(mid, -0.02 * i, 0.2), 0.2, 0.02 * i});
+  }
+  p.segments = {a, b};
+  const auto [head, tail] = split_last_segment(p, 1.0);
+  ASSERT_EQ(head.segments.size(), 2u);
+  ASSERT_EQ(tail.segments.size(), 1u);
+  EXPECT_NEAR(head.segments.back().length(), 2.0, 0.021);
+  EXPECT_NEAR(head.length() + tail.length(), p.length(), 1e-9);
+  EXPECT_EQ(tail.segments[0].direction, Direction::kReverse);
+  EXPECT_NEAR(tail.segments[0].points.front().s, 0.0, 1e-12);
+  const SE2 h = head.end(), t0 = tail.segments[0].points.front().pose;
+  EXPECT_LT((h.translation() - t0.translation()).norm(), 1e-12);
+  EXPECT_LT((tail.end().translation() - p.end().translation()).norm(), 1e-12);
+  // Longer than the segment: its first two points stay, the rest is the tail.
+  const auto [h2, t2] = split_last_segment(p, 10.0);
+  EXPECT_EQ(h2.segments.back().points.size(), 2u);
+  EXPECT_NEAR(h2.length() + t2.length(), p.length(), 1e-9);
+}
+
 camera::VehicleGeometry passenger() {
   camera::VehicleGeometry g;
   g.length = 4.7;

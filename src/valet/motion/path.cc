@@ -52,4 +52,25 @@ Path normalize(const Path& path) {
   return out;
 }
 
+std::pair<Path, Path> split_last_segment(const Path& path, double tail_m) {
+  Path head = path, tail;
+  if (path.empty()) return {head, tail};
+  const PathSegment& last = path.segments.back();
+  const double cut = last.length() - tail_m;
+  size_t k = 0;
+  while (k < last.points.size() && (last.points[k].s <= cut || k < 2)) ++k;
+  PathSegment& h = head.segments.back();
+  h.points.assign(last.points.begin(), last.points.begin() + static_cast<std::ptrdiff_t>(k));
+  PathSegment t;
+  t.direction = last.direction;
+  const double s0 = h.points.back().s;
+  for (size_t i = k - 1; i < last.points.size(); ++i) {
+    PathPoint q = last.points[i];
+    q.s -= s0;
+    t.points.push_back(q);
+  }
+  if (t.points.size() >= 2) tail.segments.push_back(t);
+  return {head, tail};
+}
+
 }  // namespace valet::motion

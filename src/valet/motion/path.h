@@ -1,6 +1,7 @@
 #pragma once
 // Paths for the vehicle's rear-axle centre on the ground plane, and the exact kinematics of a
 // constant-curvature step that planners, controllers and the tests' minimal vehicle share.
+#include <utility>
 #include <vector>
 
 #include "valet/geometry/se2.h"
@@ -49,5 +50,10 @@ struct Path {
 
 // Merges consecutive pieces that share a direction and drops zero-length ones.
 Path normalize(const Path& path);
+
+// The path cut tail_m before the end of its last segment: the path up to the cut (its last
+// segment keeps at least two points) and the rest from there (arc length from the cut; empty
+// when nothing is left).
+std::pair<Path, Path> split_last_segment(const Path& path, double tail_m);
 
 }  // namespace valet::motion
