@@ -389,6 +389,16 @@ camera::VehicleGeometry passenger() {
   return g;
 }
 
+// park() on the kinematic vehicle from the case's start into `planned`: the result, and the
+// pose the car ends at.
+std::pair<ParkResult, SE2> park_kinematic(const camera::VehicleGeometry& g, const ParkCase& pc,
+                                          const Bay& planned, const ParkOptions& o) {
+  KinematicVehicle car(g, pc.start);
+  Backend b{&car, [&car](double dt) { car.step(dt); }};
+  const ParkResult r = park(g, b, planned, pc.obstacles, o);
+  return {r, car.state().pose};
+}
+
 // The bay planned for is 0.35 m shallower than the painted one (its back unseen from the aisle):
 // centred in it, the car ends outside the painted bay's margin. A second look from inside gives
 // the depth, read the other way round (entrance at the back), and the car is corrected onto it.
@@ -396,15 +406,10 @@ TEST(Park, SecondLookFromInsideTheBayGivesItsDepth) {
   const auto g = passenger();
   ParkCase pc = generate_case(g, BayType::kPerpendicular, 1000003ULL);
   const Bay painted = pc.bay;
-  Bay planned = painted;
-  const Eigen::Vector2d ax = painted.axis();
-  planned.corners[2] -= 0.35 * ax;
-  planned.corners[3] -= 0.35 * ax;
+  const Bay planned = with_back_at(painted, painted.depth() - 0.35);
   auto run = [&](const ParkOptions& o) {
-    KinematicVehicle car(g, pc.start);
-    Backend b{&car, [&car](double dt) { car.step(dt); }};
-    const ParkResult r = park(g, b, planned, pc.obstacles, o);
-    return std::make_pair(r, bay_margin(g, car.state().pose, painted));
+    const auto [r, fin] = park_kinematic(g, pc, planned, o);
+    return std::make_pair(r, bay_margin(g, fin, painted));
   };
   ParkOptions o;
   o.look_short = 0;  // at the goal only (EarlyLookSeesABackTheGoalWouldCover: before it too)
@@ -446,12 +451,9 @@ TEST(Park, EarlyLookSeesABackTheGoalWouldCover) {
   const auto g = passenger();
   ParkCase pc = generate_case(g, BayType::kPerpendicular, 1000003ULL);
   const Bay painted = pc.bay;
-  Bay planned = painted;
-  const Eigen::Vector2d ax = painted.axis();
   const double extra = painted.depth() - g.length - 0.2;
   ASSERT_GT(extra, 0.2);
-  planned.corners[2] += extra * ax;
-  planned.corners[3] += extra * ax;
+  const Bay planned = with_back_at(painted, painted.depth() + extra);
   int looks = 0, seen_looks = 0;
   ParkOptions o;
   o.look_again = [&](const SE2& pose) -> std::optional<Bay> {
@@ -466,10 +468,8 @@ TEST(Park, EarlyLookSeesABackTheGoalWouldCover) {
   auto run = [&](double look_short) {
     looks = seen_looks = 0;
     o.look_short = look_short;
-    KinematicVehicle car(g, pc.start);
-    Backend b{&car, [&car](double dt) { car.step(dt); }};
-    const ParkResult r = park(g, b, planned, pc.obstacles, o);
-    return std::make_pair(r, bay_margin(g, car.state().pose, painted));
+    const auto [r, fin] = park_kinematic(g, pc, planned, o);
+    return std::make_pair(r, bay_margin(g, fin, painted));
   };
   const auto [late, late_margin] = run(0.0);
   ASSERT_TRUE(late.completed) << late.failure;
@@ -499,10 +499,8 @@ TEST(Park, LookFromInsideTurnsTheBayToTheAxisSeen) {
   auto run = [&](bool look) {
     ParkOptions o;
     if (look) o.look_again = [&](const SE2&) -> std::optional<Bay> { return painted; };
-    KinematicVehicle car(g, pc.start);
-    Backend b{&car, [&car](double dt) { car.step(dt); }};
-    const ParkResult r = park(g, b, planned, pc.obstacles, o);
-    const Eigen::Vector2d h(std::cos(car.state().pose.theta()), std::sin(car.state().pose.theta()));
+    const auto [r, fin] = park_kinematic(g, pc, planned, o);
+    const Eigen::Vector2d h(std::cos(fin.theta()), std::sin(fin.theta()));
     return std::make_pair(r, std::acos(std::min(1.0, std::abs(h.dot(painted.axis())))));
   };
   const auto [blind, blind_off] = run(false);

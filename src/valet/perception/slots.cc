@@ -1985,18 +1985,60 @@ SlotDetection SlotDetector::detect(const cv::Mat& image, const AvmFrame& frame) 
   return det;
 }
 
+namespace {
+
+// A known bay in one AVM's pixels, for the looks from inside it: entrance corner a, the unit
+// direction eu to the other corner at distance D, the entrance line's normal n into the bay.
+struct KnownBay {
+  Vector2d a, eu, n;
+  double D = 0;
+  // Where a line running along `dir` through p crosses the entrance line, in bay widths from
+  // a: the row's separating lines sit near whole numbers (this bay's at 0 and 1, the
+  // neighbours' at -1 and 2); that number, or nullopt for a line off the row.
+  std::optional<double> row_place(const Vector2d& p, const Vector2d& dir, double tol) const {
+    const Vector2d q = p - dir * (n.dot(p - a) / n.dot(dir));
+    const double k = eu.dot(q - a) / D, kr = std::round(k);
+    if (kr < -1 || kr > 2 || std::abs(k - kr) * D > 2.0 * tol) return std::nullopt;
+    return kr;
+  }
+};
+
+// nullopt for an entrance under a pixel wide, or an axis within 17 degrees of it.
+std::optional<KnownBay> known_bay(const Vector2d& a, const Vector2d& b, const Vector2d& axis) {
+  KnownBay k;
+  k.a = a;
+  k.D = (b - a).norm();
+  if (k.D < 1.0) return std::nullopt;
+  k.eu = (b - a) / k.D;
+  k.n = Vector2d(-k.eu.y(), k.eu.x());
+  if (k.n.dot(axis) < 0) k.n = -k.n;
+  if (k.n.dot(axis) < 0.3) return std::nullopt;
+  return k;
+}
+
+// A bay in the vehicle frame (entrance corners first) as this AVM's entrance corners and unit
+// axis, in pixels.
+std::optional<std::array<Vector2d, 3>> bay_in_pixels(const AvmFrame& frame,
+                                                     const std::array<Vector2d, 4>& corners_m) {
+  const Vector2d into = 0.5 * (corners_m[2] + corners_m[3]) - 0.5 * (corners_m[0] + corners_m[1]);
+  if (into.norm() < 1e-9) return std::nullopt;
+  const Vector2d a = frame.to_pixel(corners_m[0]), b = frame.to_pixel(corners_m[1]);
+  return std::array<Vector2d, 3>{
+      a, b, (frame.to_pixel(corners_m[0] + into.normalized()) - a).normalized()};
+}
+
+}  // namespace
+
 std::optional<double> SlotDetector::measure_back(const cv::Mat& image, const AvmFrame& frame,
                                                  const SlotDetection& det, const Vector2d& a,
                                                  const Vector2d& b, const Vector2d& axis,
                                                  SlotType type) const {
   const double ppm = frame.px_per_m, lot_ppm = ppm * opt_.lot_scale;
-  const double D = (b - a).norm();
-  if (D < 1.0 || image.empty()) return std::nullopt;
-  const Vector2d eu = (b - a) / D;
-  Vector2d n(-eu.y(), eu.x());
-  if (n.dot(axis) < 0) n = -n;
+  const auto bay = known_bay(a, b, axis);
+  if (!bay || image.empty()) return std::nullopt;
+  const double D = bay->D;
+  const Vector2d eu = bay->eu, n = bay->n;
   const double cos_in = n.dot(axis);  // across the entrance per unit along the axis
-  if (cos_in < 0.3) return std::nullopt;
   const double nominal =
       (type == SlotType::kParallel ? opt_.parallel_depth_m : opt_.perpendicular_depth_m) * ppm *
       cos_in;
@@ -2013,16 +2055,11 @@ std::optional<double> SlotDetector::measure_back(const cv::Mat& image, const Avm
   const double tol = opt_.junction_tolerance_m * ppm;
   // Along the entrance line, the back of the bay is offset by this per unit of depth.
   const double slant = eu.dot(axis) / cos_in;
-  // Where a line along the axis crosses the entrance line, in bay widths from a: the row's
-  // separating lines sit near whole numbers (this bay's at 0 and 1).
+  // The row's lines along the axis (KnownBay::row_place).
   auto row_place = [&](const LineSegment& sg) -> std::optional<double> {
     if (std::abs(sg.dir.dot(axis)) < std::cos(6.0 * M_PI / 180.0)) return std::nullopt;
     if (sg.length < 0.5 * lot_ppm) return std::nullopt;
-    const double nd = n.dot(sg.dir);
-    const Vector2d q = sg.p0 - sg.dir * (n.dot(sg.p0 - a) / nd);
-    const double k = eu.dot(q - a) / D, kr = std::round(k);
-    if (kr < -1 || kr > 2 || std::abs(k - kr) * D > 2.0 * tol) return std::nullopt;
-    return kr;
+    return bay->row_place(sg.p0, sg.dir, tol);
   };
   // The paint of the bay's own separating lines (beside the car, in full view): a base line is
   // painted like them, a floor joint or a shadow's edge is not.
@@ -2160,27 +2197,20 @@ std::optional<double> SlotDetector::measure_back(const cv::Mat& image, const Avm
                                                  const SlotDetection& det,
                                                  const std::array<Vector2d, 4>& corners_m,
                                                  SlotType type) const {
-  const Vector2d into = 0.5 * (corners_m[2] + corners_m[3]) - 0.5 * (corners_m[0] + corners_m[1]);
-  if (into.norm() < 1e-9) return std::nullopt;
-  const Vector2d a = frame.to_pixel(corners_m[0]), b = frame.to_pixel(corners_m[1]);
-  const Vector2d axis = (frame.to_pixel(corners_m[0] + into.normalized()) - a).normalized();
-  return measure_back(image, frame, det, a, b, axis, type);
+  const auto px = bay_in_pixels(frame, corners_m);
+  if (!px) return std::nullopt;
+  return measure_back(image, frame, det, (*px)[0], (*px)[1], (*px)[2], type);
 }
 
 std::optional<Vector2d> SlotDetector::measure_axis(const AvmFrame& frame, const SlotDetection& det,
                                                    const std::array<Vector2d, 4>& corners_m,
                                                    SlotType type) const {
-  const Vector2d into = 0.5 * (corners_m[2] + corners_m[3]) - 0.5 * (corners_m[0] + corners_m[1]);
-  if (into.norm() < 1e-9) return std::nullopt;
+  const auto px = bay_in_pixels(frame, corners_m);
+  if (!px) return std::nullopt;
+  const auto& [a, b, axis] = *px;
+  const auto bay = known_bay(a, b, axis);
+  if (!bay) return std::nullopt;
   const double ppm = frame.px_per_m;
-  const Vector2d a = frame.to_pixel(corners_m[0]), b = frame.to_pixel(corners_m[1]);
-  const Vector2d axis = (frame.to_pixel(corners_m[0] + into.normalized()) - a).normalized();
-  const double D = (b - a).norm();
-  if (D < 1.0) return std::nullopt;
-  const Vector2d eu = (b - a) / D;
-  Vector2d n(-eu.y(), eu.x());
-  if (n.dot(axis) < 0) n = -n;
-  if (n.dot(axis) < 0.3) return std::nullopt;
   const double nominal =
       (type == SlotType::kParallel ? opt_.parallel_depth_m : opt_.perpendicular_depth_m) * ppm;
   const double tol = opt_.junction_tolerance_m * ppm;
@@ -2190,10 +2220,7 @@ std::optional<Vector2d> SlotDetector::measure_axis(const AvmFrame& frame, const 
   for (const auto& sg : det.lines) {
     if (sg.length < 0.4 * nominal) continue;
     const Vector2d d = sg.dir.dot(axis) >= 0 ? sg.dir : Vector2d(-sg.dir);
-    if (d.dot(axis) < std::cos(6.0 * M_PI / 180.0)) continue;
-    const Vector2d q = sg.p0 - d * (n.dot(sg.p0 - a) / n.dot(d));
-    const double k = eu.dot(q - a) / D, kr = std::round(k);
-    if (kr < -1 || kr > 2 || std::abs(k - kr) * D > 2.0 * tol) continue;
+    if (d.dot(axis) < std::cos(6.0 * M_PI / 180.0) || !bay->row_place(sg.p0, d, tol)) continue;
     angles.emplace_back(std::atan2(axis.x() * d.y() - axis.y() * d.x(), axis.dot(d)), sg.length);
   }
   if (angles.size() < 2) return std::nullopt;
