@@ -4,8 +4,11 @@
 // be reported empty. Also the evaluation rule and the template database round trip.
 #include <gtest/gtest.h>
 
+#include <nlohmann/json.hpp>
+
 #include <cmath>
 #include <filesystem>
+#include <fstream>
 #include <functional>
 #include <optional>
 #include <random>
@@ -924,6 +927,25 @@ TEST(Templates, SaveLoadRoundTripAndShippedDatabaseIsCurrent) {
   const auto shipped = TemplateDatabase::load(std::string(VALET_SOURCE_DIR) + "/data/templates");
   ASSERT_EQ(shipped.templates().size(), db.templates().size())
       << "data/templates is stale: run `valet detect templates --out data/templates`";
+  // A bad stub length is an error naming the index; an index without the field is full depth.
+  const auto index = dir / "index.json";
+  nlohmann::json doc;
+  std::ifstream(index) >> doc;
+  for (const nlohmann::json& bad : {nlohmann::json(-1.0), nlohmann::json("x")}) {
+    nlohmann::json d = doc;
+    d["templates"][0]["split_m"] = bad;
+    std::ofstream(index) << d.dump();
+    try {
+      TemplateDatabase::load(dir);
+      ADD_FAILURE() << "split_m " << bad.dump() << " accepted";
+    } catch (const InputError& e) {
+      EXPECT_NE(std::string(e.what()).find("index.json"), std::string::npos) << e.what();
+    }
+  }
+  for (auto& t : doc["templates"]) t.erase("split_m");
+  std::ofstream(index) << doc.dump();
+  const auto full_depth = TemplateDatabase::load(dir);
+  for (const auto& t : full_depth.templates()) EXPECT_EQ(t.spec.split_m, 0.0);
   std::filesystem::remove_all(dir);
 }
 
