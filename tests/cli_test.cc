@@ -71,9 +71,16 @@ TEST(Cli, HelpListsSubcommands) {
 // The whole parking chain on camera input: render the four cameras, AVM, slot detection, then
 // plan and drive into the bay the detector confirmed; judged on the lot's true bay.
 TEST(Cli, ParksInABayTheCamerasFound) {
+  const auto looks = std::filesystem::temp_directory_path() / "valet_cli_looks";
+  std::filesystem::remove_all(looks);
   const RunResult r = run("--quiet sim park --scenario " + std::string(VALET_SOURCE_DIR) +
-                          "/scenarios/rideon-indoor.yaml --bay cameras --entry reverse");
+                          "/scenarios/rideon-indoor.yaml --bay cameras --entry reverse" +
+                          " --draw-looks " + looks.string());
   ASSERT_EQ(r.code, 0) << r.err;
+  // Every look kept, drawn and as seen.
+  EXPECT_TRUE(std::filesystem::exists(looks / "look_00000.png"));
+  EXPECT_TRUE(std::filesystem::exists(looks / "look_00000_avm.png"));
+  std::filesystem::remove_all(looks);
   const auto j = nlohmann::json::parse(r.out);
   EXPECT_TRUE(j.at("success").get<bool>()) << r.out;
   EXPECT_EQ(j.at("bay").at("source"), "cameras");
@@ -164,6 +171,39 @@ TEST(Cli, ParkBayMustBeAnIdAutoOrCameras) {
   EXPECT_EQ(r.code, 2);
   EXPECT_NE(r.err.find("--bay: expected a bay id, auto or cameras, got 'left'"), std::string::npos)
       << r.err;
+}
+
+TEST(Cli, ParkDrawLooksNeedsTheCamerasAndAFolder) {
+  const std::string sc = std::string(VALET_SOURCE_DIR) + "/scenarios/rideon-indoor.yaml";
+  RunResult r = run("sim park --scenario " + sc + " --bay auto --draw-looks /tmp/valet_looks");
+  EXPECT_EQ(r.code, 2);
+  EXPECT_NE(r.err.find("--draw-looks: only with --bay cameras"), std::string::npos) << r.err;
+  r = run("sim park --scenario " + sc + " --bay cameras --draw-looks /proc/valet_looks");
+  EXPECT_EQ(r.code, 2);
+  EXPECT_NE(r.err.find("valet: error: /proc/valet_looks"), std::string::npos) << r.err;
+  EXPECT_EQ(r.err.find("internal"), std::string::npos) << r.err;
+}
+
+// A bird's-eye image of a full-size lot (PS2.0's) read for the ride-on car: its lot is scaled to
+// it, so the full-size bays are out of its size range; for the passenger car they are found.
+TEST(Cli, DetectSlotsOnAnImageSizedForARigsVehicle) {
+  const std::filesystem::path ps2 = std::string(VALET_SHARED_DIR) + "/data/ps2-dev";
+  if (!std::filesystem::exists(ps2)) GTEST_SKIP() << ps2 << " not present";
+  const std::string img =
+      std::string(VALET_SHARED_DIR) + "/data/ps2-dev/20160816-2-22.jpg --px-per-m 60";
+  auto slots = [&](const std::string& rig_name) {
+    const RunResult r = run("--quiet detect slots --image " + img + " --rig " + rig(rig_name));
+    EXPECT_EQ(r.code, 0) << r.err;
+    return r.code == 0 ? nlohmann::json::parse(r.out).at("slots").size() : size_t{99};
+  };
+  EXPECT_EQ(slots("passenger.yaml"), 1u);
+  EXPECT_EQ(slots("rideon.yaml"), 0u);
+  RunResult r = run("detect slots --image " + img + " --rig /nonexistent/rig.yaml");
+  EXPECT_EQ(r.code, 2);
+  EXPECT_NE(r.err.find("/nonexistent/rig.yaml"), std::string::npos) << r.err;
+  r = run("detect slots --recording /tmp --out /tmp/valet_x --rig " + rig("rideon.yaml"));
+  EXPECT_EQ(r.code, 2);
+  EXPECT_NE(r.err.find("--rig: only with --image"), std::string::npos) << r.err;
 }
 
 TEST(Cli, RigCheckPassesOnShippedRigs) {

@@ -17,6 +17,7 @@
 #include "avm_source.h"
 #include "commands.h"
 #include "eval_common.h"
+#include "valet/camera/rig.h"
 #include "valet/common/error.h"
 #include "valet/common/log.h"
 #include "valet/common/progress.h"
@@ -156,7 +157,7 @@ FrameGt frame_gt(const io::RecordingReader& rec, int i, const pc::AvmFrame& f,
 std::string frame_name(int index) { return fmt::format("{:06d}", index); }
 
 struct SlotArgs {
-  std::string image, json, draw, mask, recording, out, templates;
+  std::string image, json, draw, mask, recording, out, templates, rig;
   double ppm = 60.0;
   double strip = 0;
   double avm_scale = 1.0;
@@ -210,10 +211,17 @@ void run_detect_slots(const SlotArgs& a) {
     opt.vehicle_mask = cv::Rect(cv::Point(v[0], v[1]), cv::Point(v[2], v[3]));
   }
   const pc::TemplateDatabase db = load_templates(a.templates);
-  const pc::SlotDetector det(opt, &db);
+  const pc::SlotDetector det_default(opt, &db);
   if (!a.image.empty()) {
     if (a.ppm <= 0) throw InputError("--px-per-m: must be positive");
     if (a.track) throw InputError("--track: only with --recording (it follows slots over frames)");
+    // A smaller vehicle parks in a lot scaled to it, as on the rig's own recordings.
+    std::optional<pc::SlotDetector> scaled;
+    if (!a.rig.empty()) {
+      const camera::Rig rig = camera::load_rig(a.rig);
+      scaled.emplace(pc::scaled_slot_options(rig.vehicle.length, rig.vehicle.width, opt), &db);
+    }
+    const pc::SlotDetector& det = scaled ? *scaled : det_default;
     const cv::Mat img = read_image(a.image);
     pc::AvmFrame f;
     f.width = img.cols;
@@ -238,6 +246,7 @@ void run_detect_slots(const SlotArgs& a) {
   if (a.recording.empty() || a.out.empty()) {
     throw InputError("detect slots: give --image (with --json) or --recording with --out");
   }
+  if (!a.rig.empty()) throw InputError("--rig: only with --image (a recording has its own rig)");
   io::RecordingReader rec(a.recording);
   const AvmSource avm = make_avm(rec.rig(), a.avm_scale);
   // The lot is scaled to the rig's vehicle.
@@ -723,6 +732,8 @@ void register_detect(CLI::App& app) {
                   "with --recording: follow the slots over the frames and carry the ones a frame "
                   "misses (\"tracked\": true)");
   slots->add_option("--templates", sa->templates, "template database folder (default: built-in)");
+  slots->add_option("--rig", sa->rig,
+                    "with --image: a rig YAML; bays and lines sized for its vehicle's lot");
   slots
       ->add_option("--avm-scale", sa->avm_scale,
                    "with --recording: AVM extent times this (same pixel size)")

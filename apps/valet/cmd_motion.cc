@@ -363,6 +363,13 @@ struct CameraBayFinder {
     for (size_t c = 0; c < rig->cameras.size(); ++c) by_name[rig->cameras[c].name] = images[c];
     last_image = avm.render(by_name, looks - 1);
     last = detector->detect(last_image, avm.frame);
+    if (!draw_dir.empty()) {
+      const std::string f = fmt::format("{}/look_{:05d}", draw_dir, looks - 1);
+      if (!cv::imwrite(f + ".png", perception::draw_slots(last_image, last)) ||
+          !cv::imwrite(f + "_avm.png", last_image)) {
+        throw InputError(f + ".png: cannot write image");
+      }
+    }
     std::vector<std::pair<Bay, bool>> out;  // bay, occupied
     for (const perception::Slot& slot : last.slots) {
       Bay b;
@@ -387,6 +394,9 @@ struct CameraBayFinder {
     const auto t = type.value_or(perception::SlotType::kPerpendicular);
     const auto depth = detector->measure_back(last_image, avm.frame, last, in_car, t);
     const auto axis = detector->measure_axis(avm.frame, last, in_car, t);
+    spdlog::debug("look {} from inside: back {}, axis {}", looks - 1,
+                  depth ? fmt::format("{:.3f} m", *depth) : "not seen",
+                  axis ? fmt::format("({:.4f}, {:.4f})", axis->x(), axis->y()) : "not seen");
     if (!depth && !axis) return inside;
     Bay b = from;
     if (axis) b = motion::with_axis(b, pose.rotation() * *axis);
@@ -422,6 +432,7 @@ struct CameraBayFinder {
   }
 
   const camera::Rig* rig = nullptr;
+  std::string draw_dir;  // where each look is drawn (empty: nowhere)
   cv::Mat last_image;  // the latest look's AVM and its detection
   perception::SlotDetection last;
 };
@@ -483,6 +494,7 @@ json judge_against_truth(const camera::VehicleGeometry& g, const std::vector<Bay
 
 struct ParkArgs {
   std::string scenario, bay = "auto", method = "planner", rig, json, record, draw, entry = "any";
+  std::string draw_looks;  // folder: each camera look's AVM with its detections
   double time_limit = 180;
   double find_after = 0;  // m driven before the cameras start looking
   uint64_t seed = 1;
@@ -518,6 +530,11 @@ void run_sim_park(const ParkArgs& a) {
   Bay bay = k >= 0 ? s.bays[k] : Bay{};
   std::unique_ptr<CameraBayFinder> finder;
   if (by_cameras) finder = std::make_unique<CameraBayFinder>(s, a.seed);
+  if (!a.draw_looks.empty()) {
+    if (!by_cameras) throw InputError("--draw-looks: only with --bay cameras");
+    fs::create_directories(a.draw_looks);
+    finder->draw_dir = a.draw_looks;
+  }
   motion::PlannerConfig entry_check;
   apply_entry(a.entry, &entry_check);  // a bad --entry fails before the drive
 
@@ -748,6 +765,9 @@ void register_motion(CLI::App& app) {
       ->capture_default_str();
   park->add_option("--entry", pa->entry, "planner: enter the bay any way, reverse or forward")
       ->capture_default_str();
+  park->add_option("--draw-looks", pa->draw_looks,
+                   "--bay cameras: folder; each look's AVM with its detections drawn, "
+                   "look_NNNNN.png, and as seen, look_NNNNN_avm.png");
   park->callback([pa]() { run_sim_park(*pa); });
 
   auto fa = std::make_shared<FollowArgs>();

@@ -2,6 +2,7 @@
 #include <CLI/CLI.hpp>
 #include <cstdio>
 #include <exception>
+#include <filesystem>
 #include <string>
 
 #include "commands.h"
@@ -43,6 +44,11 @@ int main(int argc, char** argv) {
     return rc == 0 ? 0 : 2;
   } catch (const valet::InputError& e) {
     std::fprintf(stderr, "valet: error: %s\n", e.what());
+    return 2;
+  } catch (const std::filesystem::filesystem_error& e) {
+    // An output folder that cannot be made (read-only, a file in the way): the user's input.
+    std::fprintf(stderr, "valet: error: %s: %s\n", e.path1().string().c_str(),
+                 e.code().message().c_str());
     return 2;
   } catch (const std::exception& e) {
     std::fprintf(stderr, "valet: internal error: %s\n", e.what());

@@ -171,6 +171,19 @@ double CollisionChecker::clearance(const SE2& pose) const {
   return d;
 }
 
+double free_margin(const camera::VehicleGeometry& g, const Obstacles& obstacles, const SE2& pose,
+                   double max_margin) {
+  auto free_at = [&](double m) { return !CollisionChecker(g, obstacles, m).collides(pose); };
+  if (!free_at(0.0)) return 0.0;
+  if (free_at(max_margin)) return max_margin;
+  double lo = 0.0, hi = max_margin;
+  while (hi - lo > 1e-3) {
+    const double mid = 0.5 * (lo + hi);
+    (free_at(mid) ? lo : hi) = mid;
+  }
+  return lo;
+}
+
 std::string bay_type_name(BayType t) {
   switch (t) {
     case BayType::kPerpendicular:

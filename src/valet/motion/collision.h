@@ -41,6 +41,12 @@ class CollisionChecker {
   std::vector<Eigen::Vector3d> poly_circles_;  // per polygon: centre x, y, radius
 };
 
+// The most the footprint can grow (as footprint_at grows it: square corners, so up to 1.41
+// times the clearance at a corner) with the pose still free, to within a millimetre and at
+// most max_margin; 0 when the pose itself collides.
+double free_margin(const camera::VehicleGeometry& g, const Obstacles& obstacles, const SE2& pose,
+                   double max_margin);
+
 bool polygons_intersect(const Polygon& a, const Polygon& b);
 bool segment_intersects_polygon(const Eigen::Vector2d& p, const Eigen::Vector2d& q,
                                 const Polygon& poly);

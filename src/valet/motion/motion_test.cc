@@ -280,6 +280,21 @@ TEST(Collision, FootprintAgainstBoxesAndSegments) {
   EXPECT_NEAR(required_margin(g, bay), 0.18, 1e-9);  // the paper's rule at paper scale
 }
 
+TEST(Collision, FreeMarginCountsTheGrownCorner) {
+  const auto g = rideon();  // footprint x in [-0.18, 1.02], y in [-0.375, 0.375] at the origin
+  Obstacles o;
+  // A post 0.2 m off the front-left corner along the diagonal: the footprint grown by m reaches
+  // it, with its square corner, at m = 0.2 / sqrt(2).
+  const Eigen::Vector2d corner(1.02, 0.375);
+  const Eigen::Vector2d post = corner + 0.2 * Eigen::Vector2d(1, 1).normalized();
+  o.polygons.push_back({post, post + Eigen::Vector2d(0.1, 0), post + Eigen::Vector2d(0.1, 0.1),
+                        post + Eigen::Vector2d(0, 0.1)});
+  EXPECT_NEAR(CollisionChecker(g, o, 0.0).clearance(SE2(0, 0, 0)), 0.2, 1e-9);
+  EXPECT_NEAR(free_margin(g, o, SE2(0, 0, 0), 0.5), 0.2 / std::sqrt(2.0), 2e-3);
+  EXPECT_DOUBLE_EQ(free_margin(g, o, SE2(0, 0, 0), 0.1), 0.1);      // free at the most asked for
+  EXPECT_DOUBLE_EQ(free_margin(g, o, SE2(0.2, 0.2, 0), 0.5), 0.0);  // on the post
+}
+
 TEST(Planner, HybridAStarTurnsAroundInANarrowCorridor) {
   const auto g = rideon();
   Obstacles o;  // 2 m wide: no single Reeds-Shepp curve turns the car round
@@ -533,6 +548,30 @@ TEST(Planner, BayTighterThanTheMarginIsPlannedWithTheRoomItLeaves) {
   EXPECT_TRUE(r.ok) << r.failure;
   const CollisionChecker exact(g, obs, 0.0);
   EXPECT_FALSE(exact.collides(r.path, 0.02));
+}
+
+TEST(Planner, PillarInTheBaysCornerMovesTheGoalAcross) {
+  const auto g = passenger();
+  // A 2.5 x 5.0 m bay off an open aisle (y < 0), and a pillar 0.8 m square on its back corner,
+  // a quarter of it inside the bay: the centred car's rear corner stands in it.
+  Bay bay;
+  bay.corners = {Eigen::Vector2d(0, 0), Eigen::Vector2d(2.5, 0), Eigen::Vector2d(2.5, 5.0),
+                 Eigen::Vector2d(0, 5.0)};
+  Obstacles obs;
+  obs.add_box(bay.corners[2], 0.0, 0.8, 0.8);
+  const CollisionChecker exact(g, obs, 0.0);
+  const SE2 centred = bay_goal(g, bay, true);
+  ASSERT_TRUE(exact.collides(centred));
+  PlannerConfig cfg;
+  cfg.allow_forward_in = false;
+  const PlanResult r = plan_parking(g, SE2(-6, -3, 0), bay, obs, cfg);
+  ASSERT_TRUE(r.ok) << r.failure;
+  EXPECT_FALSE(exact.collides(r.path, 0.02));
+  // Moved across, away from the pillar, and still well inside the lines.
+  const Eigen::Vector2d shift = r.path.end().translation() - centred.translation();
+  EXPECT_LT(shift.x(), -0.05);
+  EXPECT_LT(std::abs(shift.y()), 0.05);
+  EXPECT_GE(bay_margin(g, r.path.end(), bay), 0.8 * bay_margin(g, centred, bay) - 1e-9);
 }
 
 TEST(Chooser, PaperRoutineOnlyWhereItFits) {

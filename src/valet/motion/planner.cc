@@ -2,6 +2,7 @@
 
 #include <cmath>
 #include <limits>
+#include <vector>
 
 #include "valet/motion/parking_routine.h"
 #include "valet/motion/reeds_shepp.h"
@@ -24,6 +25,42 @@ Path straight(const SE2& from, double length, Direction dir, double step) {
   }
   p.segments.push_back(std::move(seg));
   return p;
+}
+
+// The goal with the most room around it, up to `want` (as free_margin grows the footprint): the
+// centred one unless something stands in the bay (a pillar at its corner, a neighbour over the
+// line); then, of the poses up to 0.5 m across and along the bay in 2 cm steps with every side
+// still inside the lines by 0.8 of the centred car's margin, the least moved one within 1 cm of
+// the most room, if that is 2 cm more than the centred one leaves.
+SE2 roomiest_goal(const camera::VehicleGeometry& g, const Bay& bay, bool reversed,
+                  const Obstacles& obstacles, double want, double* room) {
+  const SE2 centred = bay_goal(g, bay, reversed);
+  *room = free_margin(g, obstacles, centred, want);
+  if (*room >= want) return centred;
+  const double keep = 0.8 * bay_margin(g, centred, bay);
+  const double step = 0.02;
+  const int n = 25;  // 0.5 m each way
+  struct Option {
+    SE2 pose;
+    double room, shift;
+  };
+  std::vector<Option> options;
+  double most = *room;
+  for (int i = -n; i <= n; ++i) {
+    for (int j = -n; j <= n; ++j) {
+      const SE2 c = centred * SE2(i * step, j * step, 0.0);
+      if (bay_margin(g, c, bay) < keep) continue;
+      options.push_back({c, free_margin(g, obstacles, c, want), std::hypot(i, j) * step});
+      most = std::max(most, options.back().room);
+    }
+  }
+  if (most < *room + 0.02) return centred;
+  const Option* best = nullptr;
+  for (const Option& o : options) {
+    if (o.room >= most - 0.01 && (!best || o.shift < best->shift)) best = &o;
+  }
+  *room = best->room;
+  return best->pose;
 }
 
 }  // namespace
@@ -88,7 +125,6 @@ PlanResult plan_parking(const camera::VehicleGeometry& g, const SE2& start, cons
   const double margin = cfg.safety_margin < 0   ? 0.0
                         : cfg.safety_margin > 0 ? cfg.safety_margin
                                                 : 0.04 * g.length;
-  const CollisionChecker exact(g, obstacles, 0.0);
   const double gcc = cfg.gear_change_cost > 0 ? cfg.gear_change_cost : g.length;
   double approach = cfg.approach < 0 ? 0.7 * g.length : cfg.approach;
   // Little room to straighten in a parallel bay: a short straight, if it fits.
@@ -99,10 +135,11 @@ PlanResult plan_parking(const camera::VehicleGeometry& g, const SE2& start, cons
   // Reversing in first: on equal cost it wins (the paper's way, and the usual one).
   for (bool reversed : {true, false}) {
     if (reversed ? !cfg.allow_reverse_in : !cfg.allow_forward_in) continue;
-    const SE2 goal = bay_goal(g, bay, reversed);
     // A bay may leave its parked car less room than the margin (a 5.1 m bay against a kerb
-    // leaves a 4.7 m car 0.1 m): the margin is then 0.8 of what the goal leaves.
-    const double room = exact.clearance(goal);
+    // leaves a 4.7 m car 0.1 m): the margin is then 0.8 of what the goal leaves, grown as the
+    // checker grows the footprint (a pillar at a corner is nearer the grown corner).
+    double room = 0;
+    const SE2 goal = roomiest_goal(g, bay, reversed, obstacles, margin / 0.8, &room);
     const CollisionChecker checker(g, obstacles, room > 0 ? std::min(margin, 0.8 * room) : margin);
     const Direction fin =
         (bay.type == BayType::kParallel || reversed) ? Direction::kReverse : Direction::kForward;

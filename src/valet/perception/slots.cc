@@ -1930,19 +1930,69 @@ SlotDetection SlotDetector::detect(const cv::Mat& image, const AvmFrame& frame) 
   }
   det.candidates = pts;
   keep = select(true);
-  // The separating lines of one bay are painted alike, or the bay is one of a row (a faint line
-  // among bright ones, far from the cameras or in a shadow): a lone bay between a bright
-  // marking (an arrow's shaft) and a faint floor joint is not one.
+  // The separating lines of one bay are painted alike, and not both far fainter than the
+  // brightest line of the bay's row (floor joints beyond a row's end, in line with it); or the
+  // faint one lies between two bright ones of its row (far from the cameras or in a shadow). A
+  // bay between a bright marking (an arrow's shaft, a row's last line) and a faint floor joint
+  // beyond it is not one.
   if (opt_.min_paint_ratio > 0) {
+    const double ratio = opt_.min_paint_ratio;
+    auto paint = [&](const MarkingPoint& m) {
+      const LineSegment& l = segs[m.split];
+      return l.contrast * std::max(1.0, l.width);
+    };
+    const int n = static_cast<int>(keep.size());
+    // Rows: the kept bays joined through shared points, entrances in line.
+    std::vector<int> root(n);
+    for (int u = 0; u < n; ++u) root[u] = u;
+    auto find = [&](int u) {
+      while (root[u] != u) u = root[u] = root[root[u]];
+      return u;
+    };
+    auto neighbours = [&](int u, int w) {
+      return entrances_in_line(slots[keep[u]], slots[keep[w]]) &&
+             shared_corner(slots[keep[u]], slots[keep[w]], px.tol)[0] >= 0;
+    };
+    for (int u = 0; u < n; ++u) {
+      for (int w = u + 1; w < n; ++w) {
+        if (neighbours(u, w)) root[find(u)] = find(w);
+      }
+    }
+    auto both_lines = [&](int u) {
+      return pts[slot_pts[keep[u]][0]].split >= 0 && pts[slot_pts[keep[u]][1]].split >= 0;
+    };
+    std::vector<double> row_max(n, 0.0);
+    for (int u = 0; u < n; ++u) {
+      for (int e = 0; e < 2; ++e) {
+        const MarkingPoint& m = pts[slot_pts[keep[u]][e]];
+        if (m.split >= 0) row_max[find(u)] = std::max(row_max[find(u)], paint(m));
+      }
+    }
     std::vector<int> rest;
-    for (int k : keep) {
-      const MarkingPoint& a = pts[slot_pts[k][0]];
-      const MarkingPoint& b = pts[slot_pts[k][1]];
-      bool ok = a.split < 0 || b.split < 0 ||
-                painted_alike(segs[a.split], segs[b.split], opt_.min_paint_ratio);
-      for (int q : keep) {
-        ok = ok || (q != k && entrances_in_line(slots[k], slots[q]) &&
-                    shared_corner(slots[k], slots[q], px.tol)[0] >= 0);
+    for (int u = 0; u < n; ++u) {
+      const int k = keep[u];
+      bool ok = !both_lines(u);
+      if (!ok) {
+        const MarkingPoint& a = pts[slot_pts[k][0]];
+        const MarkingPoint& b = pts[slot_pts[k][1]];
+        const double pa = paint(a), pb = paint(b);
+        const double lo = std::min(pa, pb), hi = std::max(pa, pb);
+        if (lo >= ratio * hi) {
+          ok = hi >= ratio * row_max[find(u)];
+        } else {
+          // The next bay of the row across the faint line: its other line is bright too.
+          const Vector2d faint = pa < pb ? a.px : b.px;
+          for (int w = 0; w < n && !ok; ++w) {
+            if (w == u || !neighbours(u, w)) continue;
+            const int at = shared_corner(slots[k], slots[keep[w]], px.tol)[0];
+            if (at < 0 || (slots[k].corners[at] - faint).norm() >= px.tol) continue;
+            const MarkingPoint& q0 = pts[slot_pts[keep[w]][0]];
+            const MarkingPoint& q1 = pts[slot_pts[keep[w]][1]];
+            const MarkingPoint& other =
+                (q0.px - faint).squaredNorm() > (q1.px - faint).squaredNorm() ? q0 : q1;
+            ok = other.split < 0 || paint(other) >= ratio * hi;
+          }
+        }
       }
       if (ok) {
         rest.push_back(k);
@@ -2098,34 +2148,36 @@ std::optional<double> SlotDetector::measure_back(const cv::Mat& image, const Avm
   };
   // The first line going in from the entrance: what lies past the back (a curb's bright edge,
   // a wall's foot, the facing row's lines) may read as paint too. Its depth is where the
-  // stretch reading most paint peaks.
-  int bk = 0, bq = -1;
-  for (int q = 0; q < nd; ++q) {
-    for (int k = 0; k < 3; ++k) {
-      if (share(k, q) >= 0.6 && (bq < 0 || share(k, q) > share(bk, bq))) bk = k, bq = q;
-    }
-    if (bq >= 0 && q > bq && std::max({share(0, q), share(1, q), share(2, q)}) < 0.6) break;
-  }
+  // stretch reading most paint peaks. A peak too narrow for paint (an edge: a curb's bright
+  // rim, a parked neighbour's bumper) is passed over for the next one.
   std::optional<double> best_base;
-  const double top = bq >= 0 ? share(bk, bq) : 0.0;
-  if (top >= 0.6) {
+  for (int from = 0; from < nd && !best_base;) {
+    int bk = 0, bq = -1, q = from;
+    for (; q < nd; ++q) {
+      for (int k = 0; k < 3; ++k) {
+        if (share(k, q) >= 0.6 && (bq < 0 || share(k, q) > share(bk, bq))) bk = k, bq = q;
+      }
+      if (bq >= 0 && q > bq && std::max({share(0, q), share(1, q), share(2, q)}) < 0.6) break;
+    }
+    if (bq < 0) break;
+    const double top = share(bk, bq);
     // The run of depths within 80 % of the best: the line's width. Its middle is the line's,
     // unless one side of the run is cut by the region out of view (the car's mask right in
     // front of the line): then half a line width in from the other side.
     int lo = bq, hi = bq;
     while (lo > 0 && share(bk, lo - 1) >= 0.8 * top) --lo;
     while (hi + 1 < nd && share(bk, hi + 1) >= 0.8 * top) ++hi;
-    auto cut = [&](int q) { return q < 0 || q >= nd || seen[bk][q] < 0.7 * seen[bk][bq]; };
+    auto cut = [&](int c) { return c < 0 || c >= nd || seen[bk][c] < 0.7 * seen[bk][bq]; };
     const double half = 0.5 * std::max(0.0, ref->width - 1.0);
     if (!cut(lo - 1) && !cut(hi + 1)) {
-      // Narrower than half a line, in full view: an edge (a curb's bright rim past a base line
-      // too worn or too hidden to read), not paint; then no base line is seen.
+      // Narrower than half a line, in full view: an edge, not paint.
       if (hi - lo + 1 >= 0.5 * ref->width) best_base = d_lo + 0.5 * (lo + hi);
     } else if (!cut(hi + 1)) {
       best_base = d_lo + hi - half;
     } else if (!cut(lo - 1)) {
       best_base = d_lo + lo + half;
     }
+    from = std::max(q, hi + 1);
   }
   if (best_base) return *best_base / ppm;
 

@@ -62,8 +62,8 @@ struct HypothesisLog {
   SlotType type = SlotType::kPerpendicular;
   double score = 0;
   std::string template_name;
-  // "kept", "score", "overlap", "hidden", "double" (two bays), "unlike" (a lone bay whose
-  // separating lines are painted far apart)
+  // "kept", "score", "overlap", "hidden", "double" (two bays), "unlike" (a bay whose
+  // separating lines are painted far apart, or both far fainter than its row's)
   std::string outcome;
 };
 
@@ -99,8 +99,9 @@ struct SlotDetectorOptions {
   // within this (worn paint fits a few degrees off; 0: off).
   double line_families_deg = 6.0;
   // The two separating lines of a bay carry paint (contrast times width) within this ratio of
-  // each other, or it is one of a row: not an arrow's bright shaft beside a faint floor joint
-  // (0: off).
+  // each other, and the brighter within it of its row's brightest line, or the fainter lies
+  // between two bright lines of its row: not an arrow's bright shaft beside a faint floor
+  // joint, nor joints beyond a row's end (0: off).
   double min_paint_ratio = 0.25;
   // Slot spacing along the entrance: perpendicular/angled (measured across the bay) and
   // parallel bays.

@@ -6,6 +6,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
@@ -446,6 +447,39 @@ TEST_F(SyntheticSlots, ArrowShaftBesideAFaintLineIsNoBay) {
       << "the test no longer builds the case it guards";
 }
 
+// A row of bays and, beyond its end, one or two faint thin lines in line with it (floor
+// joints' edges): the "bays" between the row's last bright line and a faint one carry paint on
+// their sides 0.1 apart, and one between two faint lines is far fainter than the row; neither is a
+// bay, though they share points with the row. A faint line between two bright ones (in a
+// shadow) is the row's: both bays beside it are kept.
+TEST_F(SyntheticSlots, FaintLinesBeyondARowsEndAreNoBays) {
+  const double sp = 2.6 * kPpm, depth = 2.6 * kPpm;
+  struct Case {
+    std::vector<int> faint;
+    int bays;  // the first `bays` of the three are real
+  };
+  for (const Case& c : {Case{{3}, 2}, Case{{2, 3}, 1}, Case{{1}, 3}}) {
+    Scene s = floor_scene(29 + c.bays);
+    for (int i = 0; i < 4; ++i) {
+      const Vector2d p(420, 40 + i * sp);
+      if (std::count(c.faint.begin(), c.faint.end(), i)) {
+        cv::line(s.img, P(p), P(p + Vector2d(depth, 0)), cv::Scalar::all(150), 5, cv::LINE_AA);
+      } else {
+        paint(s.img, p, p + Vector2d(depth, 0));
+      }
+      if (i < c.bays) s.entrances.push_back({p, p + Vector2d(0, sp)});
+    }
+    SlotDetectorOptions o = opt();
+    expect_found(s, SlotDetector(o).detect(s.img, frame),
+                 "faint_lines_" + std::to_string(c.faint.size()) + "_" + std::to_string(c.bays));
+    if (c.bays < 3) {
+      o.min_paint_ratio = 0;
+      EXPECT_EQ(SlotDetector(o).detect(s.img, frame).slots.size(), 3u)
+          << "the test no longer builds the case it guards";
+    }
+  }
+}
+
 // A row of three bays without an entrance line whose third separating line ends next to a
 // short bright dash across it 0.2 m out in the aisle (a lamp's glare on a glossy floor): the
 // dash reads as that line's entrance line, and the junction lands on it. The rest of the row
@@ -579,7 +613,7 @@ TEST_F(SyntheticSlots, BayRunningPastTheImageBorderIsNotReportedEmpty) {
 // run on under a car in the facing bay.
 TEST_F(SyntheticSlots, BackOfAKnownBayReadFromInside) {
   const Vector2d a(225, 170), b(375, 170), axis(0, 1);  // the middle bay of three, 2.5 m wide
-  enum Past { kFloor, kUnseen, kWall, kCar, kParkedBeside, kCurb, kCurbWorn, kWorn };
+  enum Past { kFloor, kUnseen, kWall, kCar, kParkedBeside, kCurb, kCurbWorn, kWorn, kEdge };
   struct Case {
     const char* what;
     double depth_m;
@@ -588,6 +622,9 @@ TEST_F(SyntheticSlots, BackOfAKnownBayReadFromInside) {
     std::optional<double> want;
   };
   const Case cases[] = {{"base line", 4.5, true, kFloor, 4.5},
+                        // A thin bright edge across the next bay 3.4 m in (a parked car's
+                        // bumper): no paint, and the base line past it is the back.
+                        {"base line past an edge", 4.5, true, kEdge, 4.5},
                         // Its near edge out of view (the AVM's blind region behind the car,
                         // to y = 420), the neighbours' stretches under parked cars.
                         {"base line at the mask", 4.2, true, kParkedBeside, 4.2},
@@ -635,6 +672,10 @@ TEST_F(SyntheticSlots, BackOfAKnownBayReadFromInside) {
     }
     if (c.past == kCar) {
       cv::rectangle(s.img, cv::Rect(205, 440, 190, 160), cv::Scalar(150, 60, 40), -1);
+    }
+    if (c.past == kEdge) {
+      cv::rectangle(s.img, cv::Rect(380, 170 + static_cast<int>(3.4 * kPpm), 140, 2),
+                    cv::Scalar::all(235), -1);
     }
     const SlotDetector det(opt());
     const auto d = det.detect(s.img, frame);
