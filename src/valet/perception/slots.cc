@@ -1821,7 +1821,7 @@ SlotDetection SlotDetector::detect(const cv::Mat& image, const AvmFrame& frame) 
           const double cos6 = std::cos(6.0 * M_PI / 180.0);
           const Vector2d nrm(-eu.y(), eu.x());
           int best_q = -1;
-          Vector2d best_end;
+          Vector2d best_end = Vector2d::Zero();
           double best_d = 0.3 * W;
           for (int q = 0; q < static_cast<int>(segs.size()); ++q) {
             const LineSegment& sg = segs[q];
@@ -1962,10 +1962,28 @@ SlotDetection SlotDetector::detect(const cv::Mat& image, const AvmFrame& frame) 
       return pts[slot_pts[keep[u]][0]].split >= 0 && pts[slot_pts[keep[u]][1]].split >= 0;
     };
     std::vector<double> row_max(n, 0.0);
+    std::vector<int> row_size(n, 0);
     for (int u = 0; u < n; ++u) {
+      ++row_size[find(u)];
       for (int e = 0; e < 2; ++e) {
         const MarkingPoint& m = pts[slot_pts[keep[u]][e]];
         if (m.split >= 0) row_max[find(u)] = std::max(row_max[find(u)], paint(m));
+      }
+    }
+    // A lone bay's row is what the image shows of it: lines running its way with an end within
+    // two bay widths of its entrance.
+    for (int u = 0; u < n; ++u) {
+      if (row_size[find(u)] != 1 || !both_lines(u)) continue;
+      const Slot& sl = slots[keep[u]];
+      const Vector2d mid = 0.5 * (sl.corners[0] + sl.corners[1]);
+      const double reach = 2.0 * (sl.corners[1] - sl.corners[0]).norm();
+      const Vector2d dir = segs[pts[slot_pts[keep[u]][0]].split].dir;
+      for (const LineSegment& l : segs) {
+        if (l.length < 0.5 * lot_ppm || std::abs(l.dir.dot(dir)) < std::cos(6.0 * M_PI / 180.0)) {
+          continue;
+        }
+        if (std::min((l.p0 - mid).norm(), (l.p1 - mid).norm()) > reach) continue;
+        row_max[u] = std::max(row_max[u], l.contrast * std::max(1.0, l.width));
       }
     }
     std::vector<int> rest;

@@ -480,6 +480,23 @@ TEST_F(SyntheticSlots, FaintLinesBeyondARowsEndAreNoBays) {
   }
 }
 
+// Two faint lines a bay's width apart, in line with a bright separating line 3.8 m on (too far
+// for a bay between them): a bay on its own, far fainter than the row line beside it, is no
+// bay either.
+TEST_F(SyntheticSlots, LoneBayOfTwoFaintLinesBesideARowLineIsNoBay) {
+  Scene s = floor_scene(33);
+  const double depth = 2.6 * kPpm;
+  for (const double y : {60.0, 60.0 + 2.7 * kPpm}) {
+    cv::line(s.img, P({420, y}), P({420 + depth, y}), cv::Scalar::all(150), 5, cv::LINE_AA);
+  }
+  paint(s.img, {420, 60.0 + 6.5 * kPpm}, {420 + depth, 60.0 + 6.5 * kPpm});
+  SlotDetectorOptions o = opt();
+  EXPECT_TRUE(SlotDetector(o).detect(s.img, frame).slots.empty());
+  o.min_paint_ratio = 0;
+  EXPECT_EQ(SlotDetector(o).detect(s.img, frame).slots.size(), 1u)
+      << "the test no longer builds the case it guards";
+}
+
 // A row of three bays without an entrance line whose third separating line ends next to a
 // short bright dash across it 0.2 m out in the aisle (a lamp's glare on a glossy floor): the
 // dash reads as that line's entrance line, and the junction lands on it. The rest of the row
