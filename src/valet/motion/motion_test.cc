@@ -27,6 +27,14 @@ camera::VehicleGeometry rideon() {
   return g;
 }
 
+// A bay `width` x `depth` m with its entrance on y = 0, going in along +y.
+Bay rect_bay(double width, double depth) {
+  Bay b;
+  b.corners = {Eigen::Vector2d(0, 0), Eigen::Vector2d(width, 0), Eigen::Vector2d(width, depth),
+               Eigen::Vector2d(0, depth)};
+  return b;
+}
+
 // ---- route following -------------------------------------------------------------------------
 
 TEST(RouteFollowing, ProjectionSortsByIdAndDropsHeight) {
@@ -271,9 +279,7 @@ TEST(Collision, FootprintAgainstBoxesAndSegments) {
   EXPECT_TRUE(c.collides(SE2(1.8, 0, 0)));  // nose in the box
   EXPECT_TRUE(c.collides(SE2(0, 0.7, 0)));  // left side over the segment
   EXPECT_NEAR(c.clearance(SE2(0, 0, 0)), 1.0 - 0.375, 1e-9);
-  Bay bay;
-  bay.corners = {Eigen::Vector2d(0, 0), Eigen::Vector2d(1.25, 0), Eigen::Vector2d(1.25, 1.7),
-                 Eigen::Vector2d(0, 1.7)};
+  const Bay bay = rect_bay(1.25, 1.7);
   const SE2 goal = bay_goal(g, bay, true);
   EXPECT_NEAR(goal.theta(), -M_PI / 2, 1e-12);
   EXPECT_NEAR(bay_margin(g, goal, bay), 0.25, 1e-9);
@@ -312,9 +318,7 @@ TEST(Planner, HybridAStarTurnsAroundInANarrowCorridor) {
 
 TEST(Planner, FreeCurveWhenOneExistsElseHybridAStar) {
   const auto g = rideon();
-  Bay bay;
-  bay.corners = {Eigen::Vector2d(0, 0), Eigen::Vector2d(1.25, 0), Eigen::Vector2d(1.25, 1.7),
-                 Eigen::Vector2d(0, 1.7)};
+  const Bay bay = rect_bay(1.25, 1.7);
   Obstacles open;
   PlannerConfig reverse_only;
   reverse_only.allow_forward_in = false;
@@ -331,9 +335,7 @@ TEST(Planner, FreeCurveWhenOneExistsElseHybridAStar) {
 
 TEST(Tracker, StopsOnTheEndOfAReversePath) {
   const auto g = rideon();
-  Bay bay;
-  bay.corners = {Eigen::Vector2d(0, 0), Eigen::Vector2d(1.25, 0), Eigen::Vector2d(1.25, 1.7),
-                 Eigen::Vector2d(0, 1.7)};
+  const Bay bay = rect_bay(1.25, 1.7);
   const PlanResult r = plan_parking(g, SE2(-2.5, -1.2, 0.05), bay, {});
   ASSERT_TRUE(r.ok);
   for (TrackingLaw law : {TrackingLaw::kRearWheelFeedback, TrackingLaw::kPurePursuit}) {
@@ -554,9 +556,7 @@ TEST(Planner, PillarInTheBaysCornerMovesTheGoalAcross) {
   const auto g = passenger();
   // A 2.5 x 5.0 m bay off an open aisle (y < 0), and a pillar 0.8 m square on its back corner,
   // a quarter of it inside the bay: the centred car's rear corner stands in it.
-  Bay bay;
-  bay.corners = {Eigen::Vector2d(0, 0), Eigen::Vector2d(2.5, 0), Eigen::Vector2d(2.5, 5.0),
-                 Eigen::Vector2d(0, 5.0)};
+  const Bay bay = rect_bay(2.5, 5.0);
   Obstacles obs;
   obs.add_box(bay.corners[2], 0.0, 0.8, 0.8);
   const CollisionChecker exact(g, obs, 0.0);
