@@ -574,6 +574,27 @@ TEST(Planner, PillarInTheBaysCornerMovesTheGoalAcross) {
   EXPECT_GE(bay_margin(g, r.path.end(), bay), 0.8 * bay_margin(g, centred, bay) - 1e-9);
 }
 
+// A bay planned 5.0 m deep with a wall 4.75 m in (the cameras' nominal depth, a shallower bay):
+// the centred car stands 0.1 m in the wall, and keeping 0.8 of its margin frees nothing. Any
+// pose inside the lines will do: the goal moves out towards the entrance, and a plan is found.
+TEST(Planner, WallInsideABayPlannedTooDeepMovesTheGoalOut) {
+  const auto g = passenger();
+  const Bay bay = rect_bay(2.5, 5.0);
+  Obstacles obs;
+  obs.add_box({1.25, 4.75 + 0.2}, 0.0, 6.0, 0.4);
+  const CollisionChecker exact(g, obs, 0.0);
+  const SE2 centred = bay_goal(g, bay, true);
+  ASSERT_TRUE(exact.collides(centred));
+  PlannerConfig cfg;
+  cfg.allow_forward_in = false;
+  const PlanResult r = plan_parking(g, SE2(-6, -3, 0), bay, obs, cfg);
+  ASSERT_TRUE(r.ok) << r.failure;
+  EXPECT_FALSE(exact.collides(r.path, 0.02));
+  const Eigen::Vector2d shift = r.path.end().translation() - centred.translation();
+  EXPECT_LT(shift.y(), -0.08);
+  EXPECT_GE(bay_margin(g, r.path.end(), bay), 0.0);
+}
+
 TEST(Chooser, PaperRoutineOnlyWhereItFits) {
   const auto g = rideon();
   const ParkCase wide = generate_case(g, BayType::kPerpendicular, 1000003ULL, 2.5);

@@ -2,6 +2,7 @@
 
 #include <cmath>
 #include <limits>
+#include <optional>
 #include <vector>
 
 #include "valet/motion/parking_routine.h"
@@ -31,36 +32,49 @@ Path straight(const SE2& from, double length, Direction dir, double step) {
 // centred one unless something stands in the bay (a pillar at its corner, a neighbour over the
 // line); then, of the poses up to 0.5 m across and along the bay in 2 cm steps with every side
 // still inside the lines by 0.8 of the centred car's margin, the least moved one within 1 cm of
-// the most room, if that is 2 cm more than the centred one leaves.
+// the most room, if that is 2 cm more than the centred one leaves. Where the centred goal
+// collides and those poses leave less than half the room wanted (a kerb behind a bay planned
+// deeper than it is), any pose inside the lines may do: a plan in, and the look from inside
+// the bay corrects its depth.
 SE2 roomiest_goal(const camera::VehicleGeometry& g, const Bay& bay, bool reversed,
                   const Obstacles& obstacles, double want, double* room) {
   const SE2 centred = bay_goal(g, bay, reversed);
   *room = free_margin(g, obstacles, centred, want);
   if (*room >= want) return centred;
-  const double keep = 0.8 * bay_margin(g, centred, bay);
-  const double step = 0.02;
-  const int n = 25;  // 0.5 m each way
   struct Option {
     SE2 pose;
-    double room, shift;
+    double room = 0, shift = 0;
   };
-  std::vector<Option> options;
-  double most = *room;
-  for (int i = -n; i <= n; ++i) {
-    for (int j = -n; j <= n; ++j) {
-      const SE2 c = centred * SE2(i * step, j * step, 0.0);
-      if (bay_margin(g, c, bay) < keep) continue;
-      options.push_back({c, free_margin(g, obstacles, c, want), std::hypot(i, j) * step});
-      most = std::max(most, options.back().room);
+  auto search = [&](double keep) -> std::optional<Option> {
+    const double step = 0.02;
+    const int n = 25;  // 0.5 m each way
+    std::vector<Option> options;
+    double most = 0;
+    for (int i = -n; i <= n; ++i) {
+      for (int j = -n; j <= n; ++j) {
+        const SE2 c = centred * SE2(i * step, j * step, 0.0);
+        if (bay_margin(g, c, bay) < keep) continue;
+        options.push_back({c, free_margin(g, obstacles, c, want), std::hypot(i, j) * step});
+        most = std::max(most, options.back().room);
+      }
     }
+    if (most <= 0) return std::nullopt;
+    const Option* best = nullptr;
+    for (const Option& o : options) {
+      if (o.room >= most - 0.01 && (!best || o.shift < best->shift)) best = &o;
+    }
+    return *best;
+  };
+  std::optional<Option> pick = search(0.8 * bay_margin(g, centred, bay));
+  if (*room > 0) {
+    if (!pick || pick->room < *room + 0.02) return centred;
+  } else if (!pick || pick->room < 0.5 * want) {
+    const auto inside = search(0.0);
+    if (inside && (!pick || inside->room > pick->room + 0.02)) pick = inside;
   }
-  if (most < *room + 0.02) return centred;
-  const Option* best = nullptr;
-  for (const Option& o : options) {
-    if (o.room >= most - 0.01 && (!best || o.shift < best->shift)) best = &o;
-  }
-  *room = best->room;
-  return best->pose;
+  if (!pick) return centred;
+  *room = pick->room;
+  return pick->pose;
 }
 
 }  // namespace
