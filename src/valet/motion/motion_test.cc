@@ -552,47 +552,49 @@ TEST(Planner, BayTighterThanTheMarginIsPlannedWithTheRoomItLeaves) {
   EXPECT_FALSE(exact.collides(r.path, 0.02));
 }
 
-TEST(Planner, PillarInTheBaysCornerMovesTheGoalAcross) {
+// The passenger car reversed into a 2.5 x 5.0 m bay off an open aisle (y < 0) whose centred goal
+// stands in an obstacle: the plan must be free of it. Returns the goal's move from the centred one.
+Eigen::Vector2d goal_move_around(const Obstacles& obs, const Bay& bay, double* end_margin,
+                                 double* centred_margin) {
   const auto g = passenger();
-  // A 2.5 x 5.0 m bay off an open aisle (y < 0), and a pillar 0.8 m square on its back corner,
-  // a quarter of it inside the bay: the centred car's rear corner stands in it.
-  const Bay bay = rect_bay(2.5, 5.0);
-  Obstacles obs;
-  obs.add_box(bay.corners[2], 0.0, 0.8, 0.8);
   const CollisionChecker exact(g, obs, 0.0);
   const SE2 centred = bay_goal(g, bay, true);
-  ASSERT_TRUE(exact.collides(centred));
+  EXPECT_TRUE(exact.collides(centred)) << "the test no longer builds the case it guards";
   PlannerConfig cfg;
   cfg.allow_forward_in = false;
   const PlanResult r = plan_parking(g, SE2(-6, -3, 0), bay, obs, cfg);
-  ASSERT_TRUE(r.ok) << r.failure;
+  EXPECT_TRUE(r.ok) << r.failure;
+  if (!r.ok) return Eigen::Vector2d::Zero();
   EXPECT_FALSE(exact.collides(r.path, 0.02));
-  // Moved across, away from the pillar, and still well inside the lines.
-  const Eigen::Vector2d shift = r.path.end().translation() - centred.translation();
+  *end_margin = bay_margin(g, r.path.end(), bay);
+  *centred_margin = bay_margin(g, centred, bay);
+  return r.path.end().translation() - centred.translation();
+}
+
+// A pillar 0.8 m square on the bay's back corner, a quarter of it inside the bay: the centred
+// car's rear corner stands in it. The goal moves across, away from it, still well inside.
+TEST(Planner, PillarInTheBaysCornerMovesTheGoalAcross) {
+  const Bay bay = rect_bay(2.5, 5.0);
+  Obstacles obs;
+  obs.add_box(bay.corners[2], 0.0, 0.8, 0.8);
+  double end_margin = 0, centred_margin = 0;
+  const Eigen::Vector2d shift = goal_move_around(obs, bay, &end_margin, &centred_margin);
   EXPECT_LT(shift.x(), -0.05);
   EXPECT_LT(std::abs(shift.y()), 0.05);
-  EXPECT_GE(bay_margin(g, r.path.end(), bay), 0.8 * bay_margin(g, centred, bay) - 1e-9);
+  EXPECT_GE(end_margin, 0.8 * centred_margin - 1e-9);
 }
 
 // A bay planned 5.0 m deep with a wall 4.75 m in (the cameras' nominal depth, a shallower bay):
 // the centred car stands 0.1 m in the wall, and keeping 0.8 of its margin frees nothing. Any
 // pose inside the lines will do: the goal moves out towards the entrance, and a plan is found.
 TEST(Planner, WallInsideABayPlannedTooDeepMovesTheGoalOut) {
-  const auto g = passenger();
   const Bay bay = rect_bay(2.5, 5.0);
   Obstacles obs;
   obs.add_box({1.25, 4.75 + 0.2}, 0.0, 6.0, 0.4);
-  const CollisionChecker exact(g, obs, 0.0);
-  const SE2 centred = bay_goal(g, bay, true);
-  ASSERT_TRUE(exact.collides(centred));
-  PlannerConfig cfg;
-  cfg.allow_forward_in = false;
-  const PlanResult r = plan_parking(g, SE2(-6, -3, 0), bay, obs, cfg);
-  ASSERT_TRUE(r.ok) << r.failure;
-  EXPECT_FALSE(exact.collides(r.path, 0.02));
-  const Eigen::Vector2d shift = r.path.end().translation() - centred.translation();
+  double end_margin = 0, centred_margin = 0;
+  const Eigen::Vector2d shift = goal_move_around(obs, bay, &end_margin, &centred_margin);
   EXPECT_LT(shift.y(), -0.08);
-  EXPECT_GE(bay_margin(g, r.path.end(), bay), 0.0);
+  EXPECT_GE(end_margin, 0.0);
 }
 
 TEST(Chooser, PaperRoutineOnlyWhereItFits) {
