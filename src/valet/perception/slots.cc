@@ -79,10 +79,13 @@ bool bridged(const cv::Mat& gray, const LineSegment& split, const Vector2d& end,
   return n_s == 0 || n_bright >= 0.3 * n_s;
 }
 
-// Whether two lines carry about as much paint: contrast times width, since blur (far from
-// the cameras) spreads a line, lowering its peak response, without removing paint.
+// The paint a line carries: contrast times width, since blur (far from the cameras) spreads a
+// line, lowering its peak response, without removing paint.
+double line_paint(const LineSegment& l) { return l.contrast * std::max(1.0, l.width); }
+
+// Whether two lines carry about as much paint.
 bool painted_alike(const LineSegment& a, const LineSegment& b, double ratio = 0.4) {
-  const double pa = a.contrast * std::max(1.0, a.width), pb = b.contrast * std::max(1.0, b.width);
+  const double pa = line_paint(a), pb = line_paint(b);
   return std::min(pa, pb) >= ratio * std::max(pa, pb);
 }
 
@@ -1937,10 +1940,7 @@ SlotDetection SlotDetector::detect(const cv::Mat& image, const AvmFrame& frame) 
   // beyond it is not one.
   if (opt_.min_paint_ratio > 0) {
     const double ratio = opt_.min_paint_ratio;
-    auto paint = [&](const MarkingPoint& m) {
-      const LineSegment& l = segs[m.split];
-      return l.contrast * std::max(1.0, l.width);
-    };
+    auto paint = [&](const MarkingPoint& m) { return line_paint(segs[m.split]); };
     const int n = static_cast<int>(keep.size());
     // Rows: the kept bays joined through shared points, entrances in line.
     std::vector<int> root(n);
@@ -1983,7 +1983,7 @@ SlotDetection SlotDetector::detect(const cv::Mat& image, const AvmFrame& frame) 
           continue;
         }
         if (std::min((l.p0 - mid).norm(), (l.p1 - mid).norm()) > reach) continue;
-        row_max[u] = std::max(row_max[u], l.contrast * std::max(1.0, l.width));
+        row_max[u] = std::max(row_max[u], line_paint(l));
       }
     }
     std::vector<int> rest;
