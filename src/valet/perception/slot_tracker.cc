@@ -213,9 +213,16 @@ SlotDetection SlotTracker::update(const SlotDetection& det, const AvmFrame& fram
       }
       const double rms = std::sqrt(sum2 / static_cast<double>(cur.size()));
       if (round == 1 || c2.size() == cur.size()) {
+        // Two points fix a motion exactly, so one bay with a misread end moves it by as much;
+        // the ground odometry, where it agrees with the last motion, is the better measure then.
+        const bool lone_off =
+            opt_.max_single_gap_m > 0 && cur.size() == 2 && odometry &&
+            (odometry->translation() - last_motion_.translation()).norm() <= opt_.max_jump_m * k &&
+            ((pose_.inverse() * T).translation() - odometry->translation()).norm() >
+                opt_.max_single_gap_m * k;
         if (rms <= opt_.max_rms_m * k &&
             (T.translation() - predicted.translation()).norm() <= opt_.search_m * k &&
-            turn_agrees(pose_.inverse() * T)) {
+            turn_agrees(pose_.inverse() * T) && !lone_off) {
           pose = T;
           known_ = measured = true;
         }

@@ -31,6 +31,9 @@ struct SlotTrackerOptions {
   // A motion fitted to the bays turning this much more or less than both the last motion and
   // the odometry is not used (0: no check).
   double max_turn_deg = 2.0;
+  // A motion fitted to a single bay this far (full-size-lot metres) from the odometry, where the
+  // odometry agrees with the last motion, gives way to the odometry (0: no check).
+  double max_single_gap_m = 0.05;
   int min_hits = 2;    // detections before a bay is carried into frames that miss it
   int max_missed = 5;  // consecutive frames a bay is carried without being detected
   // A detection covering more than this share of a bay (of the smaller) found more often,

@@ -135,6 +135,7 @@ TEST_F(Tracker, MotionFittedToOneMisreadBayTurningFarFromTheLastIsRefused) {
   const SE2 odo = pose(3).inverse() * pose(4);
   SlotTrackerOptions unchecked;
   unchecked.max_turn_deg = 0;
+  unchecked.max_single_gap_m = 0;  // the odometry's gate would refuse the fit as well
   for (const bool check : {true, false}) {
     SlotTracker tr(check ? SlotTrackerOptions{} : unchecked);
     for (int k = 0; k < 4; ++k) tr.update(frame_of(pose(k), f, {0, 1, 2}), f, cv::Mat());
@@ -150,6 +151,35 @@ TEST_F(Tracker, MotionFittedToOneMisreadBayTurningFarFromTheLastIsRefused) {
     } else {
       EXPECT_GT(std::abs(tr.pose().theta() - pose(4).theta()), 5.0 * M_PI / 180.0)
           << "the test no longer builds the case it guards";
+    }
+  }
+}
+
+// One bay read 0.15 m along its row (both ends: its turn agrees with the last motion's) fits a
+// motion 0.15 m off; the odometry, agreeing with the last motion, gives it instead.
+TEST_F(Tracker, MotionFittedToOneBayFarFromTheOdometryGivesWayToIt) {
+  SlotDetection shifted = frame_of(pose(4), f, {0});
+  for (int c = 0; c < 4; ++c) {
+    shifted.slots[0].corners_m[c] = pose(4).inverse() * (bay_ground(0)[c] + Vector2d(0.15, 0.0));
+    shifted.slots[0].corners[c] = f.to_pixel(shifted.slots[0].corners_m[c]);
+  }
+  const SE2 odo = pose(3).inverse() * pose(4);
+  SlotTrackerOptions unchecked;
+  unchecked.max_single_gap_m = 0;
+  for (const bool check : {true, false}) {
+    SlotTracker tr(check ? SlotTrackerOptions{} : unchecked);
+    for (int k = 0; k < 4; ++k) tr.update(frame_of(pose(k), f, {0, 1, 2}), f, cv::Mat());
+    const auto out = tr.update(shifted, f, cv::Mat(), odo);
+    const double off = (tr.pose().translation() - pose(4).translation()).norm();
+    if (check) {
+      EXPECT_NEAR(off, 0.0, 1e-6);
+      ASSERT_EQ(out.slots.size(), 3u);
+      for (size_t i = 1; i < out.slots.size(); ++i) {
+        const Slot truth = seen_from(pose(4), f, out.slots[i].track_id);
+        EXPECT_NEAR((out.slots[i].corners_m[0] - truth.corners_m[0]).norm(), 0.0, 1e-6);
+      }
+    } else {
+      EXPECT_NEAR(off, 0.15, 0.01) << "the test no longer builds the case it guards";
     }
   }
 }
