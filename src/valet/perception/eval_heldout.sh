@@ -3,7 +3,7 @@
 # while developing the detector), indoor with glare and outdoor, passenger and ride-on rigs,
 # every bay type with and without base lines; 60 AVM frames each (300 in all).
 #
-#   [SET=2|3|4|5|6|7|8|9] [TRACK=1] src/valet/perception/eval_heldout.sh [OUT] [--render-only|--detect-only]
+#   [SET=2|3|4|5|6|7|8|9|10] [TRACK=1] src/valet/perception/eval_heldout.sh [OUT] [--render-only|--detect-only]
 #
 # TRACK=1 runs the detector with --track (slots followed over each recording's frames, the ones
 # a frame misses carried into it); without it every frame is judged on its own detections.
@@ -28,7 +28,9 @@
 # 215, 308, and 144 and 357: the first from 139 and 355 up with wear over 0.4) was held out
 # until its first run. The eleventh to sixteenth sessions developed on sets 5-8, so SET=9 (122
 # and 123, never drawn before, 228, 216, 309, and 146 and 359: the first from 145 and 358 up
-# with wear over 0.4) was held out until its first run in the seventeenth session.
+# with wear over 0.4) was held out until its first run in the seventeenth session, which then
+# developed on it; SET=10 (124 and 125, never drawn before, 229, 217, 310, and 151 and 363: the
+# first from 147 and 360 up with wear over 0.4) was held out until the session's final code.
 #
 # Renders into OUT (default /tmp/valet-heldout), runs `valet detect slots` on every recording
 # (passenger lots with --avm-scale 1.6: their aisles, sized by the car's turning circle, put the
@@ -42,7 +44,17 @@ OUT=${1:-/tmp/valet-heldout}
 MODE=${2:-all}
 ROOT=$(cd "$(dirname "$0")/../../.." && pwd)
 # seed kind rig frames stride avm-scale
-if [ "${SET:-1}" = 9 ]; then
+if [ "${SET:-1}" = 10 ]; then
+  LOTS=(
+    "124 indoor passenger 240 4 1.6"
+    "125 indoor passenger 240 4 1.6"
+    "229 outdoor passenger 240 4 1.6"
+    "217 outdoor rideon 480 8 1"
+    "310 indoor rideon 480 8 1"
+    "151 indoor passenger 240 4 1.6"
+    "363 indoor rideon 480 8 1"
+  )
+elif [ "${SET:-1}" = 9 ]; then
   LOTS=(
     "122 indoor passenger 240 4 1.6"
     "123 indoor passenger 240 4 1.6"
