@@ -268,6 +268,7 @@ SlotDetection SlotTracker::update(const SlotDetection& det, const AvmFrame& fram
       tracks_.push_back({});
       t = &tracks_.back();
       t->id = next_id_++;
+      t->first_seen = frames_;
     }
     det_track[d] = static_cast<int>(t - tracks_.data());
     // A bay read with its entrance the other way round starts afresh.
@@ -332,6 +333,7 @@ SlotDetection SlotTracker::update(const SlotDetection& det, const AvmFrame& fram
   for (size_t t = 0; t < tracks_.size(); ++t) {
     const SlotTrack& tr = tracks_[t];
     if (hit[t] || tr.hits < opt_.min_hits || frames_ - tr.last_seen > opt_.max_missed) continue;
+    if (tr.hits < opt_.min_hit_share * (frames_ - tr.first_seen + 1)) continue;
     Slot s = tr.last;
     for (int c = 0; c < 4; ++c) {
       s.corners_m[c] = inv * tr.corners[c];

@@ -36,6 +36,9 @@ struct SlotTrackerOptions {
   double max_single_gap_m = 0.05;
   int min_hits = 2;    // detections before a bay is carried into frames that miss it
   int max_missed = 5;  // consecutive frames a bay is carried without being detected
+  // A bay detected in fewer than this share of the frames since it was first detected (a
+  // flicker: floor texture read as a bay now and then) is not carried (0: off).
+  double min_hit_share = 0.5;
   // A detection covering more than this share of a bay (of the smaller) found more often,
   // which the frame misses, is dropped for it (0: off).
   double max_overlap = 0.3;
@@ -56,6 +59,7 @@ struct SlotTrack {
   Slot last;                             // the latest detection (type, score, occupancy, ...)
   int hits = 0;
   int last_seen = 0;  // frame count when last detected
+  int first_seen = 0;  // frame count when first detected
 };
 
 class SlotTracker {

@@ -103,6 +103,24 @@ TEST_F(Tracker, BaySeenOnceIsNotCarried) {
   EXPECT_EQ(out.slots.size(), 2u);
 }
 
+// A bay detected in two frames is carried into the two after them, no further: a flicker
+// (floor texture read as a bay now and then) is not kept up for the full five frames.
+TEST_F(Tracker, BayIsCarriedNoLongerThanItWasDetected) {
+  SlotTrackerOptions always;
+  always.min_hit_share = 0;
+  for (const bool share : {true, false}) {
+    SlotTracker tr(share ? SlotTrackerOptions{} : always);
+    for (int k = 0; k < 2; ++k) tr.update(frame_of(pose(k), f, {0, 1, 2}), f, cv::Mat());
+    std::vector<size_t> counts;
+    for (int k = 2; k < 7; ++k) {
+      counts.push_back(tr.update(frame_of(pose(k), f, {0, 2}), f, cv::Mat()).slots.size());
+    }
+    const std::vector<size_t> expected =
+        share ? std::vector<size_t>{3, 3, 2, 2, 2} : std::vector<size_t>{3, 3, 3, 3, 3};
+    EXPECT_EQ(counts, expected) << (share ? "with" : "without") << " the share";
+  }
+}
+
 TEST_F(Tracker, NothingCarriedWithoutAMeasuredMotion) {
   SlotTracker tr;
   for (int k = 0; k < 3; ++k) tr.update(frame_of(pose(k), f, {0, 1, 2}), f, cv::Mat());
