@@ -975,11 +975,12 @@ int align_rows(std::vector<Slot>& slots, const std::vector<int>& keep,
     }
     // Without a majority (two of four, say) a row of perpendicular or parallel bays still
     // has its line where the outermost ends agree: paint wears from the entrance inward, so
-    // ends stop short of the row and seldom run past it. Then points are only moved out.
+    // ends stop short of the row and seldom run past it. Then points are only moved out. So
+    // does a row of four or more angled points (parked cars hide the ends between them).
     bool outward_only = false;
     if (best && (best->in < (m == 3 ? 2 : 3) || 2 * best->in <= m)) {
       best = nullptr;
-      if (square) {
+      if (square || m >= 4) {
         for (const Candidate& cd : cands) {
           if (cd.in >= 2 && cd.beyond == 0 && better(best, cd)) best = &cd;
         }

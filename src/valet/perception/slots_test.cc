@@ -418,6 +418,31 @@ TEST_F(SyntheticSlots, TwoShortEndsOfFourMovedOutToTheRow) {
 // read as bays across each other, and one would be dropped. Their outer ends make a line
 // square to the row, with the short point inside it: both are kept, and row alignment moves
 // the point out.
+// The same in a row of angled bays (60 degrees; the simulator's rows with parked cars, whose
+// bodies hide the entrance ends of the lines between them): the two outer ends agree on the
+// row's line, nothing lies out past it, and the two short ends are moved out onto it.
+TEST_F(SyntheticSlots, TwoShortEndsOfFourMovedOutToAnAngledRow) {
+  Scene s = floor_scene(26);
+  const double sp = 2.8 * kPpm, a = 60.0 * M_PI / 180.0, in = 0.35 * kPpm;
+  const Vector2d split(std::sin(a), std::cos(a));  // into the bays, right of the vehicle
+  const double len = 2.6 * kPpm / std::sin(a);
+  for (int i = 0; i < 4; ++i) {
+    const Vector2d p(410, 40 + i * sp);
+    const bool worn = i == 1 || i == 2;
+    paint(s.img, p + (worn ? in : 0.0) * split, p + len * split);
+    if (i < 3) s.entrances.push_back({p, p + Vector2d(0, sp)});
+  }
+  SlotDetectorOptions o = opt();
+  expect_found(s, SlotDetector(o).detect(s.img, frame), "two_short_ends_angled");
+  o.align_rows = false;
+  SlotLabels gt, pred;
+  for (const auto& e : s.entrances) gt.entrances.push_back(e), gt.occupied.push_back(false);
+  for (const auto& sl : SlotDetector(o).detect(s.img, frame).slots) {
+    pred.entrances.push_back({sl.corners[0], sl.corners[1]});
+  }
+  EXPECT_LT(evaluate_slots(pred, gt).slot_tp, 3) << "the test no longer builds the case it guards";
+}
+
 TEST_F(SyntheticSlots, ShortEndBetweenTwoBaysOfARowMovedOut) {
   Scene s = floor_scene(27);
   const double sp = 2.6 * kPpm, depth = 2.6 * kPpm, in = 0.35 * kPpm;
