@@ -3,7 +3,7 @@
 # while developing the detector), indoor with glare and outdoor, passenger and ride-on rigs,
 # every bay type with and without base lines; 60 AVM frames each (300 in all).
 #
-#   [SET=2|3|4|5|6|7|8|9|10] [TRACK=1] src/valet/perception/eval_heldout.sh [OUT] [--render-only|--detect-only]
+#   [SET=2|3|4|5|6|7|8|9|10|11] [TRACK=1] src/valet/perception/eval_heldout.sh [OUT] [--render-only|--detect-only]
 #
 # TRACK=1 runs the detector with --track (slots followed over each recording's frames, the ones
 # a frame misses carried into it); without it every frame is judged on its own detections.
@@ -30,7 +30,10 @@
 # and 123, never drawn before, 228, 216, 309, and 146 and 359: the first from 145 and 358 up
 # with wear over 0.4) was held out until its first run in the seventeenth session, which then
 # developed on it; SET=10 (124 and 125, never drawn before, 229, 217, 310, and 151 and 363: the
-# first from 147 and 360 up with wear over 0.4) was held out until the session's final code.
+# first from 147 and 360 up with wear over 0.4) was held out until its first run, after which
+# one tracker rule was chosen on sets 5-10; SET=11 (126 and 127, never drawn before, 230, 218,
+# 313, and 157 and 370: the first from 152 and 364 up with wear over 0.4) was held out until
+# the session's final code.
 #
 # Renders into OUT (default /tmp/valet-heldout), runs `valet detect slots` on every recording
 # (passenger lots with --avm-scale 1.6: their aisles, sized by the car's turning circle, put the
@@ -44,7 +47,17 @@ OUT=${1:-/tmp/valet-heldout}
 MODE=${2:-all}
 ROOT=$(cd "$(dirname "$0")/../../.." && pwd)
 # seed kind rig frames stride avm-scale
-if [ "${SET:-1}" = 10 ]; then
+if [ "${SET:-1}" = 11 ]; then
+  LOTS=(
+    "126 indoor passenger 240 4 1.6"
+    "127 indoor passenger 240 4 1.6"
+    "230 outdoor passenger 240 4 1.6"
+    "218 outdoor rideon 480 8 1"
+    "313 indoor rideon 480 8 1"
+    "157 indoor passenger 240 4 1.6"
+    "370 indoor rideon 480 8 1"
+  )
+elif [ "${SET:-1}" = 10 ]; then
   LOTS=(
     "124 indoor passenger 240 4 1.6"
     "125 indoor passenger 240 4 1.6"
