@@ -107,6 +107,26 @@ void expect_found(const Scene& s, const SlotDetection& d, const std::string& wha
   EXPECT_EQ(c.slot_tp, c.slot_pred) << what << ": extra slots";
 }
 
+// Four separating lines `len` px long along `split` from entrance points at x, every `sp` px
+// down the image, the middle two starting 0.35 m short of the entrance (worn ends); the three
+// bays between them are the scene's.
+void four_lines_two_short(Scene& s, double x, const Vector2d& split, double len, double sp) {
+  for (int i = 0; i < 4; ++i) {
+    const Vector2d p(x, 40 + i * sp);
+    const bool worn = i == 1 || i == 2;
+    paint(s.img, p + (worn ? 0.35 * kPpm : 0.0) * split, p + len * split);
+    if (i < 3) s.entrances.push_back({p, p + Vector2d(0, sp)});
+  }
+}
+
+// The scene's bays the detections find (both entrance points right).
+int right_bays(const Scene& s, const SlotDetection& d) {
+  SlotLabels gt, pred;
+  for (const auto& e : s.entrances) gt.entrances.push_back(e), gt.occupied.push_back(false);
+  for (const auto& sl : d.slots) pred.entrances.push_back({sl.corners[0], sl.corners[1]});
+  return evaluate_slots(pred, gt).slot_tp;
+}
+
 class SyntheticSlots : public ::testing::Test {
  protected:
   SlotDetectorOptions opt() const {
@@ -386,7 +406,8 @@ TEST_F(SyntheticSlots, ShortEndOfALoneBayMovedOutToSquare) {
   for (const auto& sl : SlotDetector(o).detect(s.img, frame).slots) {
     pred.entrances.push_back({sl.corners[0], sl.corners[1]});
   }
-  EXPECT_EQ(evaluate_slots(pred, gt).slot_tp, 0) << "the test no longer builds the case it guards";
+  EXPECT_EQ(right_bays(s, SlotDetector(o).detect(s.img, frame)), 0)
+      << "the test no longer builds the case it guards";
 }
 
 // A row of three bays whose two middle separating lines both start 0.35 m short of the
@@ -395,22 +416,27 @@ TEST_F(SyntheticSlots, ShortEndOfALoneBayMovedOutToSquare) {
 // it; every bay is found. Without row alignment none of the three is right.
 TEST_F(SyntheticSlots, TwoShortEndsOfFourMovedOutToTheRow) {
   Scene s = floor_scene(25);
-  const double sp = 2.6 * kPpm, depth = 2.6 * kPpm, in = 0.35 * kPpm;
-  for (int i = 0; i < 4; ++i) {
-    const Vector2d p(420, 40 + i * sp);
-    const bool worn = i == 1 || i == 2;
-    paint(s.img, p + Vector2d(worn ? in : 0.0, 0), p + Vector2d(depth, 0));
-    if (i < 3) s.entrances.push_back({p, p + Vector2d(0, sp)});
-  }
+  four_lines_two_short(s, 420, {1, 0}, 2.6 * kPpm, 2.6 * kPpm);
   SlotDetectorOptions o = opt();
   expect_found(s, SlotDetector(o).detect(s.img, frame), "two_short_ends");
   o.align_rows = false;
-  SlotLabels gt, pred;
-  for (const auto& e : s.entrances) gt.entrances.push_back(e), gt.occupied.push_back(false);
-  for (const auto& sl : SlotDetector(o).detect(s.img, frame).slots) {
-    pred.entrances.push_back({sl.corners[0], sl.corners[1]});
-  }
-  EXPECT_EQ(evaluate_slots(pred, gt).slot_tp, 0) << "the test no longer builds the case it guards";
+  EXPECT_EQ(right_bays(s, SlotDetector(o).detect(s.img, frame)), 0)
+      << "the test no longer builds the case it guards";
+}
+
+// The same in a row of angled bays (60 degrees; the simulator's rows with parked cars, whose
+// bodies hide the entrance ends of the lines between them): the two outer ends agree on the
+// row's line, nothing lies out past it, and the two short ends are moved out onto it.
+TEST_F(SyntheticSlots, TwoShortEndsOfFourMovedOutToAnAngledRow) {
+  Scene s = floor_scene(26);
+  const double a = 60.0 * M_PI / 180.0;
+  // Into the bays, right of the vehicle.
+  four_lines_two_short(s, 410, {std::sin(a), std::cos(a)}, 2.6 * kPpm / std::sin(a), 2.8 * kPpm);
+  SlotDetectorOptions o = opt();
+  expect_found(s, SlotDetector(o).detect(s.img, frame), "two_short_ends_angled");
+  o.align_rows = false;
+  EXPECT_LT(right_bays(s, SlotDetector(o).detect(s.img, frame)), 3)
+      << "the test no longer builds the case it guards";
 }
 
 // A row of three bays whose second separating line starts 0.35 m short of the entrance (a
@@ -418,31 +444,6 @@ TEST_F(SyntheticSlots, TwoShortEndsOfFourMovedOutToTheRow) {
 // read as bays across each other, and one would be dropped. Their outer ends make a line
 // square to the row, with the short point inside it: both are kept, and row alignment moves
 // the point out.
-// The same in a row of angled bays (60 degrees; the simulator's rows with parked cars, whose
-// bodies hide the entrance ends of the lines between them): the two outer ends agree on the
-// row's line, nothing lies out past it, and the two short ends are moved out onto it.
-TEST_F(SyntheticSlots, TwoShortEndsOfFourMovedOutToAnAngledRow) {
-  Scene s = floor_scene(26);
-  const double sp = 2.8 * kPpm, a = 60.0 * M_PI / 180.0, in = 0.35 * kPpm;
-  const Vector2d split(std::sin(a), std::cos(a));  // into the bays, right of the vehicle
-  const double len = 2.6 * kPpm / std::sin(a);
-  for (int i = 0; i < 4; ++i) {
-    const Vector2d p(410, 40 + i * sp);
-    const bool worn = i == 1 || i == 2;
-    paint(s.img, p + (worn ? in : 0.0) * split, p + len * split);
-    if (i < 3) s.entrances.push_back({p, p + Vector2d(0, sp)});
-  }
-  SlotDetectorOptions o = opt();
-  expect_found(s, SlotDetector(o).detect(s.img, frame), "two_short_ends_angled");
-  o.align_rows = false;
-  SlotLabels gt, pred;
-  for (const auto& e : s.entrances) gt.entrances.push_back(e), gt.occupied.push_back(false);
-  for (const auto& sl : SlotDetector(o).detect(s.img, frame).slots) {
-    pred.entrances.push_back({sl.corners[0], sl.corners[1]});
-  }
-  EXPECT_LT(evaluate_slots(pred, gt).slot_tp, 3) << "the test no longer builds the case it guards";
-}
-
 TEST_F(SyntheticSlots, ShortEndBetweenTwoBaysOfARowMovedOut) {
   Scene s = floor_scene(27);
   const double sp = 2.6 * kPpm, depth = 2.6 * kPpm, in = 0.35 * kPpm;
