@@ -154,6 +154,11 @@ SlotDetection SlotTracker::update(const SlotDetection& det, const AvmFrame& fram
     return (last_known && diff(motion.theta(), last_motion_.theta()) <= max_turn) ||
            (odometry && diff(motion.theta(), odometry->theta()) <= max_turn);
   };
+  // The odometry, where it does not jump from the last motion (on strided recordings it can
+  // lock onto a wrong one).
+  const bool odometry_steady =
+      odometry &&
+      (odometry->translation() - last_motion_.translation()).norm() <= opt_.max_jump_m * k;
   std::vector<int> match(n, -1);  // track index per detection
   std::vector<char> swap(n, 0);
   // One-to-one, closest first: detection d is the bay of track match[d] (entrance points in
@@ -216,8 +221,7 @@ SlotDetection SlotTracker::update(const SlotDetection& det, const AvmFrame& fram
         // Two points fix a motion exactly, so one bay with a misread end moves it by as much;
         // the ground odometry, where it agrees with the last motion, is the better measure then.
         const bool lone_off =
-            opt_.max_single_gap_m > 0 && cur.size() == 2 && odometry &&
-            (odometry->translation() - last_motion_.translation()).norm() <= opt_.max_jump_m * k &&
+            opt_.max_single_gap_m > 0 && cur.size() == 2 && odometry_steady &&
             ((pose_.inverse() * T).translation() - odometry->translation()).norm() >
                 opt_.max_single_gap_m * k;
         if (rms <= opt_.max_rms_m * k &&
@@ -238,8 +242,7 @@ SlotDetection SlotTracker::update(const SlotDetection& det, const AvmFrame& fram
   // tracked it keeps that search from starting from a stale motion.
   if (!measured && odometry) {
     pose = pose_ * *odometry;
-    known_ = known_ ||
-             (odometry->translation() - last_motion_.translation()).norm() <= opt_.max_jump_m * k;
+    known_ = known_ || odometry_steady;
   }
   last_motion_ = pose_.inverse() * pose;
   pose_ = pose;

@@ -401,11 +401,6 @@ TEST_F(SyntheticSlots, ShortEndOfALoneBayMovedOutToSquare) {
   SlotDetectorOptions o = opt();
   expect_found(s, SlotDetector(o).detect(s.img, frame), "lone_short_end");
   o.lone_bay_square_m = 0;
-  SlotLabels gt, pred;
-  for (const auto& e : s.entrances) gt.entrances.push_back(e), gt.occupied.push_back(false);
-  for (const auto& sl : SlotDetector(o).detect(s.img, frame).slots) {
-    pred.entrances.push_back({sl.corners[0], sl.corners[1]});
-  }
   EXPECT_EQ(right_bays(s, SlotDetector(o).detect(s.img, frame)), 0)
       << "the test no longer builds the case it guards";
 }
