@@ -3,7 +3,7 @@
 # while developing the detector), indoor with glare and outdoor, passenger and ride-on rigs,
 # every bay type with and without base lines; 60 AVM frames each (300 in all).
 #
-#   [SET=2|3|4|5|6|7|8|9|10|11] [TRACK=1] src/valet/perception/eval_heldout.sh [OUT] [--render-only|--detect-only]
+#   [SET=1|2|...|11] [TRACK=1] src/valet/perception/eval_heldout.sh [OUT] [--render-only|--detect-only]
 #
 # TRACK=1 runs the detector with --track (slots followed over each recording's frames, the ones
 # a frame misses carried into it); without it every frame is judged on its own detections.
@@ -147,7 +147,7 @@ elif [ "${SET:-1}" = 2 ]; then
     "108 indoor passenger 240 4 1.6"
     "314 indoor rideon 480 8 1"
   )
-else
+elif [ "${SET:-1}" = 1 ]; then
   LOTS=(
     "101 indoor passenger 240 4 1.6"
     "102 indoor passenger 240 4 1.6"
@@ -155,6 +155,9 @@ else
     "205 outdoor rideon 480 8 1"
     "301 indoor rideon 480 8 1"
   )
+else
+  echo "eval_heldout.sh: SET=$SET: no such set (1 to 11)" >&2
+  exit 2
 fi
 mkdir -p "$OUT"
 for lot in "${LOTS[@]}"; do
