@@ -3,7 +3,7 @@
 # while developing the detector), indoor with glare and outdoor, passenger and ride-on rigs,
 # every bay type with and without base lines; 60 AVM frames each (300 in all).
 #
-#   [SET=1|2|...|11] [TRACK=1] src/valet/perception/eval_heldout.sh [OUT] [--render-only|--detect-only]
+#   [SET=1|2|...|12] [TRACK=1] src/valet/perception/eval_heldout.sh [OUT] [--render-only|--detect-only]
 #
 # TRACK=1 runs the detector with --track (slots followed over each recording's frames, the ones
 # a frame misses carried into it); without it every frame is judged on its own detections.
@@ -33,7 +33,10 @@
 # first from 147 and 360 up with wear over 0.4) was held out until its first run, after which
 # one tracker rule was chosen on sets 5-10; SET=11 (126 and 127, never drawn before, 230, 218,
 # 313, and 157 and 370: the first from 152 and 364 up with wear over 0.4) was held out until
-# the session's final code.
+# the session's final code. SET=12 (128 and 129, never drawn before, 234, 235, 315, and 164 and
+# 383: the first from 158 and 371 up with wear over 0.4; outdoor seeds 219-233 skipped, used by
+# the camera-parking and arrow runs) was held out from the eighteenth session until its final
+# code.
 #
 # Renders into OUT (default /tmp/valet-heldout), runs `valet detect slots` on every recording
 # (passenger lots with --avm-scale 1.6: their aisles, sized by the car's turning circle, put the
@@ -47,7 +50,17 @@ OUT=${1:-/tmp/valet-heldout}
 MODE=${2:-all}
 ROOT=$(cd "$(dirname "$0")/../../.." && pwd)
 # seed kind rig frames stride avm-scale
-if [ "${SET:-1}" = 11 ]; then
+if [ "${SET:-1}" = 12 ]; then
+  LOTS=(
+    "128 indoor passenger 240 4 1.6"
+    "129 indoor passenger 240 4 1.6"
+    "234 outdoor passenger 240 4 1.6"
+    "235 outdoor rideon 480 8 1"
+    "315 indoor rideon 480 8 1"
+    "164 indoor passenger 240 4 1.6"
+    "383 indoor rideon 480 8 1"
+  )
+elif [ "${SET:-1}" = 11 ]; then
   LOTS=(
     "126 indoor passenger 240 4 1.6"
     "127 indoor passenger 240 4 1.6"
@@ -156,7 +169,7 @@ elif [ "${SET:-1}" = 1 ]; then
     "301 indoor rideon 480 8 1"
   )
 else
-  echo "eval_heldout.sh: SET=$SET: no such set (1 to 11)" >&2
+  echo "eval_heldout.sh: SET=$SET: no such set (1 to 12)" >&2
   exit 2
 fi
 mkdir -p "$OUT"

@@ -367,6 +367,15 @@ SlotDetection SlotTracker::update(const SlotDetection& det, const AvmFrame& fram
     }
     erase_slots(out, drop);
   }
+  // A weak first reading waits for a second before it is reported.
+  if (opt_.birth_score > 0) {
+    std::vector<char> drop(out.slots.size(), 0);
+    for (size_t d = 0; d < out.slots.size(); ++d) {
+      const Slot& o = out.slots[d];
+      drop[d] = o.track_hits == 1 && (o.stub || o.score < opt_.birth_score);
+    }
+    erase_slots(out, drop);
+  }
   for (size_t t = 0; t < tracks_.size(); ++t) {
     if (!carry[t]) continue;
     const SlotTrack& tr = tracks_[t];

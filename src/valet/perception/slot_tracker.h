@@ -42,6 +42,10 @@ struct SlotTrackerOptions {
   // A detection covering more than this share of a bay (of the smaller) found more often,
   // which the frame misses, is dropped for it (0: off).
   double max_overlap = 0.3;
+  // A bay's first reading is reported only if it matched its template at least this well and
+  // not only as stub marks; else it waits for a second reading (floor texture read as a bay
+  // once; 0: every first reading is reported).
+  double birth_score = 0.6;
 };
 
 struct SlotTrack {

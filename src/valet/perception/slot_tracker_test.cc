@@ -26,6 +26,7 @@ std::array<Vector2d, 4> bay_ground(int i) {
 // `noise` metres along the row times (i - 1): the readings' mean shift over the row is nil.
 Slot seen_from(const SE2& P, const AvmFrame& f, int i, double noise = 0.0) {
   Slot s;
+  s.score = 0.9;  // a clear match
   const auto g = bay_ground(i);
   for (int c = 0; c < 4; ++c) {
     s.corners_m[c] = P.inverse() * (g[c] + Vector2d(c < 2 ? noise * (i - 1) : 0.0, 0.0));
@@ -93,6 +94,30 @@ TEST_F(Tracker, MissedBayIsCarriedWhereItIs) {
   ASSERT_GE(c.points[0], 0);
   ASSERT_GE(c.points[1], 0);
   EXPECT_EQ(out.marking_points.size(), 4u);
+}
+
+TEST_F(Tracker, WeakFirstReadingWaitsForASecond) {
+  SlotTracker tr;
+  // Bay 0 matched its template poorly, bay 1 only as stub marks, bay 2 clearly.
+  auto first = frame_of(pose(0), f, {0, 1, 2});
+  first.slots[0].score = 0.55;
+  first.slots[1].stub = true;
+  auto out = tr.update(first, f, cv::Mat());
+  ASSERT_EQ(out.slots.size(), 1u);
+  EXPECT_EQ(out.slots[0].track_hits, 1);
+  EXPECT_NEAR((out.slots[0].corners_m[0] - first.slots[2].corners_m[0]).norm(), 0.0, 1e-9);
+  // Bay 2's points only: the others' went with them.
+  EXPECT_EQ(out.marking_points.size(), 2u);
+  // Read again, weakly or not, they stand.
+  auto second = frame_of(pose(1), f, {0, 1, 2});
+  second.slots[0].score = 0.55;
+  second.slots[1].stub = true;
+  out = tr.update(second, f, cv::Mat());
+  EXPECT_EQ(out.slots.size(), 3u);
+  for (const Slot& s : out.slots) EXPECT_FALSE(s.tracked);
+  // Off, every first reading is reported.
+  SlotTracker all(SlotTrackerOptions{.birth_score = 0});
+  EXPECT_EQ(all.update(first, f, cv::Mat()).slots.size(), 3u);
 }
 
 TEST_F(Tracker, BaySeenOnceIsNotCarried) {

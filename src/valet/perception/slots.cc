@@ -222,7 +222,12 @@ std::vector<MarkingPoint> split_only_points(const std::vector<LineSegment>& segs
       // the aisle are), unless a base line joins their far ends. Neither is needed for a bay
       // beside the aisle the vehicle drives, whose entrance runs along the vehicle's heading
       // (the AVM's vertical): such a pair is what a row beside the aisle looks like.
-      const bool along_heading = std::abs(e.x()) / D < std::sin(5.0 * M_PI / 180.0);
+      // Within 5 degrees for a square pair (a parallel bay with one end short, which the lone
+      // bay rule moves out), 3 for an angled one: while the vehicle turns, a mark in the aisle
+      // (the scale line) and a bay's line can line up along the heading within 5 (lots 118,
+      // 122).
+      const bool along_heading =
+          std::abs(e.x()) / D < std::sin((square ? 5.0 : 3.0) * M_PI / 180.0);
       if ((!square || !across_ok) && !along_heading) {
         bool row = false;
         const Vector2d fa = da == a.p0 ? a.p1 : a.p0, fb = db == b.p0 ? b.p1 : b.p0;
@@ -1657,7 +1662,10 @@ SlotDetection SlotDetector::detect(const cv::Mat& image, const AvmFrame& frame) 
       // Stub templates are marks on an entrance line: only two junctions on one can match them.
       const auto m = db.best_match(pf, pmask, fam, slot.angle_deg, 15.0, !weak);
       slot.score = std::max(0.0, m.score);
-      if (m.index >= 0) slot.template_name = db.templates()[m.index].spec.name();
+      if (m.index >= 0) {
+        slot.template_name = db.templates()[m.index].spec.name();
+        slot.stub = db.templates()[m.index].spec.split_m > 0;
+      }
       const bool loose = a.relaxed || b.relaxed;
       if (slot.score < opt_.min_score + (loose ? 0.3 : weak ? 0.15 : -0.15)) {
         det.hypotheses.push_back({a.px, b.px, h.type, slot.score, slot.template_name, "score"});

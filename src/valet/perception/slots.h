@@ -48,6 +48,7 @@ struct Slot {
   bool depth_measured = false;
   double score = 0;        // template-matching score, [0, 1]
   std::string template_name;
+  bool stub = false;  // the best template is a stub one: only short separating marks were seen
   double width_m = 0, depth_m = 0, angle_deg = 90;  // angle between entrance and split lines
   // Not detected in this frame but carried from earlier ones (SlotTracker).
   bool tracked = false;

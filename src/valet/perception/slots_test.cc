@@ -197,7 +197,8 @@ TEST_F(SyntheticSlots, StubLinesOffAnEntranceLine) {
 
 // One angled bay alone: two split lines and nothing else (no entrance line, no third line to
 // make a row, no base line). Found when its entrance runs along the vehicle's heading, as
-// beside the aisle it drives; turned 30 degrees away from that, two lines alone are no bay.
+// beside the aisle it drives; turned 30 degrees (or 4) away from that, two lines alone are no
+// bay.
 TEST_F(SyntheticSlots, LoneAngledBayAlongTheHeading) {
   auto two_lines = [](Scene& sc, const Vector2d& start, const Vector2d& along) {
     const Vector2d into(-along.y(), along.x());  // left of the vehicle for along = down
@@ -216,6 +217,17 @@ TEST_F(SyntheticSlots, LoneAngledBayAlongTheHeading) {
   Scene t = floor_scene(12);
   two_lines(t, {170, 150}, {-std::sin(M_PI / 6), std::cos(M_PI / 6)});
   EXPECT_TRUE(SlotDetector(opt()).detect(t.img, frame).slots.empty());
+  // Turned 4 degrees, as a mark in the aisle and a bay's line line up while the vehicle turns,
+  // the pair needs its row too; turned 2, it still runs along the heading.
+  auto turned = [](double deg) {
+    return Vector2d(-std::sin(deg * M_PI / 180.0), std::cos(deg * M_PI / 180.0));
+  };
+  Scene u = floor_scene(13);
+  two_lines(u, {190, 150}, turned(4.0));
+  EXPECT_TRUE(SlotDetector(opt()).detect(u.img, frame).slots.empty());
+  Scene w = floor_scene(14);
+  two_lines(w, {190, 150}, turned(2.0));
+  expect_found(w, SlotDetector(opt()).detect(w.img, frame), "lone_angled_2deg");
 }
 
 // A lone parallel bay: two short lines across the heading a bay's length apart, nothing else
