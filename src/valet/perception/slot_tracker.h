@@ -35,7 +35,7 @@ struct SlotTrackerOptions {
   // odometry agrees with the last motion, gives way to the odometry (0: no check).
   double max_single_gap_m = 0.05;
   int min_hits = 2;    // detections before a bay is carried into frames that miss it
-  int max_missed = 5;  // consecutive frames a bay is carried without being detected
+  int max_missed = 8;  // consecutive frames a bay is carried without being detected
   // A bay detected in fewer than this share of the frames since it was first detected (a
   // flicker: floor texture read as a bay now and then) is not carried (0: off).
   double min_hit_share = 0.5;

@@ -120,6 +120,17 @@ TEST_F(Tracker, WeakFirstReadingWaitsForASecond) {
   EXPECT_EQ(all.update(first, f, cv::Mat()).slots.size(), 3u);
 }
 
+TEST_F(Tracker, MissedBayIsCarriedForEightFrames) {
+  SlotTracker tr;
+  for (int k = 0; k < 10; ++k) tr.update(frame_of(pose(k), f, {0, 1, 2}), f, cv::Mat());
+  // Bay 1 missed from frame 10 on: carried through frame 17, eight frames, then dropped.
+  for (int k = 10; k < 19; ++k) {
+    const auto out = tr.update(frame_of(pose(k), f, {0, 2}), f, cv::Mat());
+    ASSERT_TRUE(tr.motion_known()) << k;
+    EXPECT_EQ(out.slots.size(), k < 18 ? 3u : 2u) << k;
+  }
+}
+
 TEST_F(Tracker, BaySeenOnceIsNotCarried) {
   SlotTracker tr;
   tr.update(frame_of(pose(0), f, {0, 2}), f, cv::Mat());
