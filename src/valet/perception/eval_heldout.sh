@@ -3,7 +3,7 @@
 # while developing the detector), indoor with glare and outdoor, passenger and ride-on rigs,
 # every bay type with and without base lines; 60 AVM frames each (300 in all).
 #
-#   [SET=1|2|...|12] [TRACK=1] src/valet/perception/eval_heldout.sh [OUT] [--render-only|--detect-only]
+#   [SET=1|2|...|13] [TRACK=1] src/valet/perception/eval_heldout.sh [OUT] [--render-only|--detect-only]
 #
 # TRACK=1 runs the detector with --track (slots followed over each recording's frames, the ones
 # a frame misses carried into it); without it every frame is judged on its own detections.
@@ -35,8 +35,10 @@
 # 313, and 157 and 370: the first from 152 and 364 up with wear over 0.4) was held out until
 # the session's final code. SET=12 (128 and 129, never drawn before, 234, 235, 315, and 164 and
 # 383: the first from 158 and 371 up with wear over 0.4; outdoor seeds 219-233 skipped, used by
-# the camera-parking and arrow runs) was held out from the eighteenth session until its final
-# code.
+# the camera-parking and arrow runs) was held out in the eighteenth session until its first
+# run, after which the tracker carried bays longer (chosen on sets 5-12); SET=13 (130 and 131,
+# never drawn before, 236, 237, 316, and 165 and 390: the first from 165 and 384 up with wear
+# over 0.4) was held out until that session's final code.
 #
 # Renders into OUT (default /tmp/valet-heldout), runs `valet detect slots` on every recording
 # (passenger lots with --avm-scale 1.6: their aisles, sized by the car's turning circle, put the
@@ -50,7 +52,17 @@ OUT=${1:-/tmp/valet-heldout}
 MODE=${2:-all}
 ROOT=$(cd "$(dirname "$0")/../../.." && pwd)
 # seed kind rig frames stride avm-scale
-if [ "${SET:-1}" = 12 ]; then
+if [ "${SET:-1}" = 13 ]; then
+  LOTS=(
+    "130 indoor passenger 240 4 1.6"
+    "131 indoor passenger 240 4 1.6"
+    "236 outdoor passenger 240 4 1.6"
+    "237 outdoor rideon 480 8 1"
+    "316 indoor rideon 480 8 1"
+    "165 indoor passenger 240 4 1.6"
+    "390 indoor rideon 480 8 1"
+  )
+elif [ "${SET:-1}" = 12 ]; then
   LOTS=(
     "128 indoor passenger 240 4 1.6"
     "129 indoor passenger 240 4 1.6"
@@ -169,7 +181,7 @@ elif [ "${SET:-1}" = 1 ]; then
     "301 indoor rideon 480 8 1"
   )
 else
-  echo "eval_heldout.sh: SET=$SET: no such set (1 to 12)" >&2
+  echo "eval_heldout.sh: SET=$SET: no such set (1 to 13)" >&2
   exit 2
 fi
 mkdir -p "$OUT"
