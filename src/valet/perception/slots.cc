@@ -1164,6 +1164,26 @@ Occupancy judge_occupancy(const cv::Mat& image, const cv::Mat& gray, const cv::M
       cv::meanStdDev(col, mu, sd, vfl);
       double sdmax = 0;
       for (int ch = 0; ch < 3; ++ch) sdmax = std::max(sdmax, sd[ch]);
+      // Again without the floor sample's outliers (glare marks, stains), which widen the
+      // spread enough for a car near the floor's colour to pass as floor. Once: clipped again
+      // and again, the spread of real floors (PS2.0) shrinks below their texture in the bay.
+      {
+        cv::Mat keep = vfl.clone();
+        for (int y = 0; y < box.height; ++y) {
+          const cv::Vec3b* cp = col.ptr<cv::Vec3b>(y);
+          uchar* kp = keep.ptr<uchar>(y);
+          for (int x = 0; x < box.width; ++x) {
+            for (int ch = 0; ch < 3 && kp[x]; ++ch) {
+              if (std::abs(cp[x][ch] - mu[ch]) > 2.0 * std::max(sd[ch], 1.0)) kp[x] = 0;
+            }
+          }
+        }
+        if (cv::countNonZero(keep) > nfl / 2) {
+          cv::meanStdDev(col, mu, sd, keep);
+          sdmax = 0;
+          for (int ch = 0; ch < 3; ++ch) sdmax = std::max(sdmax, sd[ch]);
+        }
+      }
       const double thr = std::max(30.0, 2.5 * sdmax);
       // dev: unlike the floor; dev2: at half the threshold (for the stain rule below).
       const double thr2 = std::max(15.0, 0.5 * thr);

@@ -892,6 +892,23 @@ TEST_F(SyntheticSlots, StainsLeaveABayEmptyButTyresAndLargeBlobsDoNot) {
   EXPECT_EQ(middle_empty(large), 0);
 }
 
+// A car 40 grey levels over the floor, and a glare patch on the floor just in front of its
+// bay's entrance: the patch is no part of the floor the car is compared with, so the bay is
+// occupied (with the patch in, the floor's spread let the car pass as floor).
+TEST_F(SyntheticSlots, GlareInFrontOfTheEntranceDoesNotHideACar) {
+  const int y0 = 40 + 156;  // the middle bay: y 196..352, x 26..200
+  Scene s = floor_scene(36);
+  bay_row(s, {200, 40}, {0, 1}, {-1, 0}, 3, 2.6, 2.9, 90, true);
+  cv::rectangle(s.img, cv::Rect(40, y0 + 28, 145, 100), cv::Scalar::all(156), cv::FILLED);
+  cv::rectangle(s.img, cv::Rect(214, y0 + 60, 20, 20), cv::Scalar::all(235), cv::FILLED);
+  int occupied = -1;
+  for (const auto& sl : SlotDetector(opt()).detect(s.img, frame).slots) {
+    const double cy = 0.5 * (sl.corners[0].y() + sl.corners[1].y());
+    if (std::abs(cy - (y0 + 78)) < 30) occupied = sl.occupied ? 1 : 0;
+  }
+  EXPECT_EQ(occupied, 1);
+}
+
 TEST_F(SyntheticSlots, EmptyFloorGivesNothing) {
   Scene s = floor_scene(7);
   paint(s.img, {100, 50}, {100, 550});  // a lone lane line
