@@ -3,7 +3,7 @@
 # while developing the detector), indoor with glare and outdoor, passenger and ride-on rigs,
 # every bay type with and without base lines; 60 AVM frames each (300 in all).
 #
-#   [SET=1|2|...|13] [TRACK=1] src/valet/perception/eval_heldout.sh [OUT] [--render-only|--detect-only]
+#   [SET=1|2|...|14] [TRACK=1] src/valet/perception/eval_heldout.sh [OUT] [--render-only|--detect-only]
 #
 # TRACK=1 runs the detector with --track (slots followed over each recording's frames, the ones
 # a frame misses carried into it); without it every frame is judged on its own detections.
@@ -38,7 +38,10 @@
 # the camera-parking and arrow runs) was held out in the eighteenth session until its first
 # run, after which the tracker carried bays longer (chosen on sets 5-12); SET=13 (130 and 131,
 # never drawn before, 236, 237, 316, and 165 and 390: the first from 165 and 384 up with wear
-# over 0.4) was held out until that session's final code.
+# over 0.4) was held out until its first run, which showed occupied bays reported empty (a car
+# near the floor's colour); after the occupancy change that followed, SET=14 (132 and 133, never
+# drawn before, 238, 239, 317, and 166 and 394: the first from 166 and 391 up with wear over
+# 0.4) was held out until the session's final code.
 #
 # Renders into OUT (default /tmp/valet-heldout), runs `valet detect slots` on every recording
 # (passenger lots with --avm-scale 1.6: their aisles, sized by the car's turning circle, put the
@@ -52,7 +55,17 @@ OUT=${1:-/tmp/valet-heldout}
 MODE=${2:-all}
 ROOT=$(cd "$(dirname "$0")/../../.." && pwd)
 # seed kind rig frames stride avm-scale
-if [ "${SET:-1}" = 13 ]; then
+if [ "${SET:-1}" = 14 ]; then
+  LOTS=(
+    "132 indoor passenger 240 4 1.6"
+    "133 indoor passenger 240 4 1.6"
+    "238 outdoor passenger 240 4 1.6"
+    "239 outdoor rideon 480 8 1"
+    "317 indoor rideon 480 8 1"
+    "166 indoor passenger 240 4 1.6"
+    "394 indoor rideon 480 8 1"
+  )
+elif [ "${SET:-1}" = 13 ]; then
   LOTS=(
     "130 indoor passenger 240 4 1.6"
     "131 indoor passenger 240 4 1.6"
@@ -181,7 +194,7 @@ elif [ "${SET:-1}" = 1 ]; then
     "301 indoor rideon 480 8 1"
   )
 else
-  echo "eval_heldout.sh: SET=$SET: no such set (1 to 13)" >&2
+  echo "eval_heldout.sh: SET=$SET: no such set (1 to 14)" >&2
   exit 2
 fi
 mkdir -p "$OUT"
