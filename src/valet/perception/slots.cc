@@ -1160,26 +1160,29 @@ Occupancy judge_occupancy(const cv::Mat& image, const cv::Mat& gray, const cv::M
       // an obstacle. Counted separately in the near and the far half of the bay, since a
       // parked car often leaves the entrance part free.
       const cv::Mat col = image(box);
+      // The floor sample is a strip before the entrance: read over its own bounding box.
+      const cv::Rect fr = cv::boundingRect(floor) & cv::Rect(0, 0, box.width, box.height);
+      const cv::Mat fcol = col(fr), ffl = vfl(fr);
       cv::Scalar mu, sd;
-      cv::meanStdDev(col, mu, sd, vfl);
+      cv::meanStdDev(fcol, mu, sd, ffl);
       double sdmax = 0;
       for (int ch = 0; ch < 3; ++ch) sdmax = std::max(sdmax, sd[ch]);
       // Again without the floor sample's outliers (glare marks, stains), which widen the
       // spread enough for a car near the floor's colour to pass as floor. Once: clipped again
       // and again, the spread of real floors (PS2.0) shrinks below their texture in the bay.
       {
-        cv::Mat keep = vfl.clone();
-        for (int y = 0; y < box.height; ++y) {
-          const cv::Vec3b* cp = col.ptr<cv::Vec3b>(y);
+        cv::Mat keep = ffl.clone();
+        for (int y = 0; y < fr.height; ++y) {
+          const cv::Vec3b* cp = fcol.ptr<cv::Vec3b>(y);
           uchar* kp = keep.ptr<uchar>(y);
-          for (int x = 0; x < box.width; ++x) {
+          for (int x = 0; x < fr.width; ++x) {
             for (int ch = 0; ch < 3 && kp[x]; ++ch) {
               if (std::abs(cp[x][ch] - mu[ch]) > 2.0 * std::max(sd[ch], 1.0)) kp[x] = 0;
             }
           }
         }
         if (cv::countNonZero(keep) > nfl / 2) {
-          cv::meanStdDev(col, mu, sd, keep);
+          cv::meanStdDev(fcol, mu, sd, keep);
           sdmax = 0;
           for (int ch = 0; ch < 3; ++ch) sdmax = std::max(sdmax, sd[ch]);
         }

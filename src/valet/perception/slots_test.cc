@@ -134,6 +134,17 @@ class SyntheticSlots : public ::testing::Test {
     o.vehicle_mask = Scene().vehicle;
     return o;
   }
+  // The middle bay of a row of three from (200, 40) down (y 196..352): 1 if detected and
+  // empty, 0 if occupied, -1 if not detected.
+  int middle_empty(const Scene& s, const SlotDetectorOptions& o) const {
+    int empty = -1;
+    for (const auto& sl : SlotDetector(o).detect(s.img, frame).slots) {
+      const double cy = 0.5 * (sl.corners[0].y() + sl.corners[1].y());
+      if (std::abs(cy - (196 + 78)) < 30) empty = sl.occupied ? 0 : 1;
+    }
+    return empty;
+  }
+  int middle_empty(const Scene& s) const { return middle_empty(s, opt()); }
   AvmFrame frame;
 };
 
@@ -844,14 +855,6 @@ TEST_F(SyntheticSlots, ShortEndOfALoneBayStopsOnTheEntranceLineItMeets) {
 // the stains, is occupied; so is a stain larger than 1.2 m.
 TEST_F(SyntheticSlots, StainsLeaveABayEmptyButTyresAndLargeBlobsDoNot) {
   const int y0 = 40 + 156;  // the middle bay: y 196..352, x 26..200
-  auto middle_empty = [&](const Scene& s) {
-    int empty = -1;
-    for (const auto& sl : SlotDetector(opt()).detect(s.img, frame).slots) {
-      const double cy = 0.5 * (sl.corners[0].y() + sl.corners[1].y());
-      if (std::abs(cy - (y0 + 78)) < 30) empty = sl.occupied ? 0 : 1;
-    }
-    return empty;
-  };
   auto darken = [](Scene& s, const std::vector<cv::Point>& at, int r) {
     cv::Mat m(s.img.size(), CV_32F, cv::Scalar(0));
     for (const auto& p : at) cv::circle(m, p, r, cv::Scalar(1.0), cv::FILLED, cv::LINE_AA);
@@ -870,12 +873,8 @@ TEST_F(SyntheticSlots, StainsLeaveABayEmptyButTyresAndLargeBlobsDoNot) {
   EXPECT_EQ(middle_empty(stains), 1);
   SlotDetectorOptions off = opt();
   off.stain_max_m = 0;
-  int guarded = -1;
-  for (const auto& sl : SlotDetector(off).detect(stains.img, frame).slots) {
-    const double cy = 0.5 * (sl.corners[0].y() + sl.corners[1].y());
-    if (std::abs(cy - (y0 + 78)) < 30) guarded = sl.occupied ? 1 : 0;
-  }
-  EXPECT_EQ(guarded, 1) << "the stains no longer make the bay read occupied without the rule";
+  EXPECT_EQ(middle_empty(stains, off), 0)
+      << "the stains no longer make the bay read occupied without the rule";
 
   Scene car = floor_scene(34);
   bay_row(car, {200, 40}, {0, 1}, {-1, 0}, 3, 2.6, 2.9, 90, true);
@@ -901,12 +900,7 @@ TEST_F(SyntheticSlots, GlareInFrontOfTheEntranceDoesNotHideACar) {
   bay_row(s, {200, 40}, {0, 1}, {-1, 0}, 3, 2.6, 2.9, 90, true);
   cv::rectangle(s.img, cv::Rect(40, y0 + 28, 145, 100), cv::Scalar::all(156), cv::FILLED);
   cv::rectangle(s.img, cv::Rect(214, y0 + 60, 20, 20), cv::Scalar::all(235), cv::FILLED);
-  int occupied = -1;
-  for (const auto& sl : SlotDetector(opt()).detect(s.img, frame).slots) {
-    const double cy = 0.5 * (sl.corners[0].y() + sl.corners[1].y());
-    if (std::abs(cy - (y0 + 78)) < 30) occupied = sl.occupied ? 1 : 0;
-  }
-  EXPECT_EQ(occupied, 1);
+  EXPECT_EQ(middle_empty(s), 0);
 }
 
 TEST_F(SyntheticSlots, EmptyFloorGivesNothing) {
