@@ -1,6 +1,7 @@
 #include "valet/perception/slots.h"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <cstring>
 #include <limits>
@@ -1034,57 +1035,65 @@ cv::Mat stain_mask(const cv::Mat& blobs, const cv::Mat& inside, const cv::Mat& s
   const int w = blobs.cols, h = blobs.rows;
   cv::Mat out(h, w, CV_8U, cv::Scalar(0));
   if (w == 0 || h == 0) return out;
-  const cv::Mat set = blobs & inside;
+  // A one-pixel frame of zeros round the set: neighbours need no bounds test. A pixel is
+  // cleared once it is on the stack, so the set doubles as the visited mark.
+  const int pw = w + 2;
+  std::vector<uchar> todo(size_t(pw) * (h + 2), 0);
+  for (int y = 0; y < h; ++y) {
+    const uchar* bp = blobs.ptr<uchar>(y);
+    const uchar* ip = inside.ptr<uchar>(y);
+    uchar* tp = &todo[size_t(y + 1) * pw + 1];
+    for (int x = 0; x < w; ++x) tp[x] = (bp[x] & ip[x]) != 0;
+  }
   const Vector2d a(f0.x, f0.y), d = Vector2d(f1.x - f0.x, f1.y - f0.y).normalized();
   auto at_limit = [&](int x, int y) {
     if ((cut[0] && x < 2) || (cut[1] && y < 2) || (cut[2] && x >= w - 2) ||
         (cut[3] && y >= h - 2)) {
       return true;
     }
-    for (int dy = -2; dy <= 2; ++dy) {
-      for (int dx = -2; dx <= 2; ++dx) {
-        const int u = x + dx, v = y + dy;
-        if (u >= 0 && v >= 0 && u < w && v < h && !seen.at<uchar>(v, u)) return true;
+    for (int v = std::max(0, y - 2); v <= std::min(h - 1, y + 2); ++v) {
+      const uchar* sp = seen.ptr<uchar>(v);
+      for (int u = std::max(0, x - 2); u <= std::min(w - 1, x + 2); ++u) {
+        if (!sp[u]) return true;
       }
     }
     return std::abs(cross2(d, Vector2d(x, y) - a)) < far_tol;
   };
-  const double max_area = 0.5 * max_px * max_px;
-  std::vector<uchar> visited(size_t(w) * h, 0);
+  const double max_area = 0.5 * max_px * max_px, max_diag2 = max_px * max_px;
+  const int step[8] = {-pw - 1, -pw, -pw + 1, -1, 1, pw - 1, pw, pw + 1};
   std::vector<int> stack, members;
   for (int sy = 0; sy < h; ++sy) {
     for (int sx = 0; sx < w; ++sx) {
-      if (!set.at<uchar>(sy, sx) || visited[size_t(sy) * w + sx]) continue;
+      const int s0 = (sy + 1) * pw + sx + 1;
+      if (!todo[s0]) continue;
       int x0 = sx, x1 = sx, y0 = sy, y1 = sy;
+      // Members and extent only grow, so a blob small at the end was small throughout and
+      // every member of it was tested against the limits.
       auto small = [&] {
-        return members.size() <= max_area && std::hypot(x1 - x0 + 1.0, y1 - y0 + 1.0) <= max_px;
+        const double dx = x1 - x0 + 1.0, dy = y1 - y0 + 1.0;
+        return members.size() <= max_area && dx * dx + dy * dy <= max_diag2;
       };
       bool cut_off = false;
       members.clear();
-      stack.assign(1, sy * w + sx);
-      visited[size_t(sy) * w + sx] = 1;
+      stack.assign(1, s0);
+      todo[s0] = 0;
       while (!stack.empty()) {
         const int q = stack.back();
         stack.pop_back();
         members.push_back(q);
-        const int qx = q % w, qy = q / w;
+        const int qx = q % pw - 1, qy = q / pw - 1;
         x0 = std::min(x0, qx), x1 = std::max(x1, qx);
         y0 = std::min(y0, qy), y1 = std::max(y1, qy);
         if (!cut_off && small()) cut_off = at_limit(qx, qy);  // only while it may be a stain
-        for (int dy = -1; dy <= 1; ++dy) {
-          for (int dx = -1; dx <= 1; ++dx) {
-            const int u = qx + dx, v = qy + dy;
-            if (u < 0 || v < 0 || u >= w || v >= h) continue;
-            const size_t k = size_t(v) * w + u;
-            if (set.at<uchar>(v, u) && !visited[k]) {
-              visited[k] = 1;
-              stack.push_back(v * w + u);
-            }
+        for (int k : step) {
+          if (todo[q + k]) {
+            todo[q + k] = 0;
+            stack.push_back(q + k);
           }
         }
       }
       if (!cut_off && small()) {
-        for (int q : members) out.at<uchar>(q / w, q % w) = 255;
+        for (int q : members) out.at<uchar>(q / pw - 1, q % pw - 1) = 255;
       }
     }
   }
@@ -1190,16 +1199,24 @@ Occupancy judge_occupancy(const cv::Mat& image, const cv::Mat& gray, const cv::M
       const double thr = std::max(30.0, 2.5 * sdmax);
       // dev: unlike the floor; dev2: at half the threshold (for the stain rule below).
       const double thr2 = std::max(15.0, 0.5 * thr);
-      cv::Mat dev(box.size(), CV_8U, cv::Scalar(0)), dev2(box.size(), CV_8U, cv::Scalar(0));
+      // Per channel and grey level: bit 0 past thr, bit 1 past thr2 (a pixel's largest
+      // channel deviation is past a threshold iff one channel's is).
+      std::array<std::array<uchar, 256>, 3> past{};
+      for (int ch = 0; ch < 3; ++ch) {
+        for (int v = 0; v < 256; ++v) {
+          const double dv = std::abs(v - mu[ch]);
+          past[ch][v] = uchar((dv > thr ? 1 : 0) | (dv > thr2 ? 2 : 0));
+        }
+      }
+      cv::Mat dev(box.size(), CV_8U), dev2(box.size(), CV_8U);
       for (int y = 0; y < box.height; ++y) {
         const cv::Vec3b* cp = col.ptr<cv::Vec3b>(y);
         unsigned char* dp = dev.ptr<unsigned char>(y);
         unsigned char* dp2 = dev2.ptr<unsigned char>(y);
         for (int x = 0; x < box.width; ++x) {
-          double dmax = 0;
-          for (int ch = 0; ch < 3; ++ch) dmax = std::max(dmax, std::abs(cp[x][ch] - mu[ch]));
-          dp[x] = dmax > thr ? 255 : 0;
-          dp2[x] = dmax > thr2 ? 255 : 0;
+          const uchar b = past[0][cp[x][0]] | past[1][cp[x][1]] | past[2][cp[x][2]];
+          dp[x] = (b & 1) ? 255 : 0;
+          dp2[x] = (b & 2) ? 255 : 0;
         }
       }
       cv::Mat near_m(box.size(), CV_8U, cv::Scalar(0));
