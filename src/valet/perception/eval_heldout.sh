@@ -3,7 +3,7 @@
 # while developing the detector), indoor with glare and outdoor, passenger and ride-on rigs,
 # every bay type with and without base lines; 60 AVM frames each (300 in all).
 #
-#   [SET=1|2|...|14] [TRACK=1] src/valet/perception/eval_heldout.sh [OUT] [--render-only|--detect-only]
+#   [SET=1|2|...|16] [TRACK=1] src/valet/perception/eval_heldout.sh [OUT] [--render-only|--detect-only]
 #
 # TRACK=1 runs the detector with --track (slots followed over each recording's frames, the ones
 # a frame misses carried into it); without it every frame is judged on its own detections.
@@ -41,7 +41,10 @@
 # over 0.4) was held out until its first run, which showed occupied bays reported empty (a car
 # near the floor's colour); after the occupancy change that followed, SET=14 (132 and 133, never
 # drawn before, 238, 239, 317, and 166 and 394: the first from 166 and 391 up with wear over
-# 0.4) was held out until the session's final code.
+# 0.4) was held out until the session's final code. SET=15 (134 and 135, never drawn before,
+# 240, 241, 318, and 167 and 399: the first from 167 and 395 up with wear over 0.4) and SET=16
+# (136, 137, 242, 243, 319, and 168 and 401, the next such) were drawn up in the nineteenth
+# session and held out from it until their first runs.
 #
 # Renders into OUT (default /tmp/valet-heldout), runs `valet detect slots` on every recording
 # (passenger lots with --avm-scale 1.6: their aisles, sized by the car's turning circle, put the
@@ -55,7 +58,27 @@ OUT=${1:-/tmp/valet-heldout}
 MODE=${2:-all}
 ROOT=$(cd "$(dirname "$0")/../../.." && pwd)
 # seed kind rig frames stride avm-scale
-if [ "${SET:-1}" = 14 ]; then
+if [ "${SET:-1}" = 16 ]; then
+  LOTS=(
+    "136 indoor passenger 240 4 1.6"
+    "137 indoor passenger 240 4 1.6"
+    "242 outdoor passenger 240 4 1.6"
+    "243 outdoor rideon 480 8 1"
+    "319 indoor rideon 480 8 1"
+    "168 indoor passenger 240 4 1.6"
+    "401 indoor rideon 480 8 1"
+  )
+elif [ "${SET:-1}" = 15 ]; then
+  LOTS=(
+    "134 indoor passenger 240 4 1.6"
+    "135 indoor passenger 240 4 1.6"
+    "240 outdoor passenger 240 4 1.6"
+    "241 outdoor rideon 480 8 1"
+    "318 indoor rideon 480 8 1"
+    "167 indoor passenger 240 4 1.6"
+    "399 indoor rideon 480 8 1"
+  )
+elif [ "${SET:-1}" = 14 ]; then
   LOTS=(
     "132 indoor passenger 240 4 1.6"
     "133 indoor passenger 240 4 1.6"
@@ -194,7 +217,7 @@ elif [ "${SET:-1}" = 1 ]; then
     "301 indoor rideon 480 8 1"
   )
 else
-  echo "eval_heldout.sh: SET=$SET: no such set (1 to 14)" >&2
+  echo "eval_heldout.sh: SET=$SET: no such set (1 to 16)" >&2
   exit 2
 fi
 mkdir -p "$OUT"
