@@ -52,12 +52,15 @@ double sample(const cv::Mat& gray, const Vector2d& p) {
 // Whether paint joins a separating line's end `end` (direction `out`, pointing away from the
 // line) to the crossing `x` with an entrance line: a real junction is painted all the way,
 // while a split line that merely stops near some other line-like mark (a glare streak, a
-// neighbouring marking) leaves floor in between. The paint level is read just inside the
-// line's end, the floor level beside it.
+// lamp's glare dash in the aisle, a neighbouring marking) leaves floor in between. The
+// entrance line's own paint (its near edge `edge` px before x along `out`) is no bridge, except
+// where the floor left before it is under `min_gap` px: there the edge is too uncertain, and a
+// thin line's last pixels before the junction read dim, so the whole way is read. The paint
+// level is read just inside the line's end, the floor level beside it.
 bool bridged(const cv::Mat& gray, const LineSegment& split, const Vector2d& end,
-             const Vector2d& out, const Vector2d& x) {
-  const double gap = out.dot(x - end);
-  if (gap < 2.0) return true;
+             const Vector2d& out, const Vector2d& x, double edge, double min_gap) {
+  const double full = out.dot(x - end);
+  if (full < 2.0) return true;
   const double hw = 0.5 * std::max(2.0, split.width);
   const Vector2d n = split.normal();
   const Vector2d in = end - out * std::max(2.0, hw);
@@ -68,16 +71,20 @@ bool bridged(const cv::Mat& gray, const LineSegment& split, const Vector2d& end,
   // Half the line's own contrast: a glare blob's fringe next to a line end is brighter than
   // the floor, not as bright as paint.
   const double thr = floor_lvl + 0.5 * (paint - floor_lvl);
-  int n_s = 0, n_bright = 0;
-  for (double t = 1.0; t < gap; t += 1.0) {
-    ++n_s;
-    // Across the line's width: the extrapolated centre line may drift a pixel or two.
-    const Vector2d c = end + out * t;
-    const double v = std::max(
-        {sample(gray, c), sample(gray, c + n * (0.5 * hw)), sample(gray, c - n * (0.5 * hw))});
-    if (v >= thr) ++n_bright;
-  }
-  return n_s == 0 || n_bright >= 0.3 * n_s;
+  // Painted over at least 30 % of the way to `upto` px out.
+  auto painted_to = [&](double upto) {
+    int n_s = 0, n_bright = 0;
+    for (double t = 1.0; t < upto; t += 1.0) {
+      ++n_s;
+      // Across the line's width: the extrapolated centre line may drift a pixel or two.
+      const Vector2d c = end + out * t;
+      const double v = std::max(
+          {sample(gray, c), sample(gray, c + n * (0.5 * hw)), sample(gray, c - n * (0.5 * hw))});
+      if (v >= thr) ++n_bright;
+    }
+    return n_s == 0 || n_bright >= 0.3 * n_s;
+  };
+  return painted_to(full) && (full - edge < min_gap || painted_to(full - edge));
 }
 
 // The paint a line carries: contrast times width, since blur (far from the cameras) spreads a
@@ -112,12 +119,14 @@ std::vector<MarkingPoint> find_junctions(const std::vector<LineSegment>& segs, c
       const double short_tol = 1.5 * px.tol + 0.5 * b.width;
       const double over_tol = 0.5 * px.tol + 0.5 * b.width;
       Vector2d split_dir;
+      // Along the split line, the entrance line's near edge lies this far before the crossing.
+      const double edge = 0.5 * b.width / std::max(0.3, std::abs(cross2(a.dir, b.dir)));
       if (ta > -short_tol && ta < over_tol) {
         split_dir = a.dir;
-        if (!bridged(gray, a, a.p0, -a.dir, *x)) continue;
+        if (!bridged(gray, a, a.p0, -a.dir, *x, edge, 0.5 * px.tol)) continue;
       } else if (ta < a.length + short_tol && ta > a.length - over_tol) {
         split_dir = -a.dir;
-        if (!bridged(gray, a, a.p1, a.dir, *x)) continue;
+        if (!bridged(gray, a, a.p1, a.dir, *x, edge, 0.5 * px.tol)) continue;
       } else {
         continue;
       }

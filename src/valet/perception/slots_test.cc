@@ -564,6 +564,24 @@ TEST_F(SyntheticSlots, JunctionOnAGlareDashFollowsItsRow) {
   EXPECT_EQ(on_dash, 1) << "the test no longer builds the case it guards";
 }
 
+// A row of three bays without an entrance line along an aisle lit by a row of lamps: each
+// separating line's extension crosses a glare dash whose middle is 0.45 m out, 0.27 m along
+// the line's path and 0.5 m across it (as on lot 133 of held-out set 14). The dashes are in line,
+// so row alignment cannot tell. The dash's own paint is no bridge between a line's end and
+// it (the 0.2 m of floor before it is), so no junction lands on the dashes: the entrances
+// stay at the line ends. Counting the dash's paint as bridge puts every point on the dashes.
+TEST_F(SyntheticSlots, GlareDashesInLineBeforeTheLineEndsAreNoEntranceLine) {
+  Scene s = floor_scene(34);
+  const double sp = 2.6 * kPpm, depth = 2.6 * kPpm, out = 0.45 * kPpm, half = 0.115 * kPpm;
+  for (int i = 0; i < 4; ++i) {
+    const Vector2d p(420, 40 + i * sp);
+    paint(s.img, p, p + Vector2d(depth, 0), 0.18);
+    paint(s.img, p + Vector2d(-out, -half), p + Vector2d(-out, half), 0.27);
+    if (i < 3) s.entrances.push_back({p, p + Vector2d(0, sp)});
+  }
+  expect_found(s, SlotDetector(opt()).detect(s.img, frame), "glare_dashes");
+}
+
 // A lone bay without an entrance line (no row to align it by) whose second separating line
 // ends 0.2 m before a lamp's glare on a glossy floor: a blurred bright blob lying across the
 // line's direction, which reads as a short entrance line. The blob's fringe reaches the line
