@@ -275,6 +275,41 @@ double mean_contrast(const cv::Mat& gray, const cv::Mat& roi, const Eigen::Vecto
 
 }  // namespace
 
+int merge_second_fits(std::vector<LineSegment>& segs, double max_deg) {
+  const double cos_max = std::cos(max_deg * M_PI / 180.0);
+  // A segment overlapping a longer one, both its ends within half a line width of it.
+  std::vector<char> gone(segs.size(), 0);
+  int merged = 0;
+  for (size_t i = 0; i < segs.size(); ++i) {
+    const LineSegment& s = segs[i];
+    for (size_t j = 0; j < segs.size() && !gone[i]; ++j) {
+      LineSegment& l = segs[j];
+      if (j == i || gone[j] || l.length <= s.length || std::abs(l.dir.dot(s.dir)) < cos_max) {
+        continue;
+      }
+      const double tol = std::max(2.0, 0.5 * std::max(l.width, s.width));
+      if (std::abs(l.offset(s.p0)) > tol || std::abs(l.offset(s.p1)) > tol) continue;
+      double a = l.along(s.p0), b = l.along(s.p1);
+      if (a > b) std::swap(a, b);
+      if (b < 0 || a > l.length) continue;  // no overlap
+      const double lo = std::min(0.0, a), hi = std::max(l.length, b);
+      const Eigen::Vector2d p0 = l.p0;
+      l.p0 = p0 + lo * l.dir;
+      l.p1 = p0 + hi * l.dir;
+      l.length = hi - lo;
+      l.support += s.support;
+      gone[i] = 1;
+      ++merged;
+    }
+  }
+  std::vector<LineSegment> rest;
+  for (size_t i = 0; i < segs.size(); ++i) {
+    if (!gone[i]) rest.push_back(segs[i]);
+  }
+  segs = std::move(rest);
+  return merged;
+}
+
 int align_to_line_families(std::vector<LineSegment>& segs, const cv::Mat& gray, const cv::Mat& roi,
                            double long_px, double max_deg) {
   const double cos_max = std::cos(max_deg * M_PI / 180.0);
@@ -310,35 +345,7 @@ int align_to_line_families(std::vector<LineSegment>& segs, const cv::Mat& gray, 
     s.dir = d;
     ++turned;
   }
-  // Second fits of one line: a segment overlapping a longer one, both its ends within half a
-  // line width of it.
-  std::vector<char> gone(segs.size(), 0);
-  for (size_t i = 0; i < segs.size(); ++i) {
-    const LineSegment& s = segs[i];
-    for (size_t j = 0; j < segs.size() && !gone[i]; ++j) {
-      LineSegment& l = segs[j];
-      if (j == i || gone[j] || l.length <= s.length || std::abs(l.dir.dot(s.dir)) < cos_max) {
-        continue;
-      }
-      const double tol = std::max(2.0, 0.5 * std::max(l.width, s.width));
-      if (std::abs(l.offset(s.p0)) > tol || std::abs(l.offset(s.p1)) > tol) continue;
-      double a = l.along(s.p0), b = l.along(s.p1);
-      if (a > b) std::swap(a, b);
-      if (b < 0 || a > l.length) continue;  // no overlap
-      const double lo = std::min(0.0, a), hi = std::max(l.length, b);
-      const Eigen::Vector2d p0 = l.p0;
-      l.p0 = p0 + lo * l.dir;
-      l.p1 = p0 + hi * l.dir;
-      l.length = hi - lo;
-      l.support += s.support;
-      gone[i] = 1;
-    }
-  }
-  std::vector<LineSegment> rest;
-  for (size_t i = 0; i < segs.size(); ++i) {
-    if (!gone[i]) rest.push_back(segs[i]);
-  }
-  segs = std::move(rest);
+  merge_second_fits(segs, max_deg);
   return turned;
 }
 
