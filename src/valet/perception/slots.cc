@@ -2286,17 +2286,31 @@ std::optional<double> SlotDetector::measure_back(const cv::Mat& image, const Avm
   }
   std::sort(ends.begin(), ends.end(), [](const End& x, const End& y) { return x.d < y.d; });
   // A wall across the row: past that depth the image differs from the floor before it nearly
-  // everywhere along the row (parked cars leave floor between them).
+  // everywhere along the row where floor shows before it (parked cars leave floor between
+  // them; cars parked against the wall in the neighbouring bays hide its foot, and where they
+  // stand is no evidence either way). The floor is the bay's own, just before that depth (the
+  // bay to park in is empty). A car in the facing bay is no wall: the floor goes on past the
+  // depth beside it.
   auto wall_at = [&](double d) {
-    int in_view = 0, other = 0;
+    std::vector<double> own;
+    for (double u = 0.15 * D; u <= 0.85 * D; u += 2.0) {
+      const Vector2d q = a + eu * (u + d * slant) + n * (d - 0.6 * tol);
+      if (inside(roi, q, 0)) own.push_back(sample(gray, q));
+    }
+    if (own.size() < 3) return false;
+    std::nth_element(own.begin(), own.begin() + own.size() / 2, own.end());
+    const double floor_lvl = own[own.size() / 2];
+    int on_floor = 0, other = 0;
     for (double u = -D; u <= 2.0 * D; u += 2.0) {
       const Vector2d c = a + eu * (u + d * slant) + n * d;
       const Vector2d p = c + n * (0.6 * tol), q = c - n * (0.6 * tol);
       if (!inside(roi, p, 0) || !inside(roi, q, 0)) continue;
-      ++in_view;
-      if (std::abs(sample(gray, p) - sample(gray, q)) > 0.35 * c_ref) ++other;
+      const double vq = sample(gray, q);
+      if (std::abs(vq - floor_lvl) > 0.25 * c_ref) continue;
+      ++on_floor;
+      if (std::abs(sample(gray, p) - vq) > 0.25 * c_ref) ++other;
     }
-    return in_view >= 0.5 * D && other >= 0.8 * in_view;
+    return on_floor >= 0.5 * D && other >= 0.8 * on_floor;
   };
   // The largest group within 0.15 m (full-size lot), two lines at least, all open or at a wall;
   // of groups as large, the farthest. Its farthest end is the depth: worn paint ends short of

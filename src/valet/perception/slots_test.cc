@@ -688,11 +688,24 @@ TEST_F(SyntheticSlots, BayRunningPastTheImageBorderIsNotReportedEmpty) {
 
 // A second look from inside a bay (the car's mask over its middle): its back is read from a
 // base line, else from the separating lines' ends when they end in view on open floor or at a
-// wall across the row; not when they run on past the image, end where the image is unseen, or
-// run on under a car in the facing bay.
+// wall across the row (also with cars parked against it in the neighbouring bays, where only
+// the bay's own stretch shows the wall's foot: passenger lot 226 of the camera-parking seeds);
+// not when they run on past the image, end where the image is unseen, or run on under a car in
+// the facing bay (the floor goes on past the depth beside it).
 TEST_F(SyntheticSlots, BackOfAKnownBayReadFromInside) {
   const Vector2d a(225, 170), b(375, 170), axis(0, 1);  // the middle bay of three, 2.5 m wide
-  enum Past { kFloor, kUnseen, kWall, kCar, kParkedBeside, kCurb, kCurbWorn, kWorn, kEdge };
+  enum Past {
+    kFloor,
+    kUnseen,
+    kWall,
+    kWallParked,
+    kCar,
+    kParkedBeside,
+    kCurb,
+    kCurbWorn,
+    kWorn,
+    kEdge
+  };
   struct Case {
     const char* what;
     double depth_m;
@@ -719,6 +732,7 @@ TEST_F(SyntheticSlots, BackOfAKnownBayReadFromInside) {
                         {"lines run on", 8.0, false, kFloor, std::nullopt},
                         {"ends unseen", 4.5, false, kUnseen, std::nullopt},
                         {"wall", 8.0, false, kWall, 4.5},
+                        {"wall, cars beside", 8.0, false, kWallParked, 4.5},
                         {"car behind", 8.0, false, kCar, std::nullopt}};
   for (const Case& c : cases) {
     Scene s = floor_scene(31);
@@ -734,7 +748,14 @@ TEST_F(SyntheticSlots, BackOfAKnownBayReadFromInside) {
     // Past 4.5 m (y = 440): the unseen region; a wall's smear over the whole row; a car in
     // the facing bay, over the bay's own lines and a little beyond.
     if (c.past == kUnseen) cv::rectangle(s.img, cv::Rect(0, 430, 600, 40), cv::Scalar::all(0), -1);
-    if (c.past == kWall) cv::rectangle(s.img, cv::Rect(0, 440, 600, 160), cv::Scalar::all(45), -1);
+    if (c.past == kWall || c.past == kWallParked) {
+      cv::rectangle(s.img, cv::Rect(0, 440, 600, 160), cv::Scalar::all(45), -1);
+    }
+    if (c.past == kWallParked) {
+      for (const int x : {85, 395}) {
+        cv::rectangle(s.img, cv::Rect(x, 200, 120, 400), cv::Scalar(150, 60, 40), -1);
+      }
+    }
     if (c.past == kParkedBeside) {
       cv::rectangle(s.img, cv::Rect(215, 400, 170, 10), cv::Scalar::all(0), -1);
       for (const int x : {85, 395}) {
