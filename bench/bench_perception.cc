@@ -16,6 +16,12 @@ namespace {
 
 using valet::perception::AvmFrame;
 
+// Where the images came from, for the label: the synthetic lot runs in about three quarters of
+// the PS2.0 images' time, so the two are not comparable. A worktree built with no ../shared
+// beside it reads the synthetic one; the eighteenth session compared such a build with one
+// reading PS2.0.
+const char* avm_source = "PS2.0 dev";
+
 std::vector<cv::Mat> avm_images() {
   std::vector<cv::Mat> out;
   const std::filesystem::path dir = std::string(VALET_SHARED_DIR) + "/data/ps2-dev";
@@ -25,6 +31,7 @@ std::vector<cv::Mat> avm_images() {
     }
   }
   if (out.empty()) {
+    avm_source = "SYNTHETIC (no " VALET_SHARED_DIR "/data/ps2-dev)";
     cv::Mat img(600, 600, CV_8UC3, cv::Scalar::all(110));
     cv::randn(img, cv::Scalar::all(110), cv::Scalar::all(6));
     for (int i = 0; i < 4; ++i) {
@@ -50,7 +57,7 @@ void BM_DetectSlots(benchmark::State& state) {
     auto d = det.detect(images[i++ % images.size()], f);
     benchmark::DoNotOptimize(d);
   }
-  state.SetLabel(std::to_string(images.size()) + " AVM images 600x600" +
+  state.SetLabel(std::to_string(images.size()) + " " + avm_source + " AVM images 600x600" +
                  (opt.complete_rows ? "" : ", no row completion"));
 }
 BENCHMARK(BM_DetectSlots)->Arg(1)->Arg(0)->Unit(benchmark::kMillisecond)->MeasureProcessCPUTime();
