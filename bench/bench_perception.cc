@@ -16,14 +16,18 @@ namespace {
 
 using valet::perception::AvmFrame;
 
-// Where the images came from, for the label: the synthetic lot runs in about three quarters of
-// the PS2.0 images' time, so the two are not comparable. A worktree built with no ../shared
-// beside it reads the synthetic one; the eighteenth session compared such a build with one
-// reading PS2.0.
-const char* avm_source = "PS2.0 dev";
+// The images and where they came from, for the label: the synthetic lot runs in about three
+// quarters of the PS2.0 images' time, so the two are not comparable. A worktree built with no
+// ../shared beside it reads the synthetic one; the eighteenth session compared such a build
+// with one reading PS2.0.
+struct AvmImages {
+  std::vector<cv::Mat> images;
+  std::string source = "PS2.0 dev";
+};
 
-std::vector<cv::Mat> avm_images() {
-  std::vector<cv::Mat> out;
+AvmImages avm_images() {
+  AvmImages set;
+  std::vector<cv::Mat>& out = set.images;
   const std::filesystem::path dir = std::string(VALET_SHARED_DIR) + "/data/ps2-dev";
   if (std::filesystem::exists(dir)) {
     for (const auto& e : std::filesystem::directory_iterator(dir)) {
@@ -31,7 +35,7 @@ std::vector<cv::Mat> avm_images() {
     }
   }
   if (out.empty()) {
-    avm_source = "SYNTHETIC (no " VALET_SHARED_DIR "/data/ps2-dev)";
+    set.source = "SYNTHETIC (no " VALET_SHARED_DIR "/data/ps2-dev)";
     cv::Mat img(600, 600, CV_8UC3, cv::Scalar::all(110));
     cv::randn(img, cv::Scalar::all(110), cv::Scalar::all(6));
     for (int i = 0; i < 4; ++i) {
@@ -41,13 +45,13 @@ std::vector<cv::Mat> avm_images() {
     cv::rectangle(img, cv::Rect(250, 180, 100, 240), cv::Scalar::all(0), cv::FILLED);
     out.push_back(img);
   }
-  return out;
+  return set;
 }
 
 // Argument 1: the whole detector; 0: without row completion (its cost, in the same run).
 void BM_DetectSlots(benchmark::State& state) {
   cv::setNumThreads(1);  // one core, as budgeted
-  const auto images = avm_images();
+  const auto [images, source] = avm_images();
   valet::perception::SlotDetectorOptions opt;
   opt.complete_rows = state.range(0) != 0;
   const valet::perception::SlotDetector det(opt);
@@ -57,14 +61,14 @@ void BM_DetectSlots(benchmark::State& state) {
     auto d = det.detect(images[i++ % images.size()], f);
     benchmark::DoNotOptimize(d);
   }
-  state.SetLabel(std::to_string(images.size()) + " " + avm_source + " AVM images 600x600" +
+  state.SetLabel(std::to_string(images.size()) + " " + source + " AVM images 600x600" +
                  (opt.complete_rows ? "" : ", no row completion"));
 }
 BENCHMARK(BM_DetectSlots)->Arg(1)->Arg(0)->Unit(benchmark::kMillisecond)->MeasureProcessCPUTime();
 
 void BM_LineFilter(benchmark::State& state) {
   cv::setNumThreads(1);
-  const auto images = avm_images();
+  const auto images = avm_images().images;
   std::vector<cv::Mat> gray(images.size());
   for (size_t k = 0; k < images.size(); ++k) cv::cvtColor(images[k], gray[k], cv::COLOR_BGR2GRAY);
   valet::perception::LineFilterOptions opt;

@@ -273,13 +273,12 @@ double mean_contrast(const cv::Mat& gray, const cv::Mat& roi, const Eigen::Vecto
   return k > 0 ? sum / k : -1e9;
 }
 
-}  // namespace
-
-int merge_second_fits(std::vector<LineSegment>& segs, double max_deg) {
+// Second fits of one line: each segment that overlaps a longer one within max_deg, both its
+// ends within half a line width of it, is absorbed into it (the longer one's extent grows to
+// cover both).
+void merge_second_fits(std::vector<LineSegment>& segs, double max_deg) {
   const double cos_max = std::cos(max_deg * M_PI / 180.0);
-  // A segment overlapping a longer one, both its ends within half a line width of it.
   std::vector<char> gone(segs.size(), 0);
-  int merged = 0;
   for (size_t i = 0; i < segs.size(); ++i) {
     const LineSegment& s = segs[i];
     for (size_t j = 0; j < segs.size() && !gone[i]; ++j) {
@@ -299,7 +298,6 @@ int merge_second_fits(std::vector<LineSegment>& segs, double max_deg) {
       l.length = hi - lo;
       l.support += s.support;
       gone[i] = 1;
-      ++merged;
     }
   }
   std::vector<LineSegment> rest;
@@ -307,8 +305,9 @@ int merge_second_fits(std::vector<LineSegment>& segs, double max_deg) {
     if (!gone[i]) rest.push_back(segs[i]);
   }
   segs = std::move(rest);
-  return merged;
 }
+
+}  // namespace
 
 int align_to_line_families(std::vector<LineSegment>& segs, const cv::Mat& gray, const cv::Mat& roi,
                            double long_px, double max_deg) {

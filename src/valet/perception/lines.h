@@ -59,11 +59,6 @@ std::vector<LineSegment> fit_line_segments(const std::vector<LinePoint>& points,
 int align_to_line_families(std::vector<LineSegment>& segs, const cv::Mat& gray, const cv::Mat& roi,
                            double long_px, double max_deg);
 
-// Second fits of one line: each segment that overlaps a longer one within max_deg, both its
-// ends within half a line width of it, is absorbed into it (the longer one's extent grows to
-// cover both). Returns how many were absorbed.
-int merge_second_fits(std::vector<LineSegment>& segs, double max_deg);
-
 // Moves each segment's ends to where the paint ends in `gray` (CV_8U), read along the fitted
 // centre line: the fit's extreme points sit on every scanned line only (every 2nd row or
 // column), and a line merged with a collinear bit of floor texture (paver joints) overshoots.

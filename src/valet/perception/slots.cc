@@ -71,20 +71,25 @@ bool bridged(const cv::Mat& gray, const LineSegment& split, const Vector2d& end,
   // Half the line's own contrast: a glare blob's fringe next to a line end is brighter than
   // the floor, not as bright as paint.
   const double thr = floor_lvl + 0.5 * (paint - floor_lvl);
-  // Painted over at least 30 % of the way to `upto` px out.
-  auto painted_to = [&](double upto) {
-    int n_s = 0, n_bright = 0;
-    for (double t = 1.0; t < upto; t += 1.0) {
-      ++n_s;
-      // Across the line's width: the extrapolated centre line may drift a pixel or two.
-      const Vector2d c = end + out * t;
-      const double v = std::max(
-          {sample(gray, c), sample(gray, c + n * (0.5 * hw)), sample(gray, c - n * (0.5 * hw))});
-      if (v >= thr) ++n_bright;
+  // Samples and bright ones over the whole way, and over the part before the edge.
+  const double before = full - edge;
+  int n_s = 0, n_bright = 0, n_before = 0, bright_before = 0;
+  for (double t = 1.0; t < full; t += 1.0) {
+    // Across the line's width: the extrapolated centre line may drift a pixel or two.
+    const Vector2d c = end + out * t;
+    const double v = std::max(
+        {sample(gray, c), sample(gray, c + n * (0.5 * hw)), sample(gray, c - n * (0.5 * hw))});
+    const bool bright = v >= thr;
+    ++n_s;
+    n_bright += bright;
+    if (t < before) {
+      ++n_before;
+      bright_before += bright;
     }
-    return n_s == 0 || n_bright >= 0.3 * n_s;
-  };
-  return painted_to(full) && (full - edge < min_gap || painted_to(full - edge));
+  }
+  // Painted over at least 30 % of the way.
+  auto painted = [](int k, int all) { return all == 0 || k >= 0.3 * all; };
+  return painted(n_bright, n_s) && (before < min_gap || painted(bright_before, n_before));
 }
 
 // The paint a line carries: contrast times width, since blur (far from the cameras) spreads a
