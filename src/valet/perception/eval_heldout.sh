@@ -3,7 +3,7 @@
 # while developing the detector), indoor with glare and outdoor, passenger and ride-on rigs,
 # every bay type with and without base lines; 60 AVM frames each (300 in all).
 #
-#   [SET=1|2|...|16] [TRACK=1] src/valet/perception/eval_heldout.sh [OUT] [--render-only|--detect-only]
+#   [SET=1|2|...|18] [TRACK=1] src/valet/perception/eval_heldout.sh [OUT] [--render-only|--detect-only]
 #
 # TRACK=1 runs the detector with --track (slots followed over each recording's frames, the ones
 # a frame misses carried into it); without it every frame is judged on its own detections.
@@ -44,7 +44,9 @@
 # 0.4) was held out until the session's final code. SET=15 (134 and 135, never drawn before,
 # 240, 241, 318, and 167 and 399: the first from 167 and 395 up with wear over 0.4) and SET=16
 # (136, 137, 242, 243, 319, and 168 and 401, the next such) were drawn up in the nineteenth
-# session and held out from it until their first runs.
+# session and held out from it until their first runs. SET=17 (139, 142, 244, 245, 320, and 177
+# and 406: the first from 169 and 402 up with wear over 0.4) and SET=18 (140, 141, 246, 247, 321,
+# and 180 and 414, the next such) were drawn up in the twentieth session.
 #
 # Renders into OUT (default /tmp/valet-heldout), runs `valet detect slots` on every recording
 # (passenger lots with --avm-scale 1.6: their aisles, sized by the car's turning circle, put the
@@ -58,7 +60,27 @@ OUT=${1:-/tmp/valet-heldout}
 MODE=${2:-all}
 ROOT=$(cd "$(dirname "$0")/../../.." && pwd)
 # seed kind rig frames stride avm-scale
-if [ "${SET:-1}" = 16 ]; then
+if [ "${SET:-1}" = 18 ]; then
+  LOTS=(
+    "140 indoor passenger 240 4 1.6"
+    "141 indoor passenger 240 4 1.6"
+    "246 outdoor passenger 240 4 1.6"
+    "247 outdoor rideon 480 8 1"
+    "321 indoor rideon 480 8 1"
+    "180 indoor passenger 240 4 1.6"
+    "414 indoor rideon 480 8 1"
+  )
+elif [ "${SET:-1}" = 17 ]; then
+  LOTS=(
+    "142 indoor passenger 240 4 1.6"
+    "139 indoor passenger 240 4 1.6"
+    "244 outdoor passenger 240 4 1.6"
+    "245 outdoor rideon 480 8 1"
+    "320 indoor rideon 480 8 1"
+    "177 indoor passenger 240 4 1.6"
+    "406 indoor rideon 480 8 1"
+  )
+elif [ "${SET:-1}" = 16 ]; then
   LOTS=(
     "136 indoor passenger 240 4 1.6"
     "137 indoor passenger 240 4 1.6"
@@ -217,7 +239,7 @@ elif [ "${SET:-1}" = 1 ]; then
     "301 indoor rideon 480 8 1"
   )
 else
-  echo "eval_heldout.sh: SET=$SET: no such set (1 to 16)" >&2
+  echo "eval_heldout.sh: SET=$SET: no such set (1 to 18)" >&2
   exit 2
 fi
 mkdir -p "$OUT"
