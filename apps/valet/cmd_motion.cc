@@ -392,19 +392,29 @@ struct CameraBayFinder {
     for (int i = 0; i < 4; ++i) in_car[i] = pose.inverse() * from.corners[i];
     const auto type = perception::slot_type_from_name(motion::bay_type_name(from.type));
     const auto t = type.value_or(perception::SlotType::kPerpendicular);
-    const auto depth = detector->measure_back(last_image, avm.frame, last, in_car, t);
+    auto depth = detector->measure_back(last_image, avm.frame, last, in_car, t);
+    // The back is the first line in from the entrance, over the looks too: deeper in, the car
+    // hides what an earlier look saw, and what lies past the back (a wall's face, the facing
+    // row) may read as a back.
+    if (depth && back_seen) depth = std::min(*depth, *back_seen);
+    if (depth) back_seen = depth;
     const auto axis = detector->measure_axis(avm.frame, last, in_car, t);
     spdlog::debug("look {} from inside: back {}, axis {}", looks - 1,
                   depth ? fmt::format("{:.3f} m", *depth) : "not seen",
                   axis ? fmt::format("({:.4f}, {:.4f})", axis->x(), axis->y()) : "not seen");
     if (!depth && !axis) return inside;
     Bay b = from;
-    if (axis) b = motion::with_axis(b, pose.rotation() * *axis);
+    if (axis) {
+      const Eigen::Vector2d ax = pose.rotation() * *axis;
+      b = b.type == motion::BayType::kAngled ? motion::with_axis_swung(b, ax)
+                                             : motion::with_axis(b, ax);
+    }
     if (depth) b = motion::with_back_at(b, *depth);
     inside = b;
     return b;
   }
   std::optional<Bay> inside;  // the last look from inside's reading
+  std::optional<double> back_seen;  // the shallowest back a look from inside read
 
   // One look; the bay once confirmed.
   std::optional<Bay> look(const SE2& pose) {

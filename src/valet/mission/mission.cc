@@ -550,14 +550,20 @@ void Mission::tick(double t, const std::map<std::string, cv::Mat>* cameras, int 
             if (seen.axis) {
               const Eigen::Vector2d ax = pose_.rotation() * *seen.axis;
               const double turn = std::acos(std::clamp(ax.dot(bay.axis()), -1.0, 1.0));
-              c.bay = motion::with_axis(bay, ax);
+              c.bay = bay.type == motion::BayType::kAngled ? motion::with_axis_swung(bay, ax)
+                                                           : motion::with_axis(bay, ax);
               spdlog::info("mission: from inside, the bay's axis turned {:.2f} deg",
                            turn * 180.0 / M_PI);
             }
             if (seen.depth) {
+              // The back is the first line in from the entrance, over the looks too: deeper
+              // in, the car hides what an earlier look saw, and what lies past the back may
+              // read as one.
+              const double depth =
+                  c.back_seen ? std::min(*seen.depth, bay.depth_across()) : *seen.depth;
               if (!c.back_seen) c.aisle_depth = bay.depth();
               c.back_seen = true;
-              c.bay = motion::with_back_at(bay, *seen.depth);
+              c.bay = motion::with_back_at(bay, depth);
               spdlog::info("mission: from inside, the bay's back at {:.2f} m (was {:.2f} m)",
                            bay.depth(), c.aisle_depth);
             }

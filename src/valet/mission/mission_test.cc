@@ -185,7 +185,7 @@ class FakeBays final : public BaySource {
       if ((b.entrance_mid() - mid).norm() < 0.25 &&
           (b.center() - car_->pose().translation()).norm() < 1.0) {
         InsideLook in;
-        if (aisle_depth_ > 0) in.depth = b.depth();
+        if (aisle_depth_ > 0) in.depth = b.depth() + (inside_looks >= 2 ? goal_look_deeper : 0.0);
         if (aisle_turn != 0) in.axis = car_->pose().rotation().transpose() * b.axis();
         return in;
       }
@@ -194,6 +194,7 @@ class FakeBays final : public BaySource {
   }
   int looks = 0, inside_looks = 0;
   double aisle_turn = 0;  // rad: the looks from the aisle see the bays' axes turned by this
+  double goal_look_deeper = 0;  // m: the look at the goal reads the back this much too deep
 
  private:
   const motion::KinematicVehicle* car_;
@@ -364,6 +365,15 @@ TEST(Mission, SecondLookFromInsideTheBayMovesItsBack) {
   ASSERT_EQ(r1.mission->state(), State::kDone) << r1.mission->failure();
   EXPECT_EQ(r1.bays->inside_looks, 1);
   EXPECT_NEAR(r1.mission->bays_tried()[0].bay.depth(), 2.0, 0.05);
+
+  // The look at the goal reads a back 0.4 m deeper than the look short of it did (a wall's face
+  // or the facing row past the back, the true back under the car): the first back stands.
+  MissionRun r2 = make_run(lot, MissionConfig{}, true, 20, {0, 0}, /*aisle_depth=*/2.8);
+  r2.bays->goal_look_deeper = 0.4;
+  drive(r2, 600);
+  ASSERT_EQ(r2.mission->state(), State::kDone) << r2.mission->failure();
+  EXPECT_EQ(r2.bays->inside_looks, 2);
+  EXPECT_NEAR(r2.mission->bays_tried()[0].bay.depth(), 2.0, 0.05);
 }
 
 // The looks from the aisle see the bay's axis 3 degrees off; from inside, its lines give the

@@ -214,6 +214,12 @@ Eigen::Vector2d Bay::axis() const { return (back_mid() - entrance_mid()).normali
 
 double Bay::depth() const { return (back_mid() - entrance_mid()).dot(axis()); }
 
+double Bay::depth_across() const {
+  const Eigen::Vector2d eu = (corners[1] - corners[0]).normalized();
+  const Eigen::Vector2d v = back_mid() - entrance_mid();
+  return std::abs(eu.x() * v.y() - eu.y() * v.x());
+}
+
 Bay with_back_at(const Bay& bay, double depth) {
   const Eigen::Vector2d ax = bay.axis();
   const Eigen::Vector2d eu = (bay.corners[1] - bay.corners[0]).normalized();
@@ -233,6 +239,14 @@ Bay with_axis(const Bay& bay, const Eigen::Vector2d& axis) {
   Bay out = bay;
   for (auto& c : out.corners) c = m + r * (c - m);
   return out;
+}
+
+Bay with_axis_swung(const Bay& bay, const Eigen::Vector2d& axis) {
+  Bay out = bay;
+  const Eigen::Vector2d to = axis.normalized();
+  out.corners[2] = bay.corners[1] + to;
+  out.corners[3] = bay.corners[0] + to;
+  return with_back_at(out, bay.depth_across());
 }
 
 SE2 bay_goal(const camera::VehicleGeometry& g, const Bay& bay, bool reversed_in) {

@@ -71,7 +71,8 @@ struct Bay {
   Eigen::Vector2d axis() const;
   // The entrance-side corner on the left of the axis is corners[0] when this is true.
   double entrance_width() const { return (corners[1] - corners[0]).norm(); }
-  double depth() const;  // along the axis
+  double depth() const;         // along the axis
+  double depth_across() const;  // of the back from the entrance line, perpendicular to it
 };
 
 // The bay with its back `depth` metres across the entrance line (measured perpendicular to it),
@@ -81,6 +82,11 @@ Bay with_back_at(const Bay& bay, double depth);
 // The bay turned rigidly about its entrance's middle so that its axis runs along `axis` (a
 // direction into the bay; its length does not matter).
 Bay with_axis(const Bay& bay, const Eigen::Vector2d& axis);
+
+// The bay with its entrance kept and its axis swung to `axis`, the back as far across the
+// entrance line as before: for an angled bay, whose entrance runs along the row (read from its
+// line ends) while the slant is read from its lines.
+Bay with_axis_swung(const Bay& bay, const Eigen::Vector2d& axis);
 
 // Rear-axle pose that centres the footprint in the bay: facing out of the bay (reversed in)
 // when `reversed_in`, else facing in. Parallel bays: heading along the entrance side, `reversed_in`

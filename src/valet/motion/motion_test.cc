@@ -286,6 +286,27 @@ TEST(Collision, FootprintAgainstBoxesAndSegments) {
   EXPECT_NEAR(required_margin(g, bay), 0.18, 1e-9);  // the paper's rule at paper scale
 }
 
+// An angled bay's axis read from inside: the entrance stays (it runs along the row), the back
+// stays as far across it; turned rigidly, the entrance would turn too.
+TEST(Collision, AxisSwungKeepsTheEntranceAndTheDepthAcross) {
+  auto dir = [](double deg) {
+    return Eigen::Vector2d(std::cos(deg * M_PI / 180), std::sin(deg * M_PI / 180));
+  };
+  Bay b;
+  b.type = BayType::kAngled;
+  const Eigen::Vector2d c0(0, 0), c1(3, 0);
+  const double along = 5.0 / std::sin(55 * M_PI / 180);
+  b.corners = {c0, c1, c1 + along * dir(55), c0 + along * dir(55)};
+  EXPECT_NEAR(b.depth_across(), 5.0, 1e-9);
+  const Bay s = with_axis_swung(b, 2.0 * dir(58));
+  EXPECT_NEAR((s.corners[0] - c0).norm(), 0.0, 1e-9);
+  EXPECT_NEAR((s.corners[1] - c1).norm(), 0.0, 1e-9);
+  EXPECT_NEAR(s.axis().dot(dir(58)), 1.0, 1e-9);
+  EXPECT_NEAR(s.depth_across(), 5.0, 1e-9);
+  const Bay r = with_axis(b, dir(58));
+  EXPECT_GT((r.corners[1] - c1).norm(), 0.05);
+}
+
 TEST(Collision, FreeMarginCountsTheGrownCorner) {
   const auto g = rideon();  // footprint x in [-0.18, 1.02], y in [-0.375, 0.375] at the origin
   Obstacles o;

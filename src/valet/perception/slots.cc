@@ -5,6 +5,7 @@
 #include <cmath>
 #include <cstring>
 #include <limits>
+#include <map>
 #include <utility>
 
 #include <opencv2/imgproc.hpp>
@@ -2170,9 +2171,9 @@ std::optional<double> SlotDetector::measure_back(const cv::Mat& image, const Avm
   const double D = bay->D;
   const Vector2d eu = bay->eu, n = bay->n;
   const double cos_in = n.dot(axis);  // across the entrance per unit along the axis
+  // Across the entrance line, as detect() places an angled bay's back.
   const double nominal =
-      (type == SlotType::kParallel ? opt_.parallel_depth_m : opt_.perpendicular_depth_m) * ppm *
-      cos_in;
+      (type == SlotType::kParallel ? opt_.parallel_depth_m : opt_.perpendicular_depth_m) * ppm;
   // The ROI as detect() saw it: line ends next to unseen pixels were not seen to end.
   cv::Mat gray;
   if (image.channels() == 3) {
@@ -2290,32 +2291,37 @@ std::optional<double> SlotDetector::measure_back(const cv::Mat& image, const Avm
     ends.push_back({d, std::abs(past - beside) / m <= 0.35 * c_ref});
   }
   std::sort(ends.begin(), ends.end(), [](const End& x, const End& y) { return x.d < y.d; });
+  // The bay's own floor just before depth d (the median across the bay; it is empty).
+  auto floor_before = [&](double d) -> std::optional<double> {
+    std::vector<double> own;
+    for (double u = 0.15 * D; u <= 0.85 * D; u += 2.0) {
+      const Vector2d q = a + eu * (u + d * slant) + n * (d - 0.6 * tol);
+      if (inside(roi, q, 0)) own.push_back(sample(gray, q));
+    }
+    if (own.size() < 3) return std::nullopt;
+    std::nth_element(own.begin(), own.begin() + own.size() / 2, own.end());
+    return own[own.size() / 2];
+  };
   // A wall across the row: past that depth the image differs from the floor before it nearly
   // everywhere along the row where floor shows before it (parked cars leave floor between
   // them; cars parked against the wall in the neighbouring bays hide its foot, and where they
   // stand is no evidence either way). The floor is the bay's own, just before that depth (the
   // bay to park in is empty). A car in the facing bay is no wall: the floor goes on past the
   // depth beside it.
-  auto wall_at = [&](double d) {
-    std::vector<double> own;
-    for (double u = 0.15 * D; u <= 0.85 * D; u += 2.0) {
-      const Vector2d q = a + eu * (u + d * slant) + n * (d - 0.6 * tol);
-      if (inside(roi, q, 0)) own.push_back(sample(gray, q));
-    }
-    if (own.size() < 3) return false;
-    std::nth_element(own.begin(), own.begin() + own.size() / 2, own.end());
-    const double floor_lvl = own[own.size() / 2];
+  auto wall_at = [&](double d, double min_floor = 0.5) {
+    const auto floor_lvl = floor_before(d);
+    if (!floor_lvl) return false;
     int on_floor = 0, other = 0;
     for (double u = -D; u <= 2.0 * D; u += 2.0) {
       const Vector2d c = a + eu * (u + d * slant) + n * d;
       const Vector2d p = c + n * (0.6 * tol), q = c - n * (0.6 * tol);
       if (!inside(roi, p, 0) || !inside(roi, q, 0)) continue;
       const double vq = sample(gray, q);
-      if (std::abs(vq - floor_lvl) > 0.25 * c_ref) continue;
+      if (std::abs(vq - *floor_lvl) > 0.25 * c_ref) continue;
       ++on_floor;
       if (std::abs(sample(gray, p) - vq) > 0.25 * c_ref) ++other;
     }
-    return on_floor >= 0.5 * D && other >= 0.8 * on_floor;
+    return on_floor >= min_floor * D && other >= 0.8 * on_floor;
   };
   // The largest group within 0.15 m (full-size lot), two lines at least, all open or at a wall;
   // of groups as large, the farthest. Its farthest end is the depth: worn paint ends short of
@@ -2337,6 +2343,23 @@ std::optional<double> SlotDetector::measure_back(const cv::Mat& image, const Avm
     }
   }
   if (best_n >= 2) return best_d / ppm;
+  // No paint says where the bay ends, but a wall across the row does: the outer rows end at the
+  // lot's wall, often with no base line, and worn or dashed lines may not reach its foot. The
+  // test holds from 0.6 tol before the foot to as far past it (the car's mask may cut the run's
+  // start, not its end). The run must be as wide as that, and where the floor shows before it,
+  // as bright as at its start: when the wall's foot is under the car's mask, the wall's own face
+  // passes the test. A stained or tiled floor matches its median in fewer places: half as many
+  // will do here, where the run must be wide.
+  for (int q = d_lo; q <= d_hi; ++q) {
+    if (!wall_at(q, 0.25)) continue;
+    int e = q;
+    while (e < d_hi && wall_at(e + 1, 0.25)) ++e;
+    const auto at = floor_before(q), before = floor_before(q - 0.6 * tol);
+    if (e - q + 1 >= 0.6 * tol && at && (!before || std::abs(*at - *before) <= 0.25 * c_ref)) {
+      return (e + 0.5 - 0.6 * tol) / ppm;
+    }
+    q = e;
+  }
   return std::nullopt;
 }
 
@@ -2363,14 +2386,48 @@ std::optional<Vector2d> SlotDetector::measure_axis(const AvmFrame& frame, const 
   const double tol = opt_.junction_tolerance_m * ppm;
   // Signed angle from the axis to each line of the row (crossing the entrance line near a
   // whole number of bay widths from a: this bay's 0 and 1, the neighbours' -1 and 2).
-  std::vector<std::pair<double, double>> angles;  // angle (rad), length
+  // The pieces of each line: the car's mask cuts the bay's own lines where they pass close
+  // beside it (a ride-on car fills most of its bay's width), and pieces of one line, fitted as
+  // one, give its direction over their whole span.
+  std::map<int, std::vector<const LineSegment*>> pieces;
   for (const auto& sg : det.lines) {
-    if (sg.length < 0.4 * nominal) continue;
+    if (sg.length < 0.1 * nominal) continue;
     const Vector2d d = sg.dir.dot(axis) >= 0 ? sg.dir : Vector2d(-sg.dir);
-    if (d.dot(axis) < std::cos(6.0 * M_PI / 180.0) || !bay->row_place(sg.p0, d, tol)) continue;
-    angles.emplace_back(std::atan2(axis.x() * d.y() - axis.y() * d.x(), axis.dot(d)), sg.length);
+    const auto place = bay->row_place(sg.p0, d, tol);
+    if (d.dot(axis) < std::cos(6.0 * M_PI / 180.0) || !place) continue;
+    pieces[static_cast<int>(*place)].push_back(&sg);
   }
-  if (angles.size() < 2) return std::nullopt;
+  std::vector<std::pair<double, double>> angles;  // angle (rad), length
+  bool own_long = false;  // one of the bay's own lines, nearly as long as the bay is deep
+  auto add = [&](int place, Vector2d d, double len) {
+    if (len < 0.4 * nominal) return;
+    if (d.dot(axis) < 0) d = -d;
+    angles.emplace_back(std::atan2(axis.x() * d.y() - axis.y() * d.x(), axis.dot(d)), len);
+    own_long = own_long || ((place == 0 || place == 1) && len >= 0.8 * nominal);
+  };
+  for (const auto& [place, segs] : pieces) {
+    std::vector<Vector2d> pts;
+    for (const LineSegment* sg : segs) {
+      for (double t = 0; t <= sg->length; t += 2.0) pts.push_back(sg->p0 + sg->dir * t);
+    }
+    const auto fit = segs.size() > 1 ? geometry::fit_line(pts) : std::nullopt;
+    double worst = 0, lo = 1e300, hi = -1e300;
+    if (fit) {
+      for (const Vector2d& q : pts) {
+        worst = std::max(worst, fit->distance(q));
+        lo = std::min(lo, fit->direction.dot(q - fit->point));
+        hi = std::max(hi, fit->direction.dot(q - fit->point));
+      }
+    }
+    if (fit && worst <= 2.0) {
+      add(place, fit->direction, hi - lo);
+    } else {
+      for (const LineSegment* sg : segs) add(place, sg->dir, sg->length);  // not one line
+    }
+  }
+  // A single line will do when it is the bay's own and long: beside the car, its direction is
+  // good to a pixel over its length (the other may hide behind a car or pillar next to it).
+  if (angles.size() < 2 && !own_long) return std::nullopt;
   double sw = 0, sa = 0;
   for (const auto& [t, w] : angles) {
     sw += w;

@@ -155,7 +155,8 @@ class SlotDetector {
   // `image` (from inside the bay, where its own entrance line is under the car). The distance of
   // the back from the entrance line, across it, in metres: a painted base line across the bay or
   // its row's neighbours, else two or more of the row's separating lines ending in view at one
-  // depth; nullopt when neither is seen (then the depth is only the nominal one).
+  // depth, else the foot of a wall across the row; nullopt when none is seen (then the depth is
+  // only the nominal one). An angled bay's depth is across its entrance line, as detect()'s.
   std::optional<double> measure_back(const cv::Mat& image, const AvmFrame& frame,
                                      const SlotDetection& det, const Eigen::Vector2d& a,
                                      const Eigen::Vector2d& b, const Eigen::Vector2d& axis,
@@ -171,7 +172,8 @@ class SlotDetector {
   // a unit vector in the vehicle frame pointing into the bay. The looks from the aisle see the
   // bay obliquely and from afar; beside it, its lines' direction is good to a fraction of a
   // degree. Long lines only (0.4 of the nominal depth), within 6 degrees of the bay's axis;
-  // nullopt unless two or more agree (length-weighted spread within 0.75 degrees).
+  // nullopt unless two or more agree (length-weighted spread within 0.75 degrees) or one of the
+  // bay's own two is 0.8 of the nominal depth long.
   std::optional<Eigen::Vector2d> measure_axis(const AvmFrame& frame, const SlotDetection& det,
                                               const std::array<Eigen::Vector2d, 4>& corners_m,
                                               SlotType type) const;

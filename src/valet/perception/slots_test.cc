@@ -704,7 +704,8 @@ TEST_F(SyntheticSlots, BackOfAKnownBayReadFromInside) {
     kCurb,
     kCurbWorn,
     kWorn,
-    kEdge
+    kEdge,
+    kWallWorn
   };
   struct Case {
     const char* what;
@@ -733,14 +734,18 @@ TEST_F(SyntheticSlots, BackOfAKnownBayReadFromInside) {
                         {"ends unseen", 4.5, false, kUnseen, std::nullopt},
                         {"wall", 8.0, false, kWall, 4.5},
                         {"wall, cars beside", 8.0, false, kWallParked, 4.5},
+                        // Worn lines ending short of the wall, each at its own depth: the
+                        // wall's foot is the back (an outer row with no base line, lot 231).
+                        {"wall, lines worn short", 8.0, false, kWallWorn, 4.5},
                         {"car behind", 8.0, false, kCar, std::nullopt}};
   for (const Case& c : cases) {
     Scene s = floor_scene(31);
-    if (c.past == kWorn) {
+    if (c.past == kWorn || c.past == kWallWorn) {
       paint(s.img, {39, 170}, {561, 170});
-      const double len_m[] = {4.56, 4.58, 4.6, 4.7};
+      const double worn_m[] = {4.56, 4.58, 4.6, 4.7}, short_m[] = {3.3, 3.6, 4.0, 8.0};
       for (int i = 0; i < 4; ++i) {
-        paint(s.img, {75.0 + 150 * i, 170}, {75.0 + 150 * i, 170 + len_m[i] * kPpm});
+        const double len_m = c.past == kWorn ? worn_m[i] : short_m[i];
+        paint(s.img, {75.0 + 150 * i, 170}, {75.0 + 150 * i, 170 + len_m * kPpm});
       }
     } else {
       bay_row(s, {75, 170}, {1, 0}, {0, 1}, 3, 2.5, c.depth_m, 90, c.base);
@@ -748,7 +753,7 @@ TEST_F(SyntheticSlots, BackOfAKnownBayReadFromInside) {
     // Past 4.5 m (y = 440): the unseen region; a wall's smear over the whole row; a car in
     // the facing bay, over the bay's own lines and a little beyond.
     if (c.past == kUnseen) cv::rectangle(s.img, cv::Rect(0, 430, 600, 40), cv::Scalar::all(0), -1);
-    if (c.past == kWall || c.past == kWallParked) {
+    if (c.past == kWall || c.past == kWallParked || c.past == kWallWorn) {
       cv::rectangle(s.img, cv::Rect(0, 440, 600, 160), cv::Scalar::all(45), -1);
     }
     if (c.past == kWallParked) {
@@ -787,8 +792,24 @@ TEST_F(SyntheticSlots, BackOfAKnownBayReadFromInside) {
   }
 }
 
+// An angled bay's back is as far across its entrance line as a perpendicular bay's (detect()
+// places it so): a base line 5.2 m across the entrance of 45-degree bays, past 1.4 times the
+// nominal depth along the slant (passenger lot 234 of the camera-parking seeds).
+TEST_F(SyntheticSlots, BackOfAnAngledBayReadFromInside) {
+  const double t = M_PI / 4;
+  const Vector2d split(std::cos(t), std::sin(t));
+  Scene s = floor_scene(31);
+  bay_row(s, {20, 170}, {1, 0}, {0, 1}, 3, 2.2, 5.2, 45, true);
+  const Vector2d a(20 + 2.2 * kPpm, 170), b(20 + 4.4 * kPpm, 170);
+  const SlotDetector det(opt());
+  const auto d = det.detect(s.img, frame);
+  const auto back = det.measure_back(s.img, frame, d, a, b, split, SlotType::kAngled);
+  ASSERT_TRUE(back.has_value());
+  EXPECT_NEAR(*back, 5.2, 0.03);
+}
+
 // From inside a bay whose axis the looks from the aisle had 3 degrees off: its row's lines give
-// the axis. A bay planned 8 degrees off is beyond the 6 degrees read; a lone line is not enough.
+// the axis. A bay planned 8 degrees off is beyond the 6 degrees read.
 TEST_F(SyntheticSlots, AxisOfAKnownBayReadFromItsRowsLines) {
   const double tilt = 3.0 * M_PI / 180.0;
   const Vector2d along(std::cos(tilt), std::sin(tilt)), into(-std::sin(tilt), std::cos(tilt));
@@ -814,10 +835,37 @@ TEST_F(SyntheticSlots, AxisOfAKnownBayReadFromItsRowsLines) {
     EXPECT_LT(err * 180.0 / M_PI, 0.3) << off;
   }
   EXPECT_FALSE(det.measure_axis(frame, d, planned(8.0), SlotType::kPerpendicular));
-  Scene lone = floor_scene(31);
-  paint(lone.img, a, a + 4.5 * kPpm * into);
-  const auto dl = det.detect(lone.img, frame);
-  EXPECT_FALSE(det.measure_axis(frame, dl, planned(3.0), SlotType::kPerpendicular));
+  // A lone line will do when it is the bay's own and as long as the bay (its other line hidden
+  // by a pillar beside it: passenger lot 235), not when short or a neighbour's.
+  struct Lone {
+    Vector2d from;
+    double len_m;
+    bool read;
+  };
+  for (const Lone& l :
+       {Lone{a, 4.5, true}, Lone{a, 2.5, false}, Lone{a - 2.5 * kPpm * along, 4.5, false}}) {
+    Scene lone = floor_scene(31);
+    paint(lone.img, l.from, l.from + l.len_m * kPpm * into);
+    const auto dl = det.detect(lone.img, frame);
+    const auto axis = det.measure_axis(frame, dl, planned(3.0), SlotType::kPerpendicular);
+    ASSERT_EQ(axis.has_value(), l.read) << l.len_m << " m from x " << l.from.x();
+    if (axis) {
+      const double err = std::acos(std::clamp(axis->dot(truth_m.normalized()), -1.0, 1.0));
+      EXPECT_LT(err * 180.0 / M_PI, 0.3);
+    }
+  }
+  // The bay's own lines cut by the car's mask into pieces 1.2 m long, each too short alone: a
+  // line's pieces are fitted as one (ride-on lot 232, where the car stood 2.1 degrees off).
+  Scene cut = floor_scene(31);
+  for (const Vector2d& p : {a, b}) {
+    paint(cut.img, p, p + 1.2 * kPpm * into);
+    paint(cut.img, p + 3.3 * kPpm * into, p + 4.5 * kPpm * into);
+  }
+  const auto dc = det.detect(cut.img, frame);
+  const auto axis = det.measure_axis(frame, dc, planned(3.0), SlotType::kPerpendicular);
+  ASSERT_TRUE(axis.has_value());
+  const double err = std::acos(std::clamp(axis->dot(truth_m.normalized()), -1.0, 1.0));
+  EXPECT_LT(err * 180.0 / M_PI, 0.3);
 }
 
 TEST_F(SyntheticSlots, OccupiedBayIsNeverReportedEmpty) {
