@@ -1211,7 +1211,10 @@ Occupancy judge_occupancy(const cv::Mat& image, const cv::Mat& gray, const cv::M
           for (int ch = 0; ch < 3; ++ch) sdmax = std::max(sdmax, sd[ch]);
         }
       }
-      const double thr = std::max(30.0, 2.5 * sdmax);
+      // 30 grey levels on a floor of 100 or brighter; on a darker one (shade, dark pavers) a
+      // car's colour lies as much nearer the floor's, so the least threshold scales with it.
+      const double lum = (mu[0] + mu[1] + mu[2]) / 3.0;
+      const double thr = std::max(30.0 * std::clamp(lum / 100.0, 0.5, 1.0), 2.5 * sdmax);
       // dev: unlike the floor; dev2: at half the threshold (for the stain rule below).
       const double thr2 = std::max(15.0, 0.5 * thr);
       // Per channel and grey level: bit 0 past thr, bit 1 past thr2 (a pixel's largest
@@ -1573,6 +1576,19 @@ SlotDetection SlotDetector::detect(const cv::Mat& image, const AvmFrame& frame) 
                 between = true;
               }
             }
+          }
+        }
+        // A parallel bay's length is empty floor: a worn separating line across its middle
+        // (too worn to fit or to end in a point) makes it two perpendicular bays.
+        if (type == SlotType::kParallel && opt_.parallel_middle_paint > 0 &&
+            (a.split >= 0 || b.split >= 0)) {
+          const LineSegment& ref = segs[a.split >= 0 ? a.split : b.split];
+          const double c0 = 0.5 * ref.contrast;
+          for (double t = 0.3 * D; t <= 0.7 * D && !between; t += 2.0) {
+            const Vector2d p = a.px + eu * t;
+            between =
+                paint_share(gray, roi, p + s * (0.15 * px.depth_par), p + s * (0.85 * px.depth_par),
+                            ref.width, c0) >= opt_.parallel_middle_paint;
           }
         }
         if (between) continue;

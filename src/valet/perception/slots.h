@@ -109,6 +109,9 @@ struct SlotDetectorOptions {
   double min_bay_width_m = 1.9, max_bay_width_m = 3.6;
   double min_parallel_length_m = 4.2, max_parallel_length_m = 7.8;
   double perpendicular_depth_m = 5.0, parallel_depth_m = 2.4;  // when no base line is seen
+  // Share of paint across a parallel bay's middle that makes it two perpendicular bays whose
+  // middle line is worn (0: off).
+  double parallel_middle_paint = 0.3;
   double min_split_angle_deg = 30;     // split lines meet the entrance at least this steeply
   double junction_tolerance_m = 0.35;  // split-line end to entrance-line distance
   int scan_step = 2;                   // line filter on every 2nd row/column (speed)
