@@ -2393,7 +2393,8 @@ std::optional<Vector2d> SlotDetector::measure_axis(const AvmFrame& frame, const 
                                                    SlotType type) const {
   const auto px = bay_in_pixels(frame, corners_m);
   if (!px) return std::nullopt;
-  const auto& [a, b, axis] = *px;
+  // Not a structured binding: the lambdas below capture them (clang 14 cannot).
+  const Vector2d a = (*px)[0], b = (*px)[1], axis = (*px)[2];
   const auto bay = known_bay(a, b, axis);
   if (!bay) return std::nullopt;
   const double ppm = frame.px_per_m;
