@@ -1211,10 +1211,10 @@ Occupancy judge_occupancy(const cv::Mat& image, const cv::Mat& gray, const cv::M
           for (int ch = 0; ch < 3; ++ch) sdmax = std::max(sdmax, sd[ch]);
         }
       }
-      // 30 grey levels on a floor of 100 or brighter; on a darker one (shade, dark pavers) a
+      // 30 grey levels on a floor of 70 or brighter; on a darker one (shade, dark pavers) a
       // car's colour lies as much nearer the floor's, so the least threshold scales with it.
       const double lum = (mu[0] + mu[1] + mu[2]) / 3.0;
-      const double thr = std::max(30.0 * std::clamp(lum / 100.0, 0.5, 1.0), 2.5 * sdmax);
+      const double thr = std::max(30.0 * std::clamp(lum / 70.0, 0.5, 1.0), 2.5 * sdmax);
       // dev: unlike the floor; dev2: at half the threshold (for the stain rule below).
       const double thr2 = std::max(15.0, 0.5 * thr);
       // Per channel and grey level: bit 0 past thr, bit 1 past thr2 (a pixel's largest
