@@ -404,11 +404,7 @@ struct CameraBayFinder {
                   axis ? fmt::format("({:.4f}, {:.4f})", axis->x(), axis->y()) : "not seen");
     if (!depth && !axis) return inside;
     Bay b = from;
-    if (axis) {
-      const Eigen::Vector2d ax = pose.rotation() * *axis;
-      b = b.type == motion::BayType::kAngled ? motion::with_axis_swung(b, ax)
-                                             : motion::with_axis(b, ax);
-    }
+    if (axis) b = motion::with_axis_seen(b, pose.rotation() * *axis);
     if (depth) b = motion::with_back_at(b, *depth);
     inside = b;
     return b;

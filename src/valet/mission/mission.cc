@@ -550,8 +550,7 @@ void Mission::tick(double t, const std::map<std::string, cv::Mat>* cameras, int 
             if (seen.axis) {
               const Eigen::Vector2d ax = pose_.rotation() * *seen.axis;
               const double turn = std::acos(std::clamp(ax.dot(bay.axis()), -1.0, 1.0));
-              c.bay = bay.type == motion::BayType::kAngled ? motion::with_axis_swung(bay, ax)
-                                                           : motion::with_axis(bay, ax);
+              c.bay = motion::with_axis_seen(bay, ax);
               spdlog::info("mission: from inside, the bay's axis turned {:.2f} deg",
                            turn * 180.0 / M_PI);
             }

@@ -249,6 +249,10 @@ Bay with_axis_swung(const Bay& bay, const Eigen::Vector2d& axis) {
   return with_back_at(out, bay.depth_across());
 }
 
+Bay with_axis_seen(const Bay& bay, const Eigen::Vector2d& axis) {
+  return bay.type == BayType::kAngled ? with_axis_swung(bay, axis) : with_axis(bay, axis);
+}
+
 SE2 bay_goal(const camera::VehicleGeometry& g, const Bay& bay, bool reversed_in) {
   Eigen::Vector2d dir;
   if (bay.type == BayType::kParallel) {

@@ -88,6 +88,10 @@ Bay with_axis(const Bay& bay, const Eigen::Vector2d& axis);
 // line ends) while the slant is read from its lines.
 Bay with_axis_swung(const Bay& bay, const Eigen::Vector2d& axis);
 
+// The bay turned to an axis its lines showed from inside it: an angled bay swings its axis
+// (with_axis_swung), any other turns rigidly (with_axis).
+Bay with_axis_seen(const Bay& bay, const Eigen::Vector2d& axis);
+
 // Rear-axle pose that centres the footprint in the bay: facing out of the bay (reversed in)
 // when `reversed_in`, else facing in. Parallel bays: heading along the entrance side, `reversed_in`
 // picks which way.

@@ -305,6 +305,11 @@ TEST(Collision, AxisSwungKeepsTheEntranceAndTheDepthAcross) {
   EXPECT_NEAR(s.depth_across(), 5.0, 1e-9);
   const Bay r = with_axis(b, dir(58));
   EXPECT_GT((r.corners[1] - c1).norm(), 0.05);
+  // Read from inside: the angled bay swings, a perpendicular one turns rigidly.
+  EXPECT_NEAR((with_axis_seen(b, dir(58)).corners[1] - c1).norm(), 0.0, 1e-9);
+  Bay p = b;
+  p.type = BayType::kPerpendicular;
+  EXPECT_NEAR((with_axis_seen(p, dir(58)).corners[1] - r.corners[1]).norm(), 0.0, 1e-9);
 }
 
 TEST(Collision, FreeMarginCountsTheGrownCorner) {

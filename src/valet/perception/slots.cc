@@ -2423,9 +2423,11 @@ std::optional<Vector2d> SlotDetector::measure_axis(const AvmFrame& frame, const 
     own_long = own_long || ((place == 0 || place == 1) && len >= 0.8 * nominal);
   };
   for (const auto& [place, segs] : pieces) {
-    std::vector<Vector2d> pts;
+    std::vector<Vector2d> pts;  // a lone piece needs no fit
     for (const LineSegment* sg : segs) {
-      for (double t = 0; t <= sg->length; t += 2.0) pts.push_back(sg->p0 + sg->dir * t);
+      for (double t = 0; segs.size() > 1 && t <= sg->length; t += 2.0) {
+        pts.push_back(sg->p0 + sg->dir * t);
+      }
     }
     const auto fit = segs.size() > 1 ? geometry::fit_line(pts) : std::nullopt;
     double worst = 0, lo = 1e300, hi = -1e300;
